@@ -1,0 +1,116 @@
+# ESG: the elliptic surface grid server.
+#   make            programs into bin/, libraries into lib/
+#   make test       every test, then the whole suite again under ASan + UBSan
+#   make bench      benchmarks (figures, never pass/fail)
+#   make demo       the main job on the builtin geometry
+# Objects go to $(BUILD); a sanitizer build uses BUILD=build/asan SAN=1.
+
+CC      ?= cc
+BUILD   ?= build/release
+OUT     ?= .
+SAN     ?= 0
+PREFIX  ?= /usr/local
+
+BIN := $(OUT)/bin
+LIB := $(OUT)/lib
+
+WARN := -Wall -Wextra -Werror -Wshadow -Wstrict-prototypes -Wmissing-prototypes \
+        -Wpointer-arith -Wformat=2 -Wvla -Wno-unused-parameter
+OPT  := -O2 -g
+ifeq ($(SAN),1)
+OPT  := -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=all
+endif
+
+# pkg-config answers are looked up once, on first use (after scripts/deps.sh).
+memo = $(eval $1 := $(shell $2))$($1)
+PKG_CFLAGS = $(call memo,PKG_CFLAGS,pkg-config --cflags libzmq libcjson check)
+PKG_LIBS   = $(call memo,PKG_LIBS,pkg-config --libs libzmq libcjson)
+CHECK_LIBS = $(call memo,CHECK_LIBS,pkg-config --libs check)
+
+CPPFLAGS := -Iserver/core -Iserver -Iproto -Iclient -I/usr/include/suitesparse \
+            -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE
+CFLAGS_ALL = -std=c11 $(OPT) $(WARN) -pthread -MMD -MP $(PKG_CFLAGS) $(CFLAGS)
+# OpenBLAS is named before UMFPACK so that its BLAS symbols bind first.
+LA_LIBS := -Wl,--no-as-needed -lopenblas -Wl,--as-needed -lumfpack -lamd -lsuitesparseconfig
+LDLIBS_ALL = $(PKG_LIBS) $(LA_LIBS) -lm -pthread $(LDFLAGS)
+
+CORE_SRC   := $(wildcard server/core/*.c)
+PROTO_SRC  := $(wildcard proto/*.c)
+SERVER_SRC := $(filter-out server/esgd_main.c,$(wildcard server/*.c))
+CLIENT_SRC := $(wildcard client/lib/*.c)
+TEST_SRC   := $(wildcard tests/test_*.c)
+BENCH_SRC  := $(wildcard bench/bench_*.c)
+
+obj = $(patsubst %.c,$(BUILD)/%.o,$1)
+
+LIBCORE   := $(LIB)/libesgcore.a
+LIBPROTO  := $(LIB)/libesgproto.a
+LIBSERVER := $(LIB)/libesgserver.a
+LIBCLIENT := $(LIB)/libesgclient.a
+LIBS_ALL  := $(LIBSERVER) $(LIBCLIENT) $(LIBPROTO) $(LIBCORE)
+
+PROGRAMS := $(if $(wildcard server/esgd_main.c),$(BIN)/esgd) $(if $(wildcard client/esg.c),$(BIN)/esg) \
+            $(if $(wildcard client/esg_engine.c),$(BIN)/esg-engine)
+TESTS    := $(patsubst tests/%.c,$(BUILD)/tests/%,$(TEST_SRC))
+BENCHES  := $(patsubst bench/%.c,$(BUILD)/bench/%,$(BENCH_SRC))
+
+DEPS_STAMP := $(BUILD)/.deps-ok
+
+.PHONY: all deps test test-run test-asan bench demo clean
+all: $(PROGRAMS) $(LIBS_ALL)
+
+deps: $(DEPS_STAMP)
+$(DEPS_STAMP): scripts/deps.sh
+	@mkdir -p $(@D)
+	sh scripts/deps.sh
+	@touch $@
+
+$(BUILD)/%.o: %.c | $(DEPS_STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(CPPFLAGS) $(CFLAGS_ALL) -c $< -o $@
+
+$(LIBCORE): $(call obj,$(CORE_SRC))
+$(LIBPROTO): $(call obj,$(PROTO_SRC))
+$(LIBSERVER): $(call obj,$(SERVER_SRC))
+$(LIBCLIENT): $(call obj,$(CLIENT_SRC))
+$(LIB)/%.a:
+	@mkdir -p $(@D)
+	rm -f $@
+	ar rcs $@ $^
+
+define link
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_ALL) -o $@ $(filter %.o,$^) $(LIBS_ALL) $(CHECK_LIBS) $(LDLIBS_ALL)
+endef
+$(BIN)/esgd: $(call obj,server/esgd_main.c) $(LIBS_ALL)
+	$(link)
+$(BIN)/esg: $(call obj,client/esg.c) $(LIBS_ALL)
+	$(link)
+$(BIN)/esg-engine: $(call obj,client/esg_engine.c) $(LIBS_ALL)
+	$(link)
+$(BUILD)/tests/%: $(BUILD)/tests/%.o $(LIBS_ALL)
+	$(link)
+$(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIBS_ALL)
+	$(link)
+
+# Every test binary runs from the top directory with ESG_BIN pointing at the
+# programs under test; the run fails if any test fails.
+test-run: $(TESTS) $(PROGRAMS)
+	@ESG_BIN=$(abspath $(BIN)) sh scripts/run-tests.sh $(TESTS)
+
+test: test-run
+	$(MAKE) test-asan
+
+test-asan:
+	$(MAKE) BUILD=build/asan OUT=build/asan SAN=1 test-run
+
+bench: $(BENCHES) $(PROGRAMS)
+	@for b in $(BENCHES); do echo "== $$b"; ESG_BIN=$(abspath $(BIN)) $$b || exit 1; done
+
+demo: $(PROGRAMS)
+	sh scripts/demo.sh
+
+clean:
+	rm -rf build bin lib out
+
+-include $(shell find build -name '*.d' 2>/dev/null)

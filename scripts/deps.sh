@@ -1,0 +1,29 @@
+#!/bin/sh
+# Install the Debian packages the build needs, but only those that are missing.
+# Called by `make`; a fresh machine needs nothing by hand.
+set -eu
+
+missing=""
+need_pc() {   # need_pc PKGCONFIG-NAME DEBIAN-PACKAGE
+    if ! command -v pkg-config >/dev/null 2>&1 || ! pkg-config --exists "$1"; then
+        missing="$missing $2"
+    fi
+}
+need_file() { # need_file PATH DEBIAN-PACKAGE
+    [ -e "$1" ] || missing="$missing $2"
+}
+
+command -v pkg-config >/dev/null 2>&1 || missing="$missing pkg-config"
+need_pc libzmq libzmq3-dev
+need_pc libcjson libcjson-dev
+need_pc check check
+need_pc openblas libopenblas-dev
+need_file /usr/include/suitesparse/umfpack.h libsuitesparse-dev
+
+[ -z "$missing" ] && exit 0
+
+echo "deps: installing$missing" >&2
+SUDO=""
+[ "$(id -u)" -eq 0 ] || SUDO="sudo"
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get install -y $missing || { $SUDO apt-get update && $SUDO apt-get install -y $missing; }

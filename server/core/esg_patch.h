@@ -1,0 +1,79 @@
+/* esg_patch.h: a structured I x J grid on one surface, its edges, its
+   control functions, and its transfinite initial grid (METHOD §1, §2). */
+#ifndef ESG_PATCH_H
+#define ESG_PATCH_H
+
+#include "esg_surface.h"
+
+/* The four sides of a patch, in METHOD §1 order. */
+enum { ESG_IMIN = 0, ESG_IMAX = 1, ESG_JMIN = 2, ESG_JMAX = 3 };
+
+typedef enum {
+    ESG_EDGE_ULINE = 0,  /* u = value                                         */
+    ESG_EDGE_VLINE = 1,  /* v = value                                         */
+    ESG_EDGE_INTERSECT,  /* where the surface meets another (multi-block issue) */
+} esg_edge_kind;
+
+/* One side of a patch. */
+typedef struct {
+    esg_edge_kind kind;           /* parameter line or intersection            */
+    double value;                 /* c of u = c, or d of v = d                 */
+    int orthogonal;               /* 1: t.(r_2 - r_1) = 0 replaces spacing     */
+    const esg_surface_t *other;   /* ESG_EDGE_INTERSECT: the other surface     */
+} esg_edge_t;
+
+/* Automatic control (METHOD §4): f = 1 + C |kappa l|^a per direction. */
+typedef struct {
+    int enabled;         /* 0: automatic factor is 1                          */
+    double C_xi, a_xi;   /* xi direction (f)                                   */
+    double C_eta, a_eta; /* eta direction (g)                                  */
+} esg_autoctl_t;
+
+/* A patch: a transparent numerical container. Node (i,j), 0-based, is at
+   k = i + I*j (i fastest). Arrays are owned by the patch. */
+typedef struct {
+    char name[64];               /* unique within a system                     */
+    const esg_surface_t *surf;   /* borrowed; must outlive the patch           */
+    int I, J;                    /* node counts along xi and eta (>= 3)         */
+    esg_edge_t edge[4];          /* imin, imax, jmin, jmax                      */
+    esg_autoctl_t autoctl;       /* automatic control settings                  */
+    double *fman, *gman;         /* [I*J] manual control factors (default 1)    */
+    double *f, *g;               /* [I*J] effective control = manual x auto     */
+    double *uv;                  /* [2*I*J] node parameters (u,v)               */
+    double *xyz;                 /* [3*I*J] node positions r(u,v)               */
+    double *d18;                 /* [18*I*J] last evaluation at uv (r..rvv)     */
+    double corner_guess[4][2];   /* (u,v) guesses for intersection corners:     */
+                                 /* (0,0), (I-1,0), (0,J-1), (I-1,J-1)           */
+} esg_patch_t;
+
+/* A new patch of I x J nodes on `surf` with all edges unset (ULINE at 0) and
+   f = g = 1. Returns NULL and fills err on bad sizes or OOM. Caller owns it. */
+esg_patch_t *esg_patch_new(const char *name, const esg_surface_t *surf, int I, int J,
+                           esg_error_t *err);
+
+/* Destroys *self_p and sets it to NULL; safe on NULL and twice. */
+void esg_patch_destroy(esg_patch_t **self_p);
+
+/* Set manual control in the index box [i0,i1] x [j0,j1] (0-based,
+   inclusive) to `f` and `g` (later boxes override earlier ones). Values
+   must be finite and > 0; the box must lie in the patch. */
+esg_status esg_patch_set_control_box(esg_patch_t *self, int i0, int i1, int j0, int j1,
+                                     double f, double g, esg_error_t *err);
+
+/* Check that the edges are consistent (two u-lines and two v-lines facing
+   each other, values inside the domain) and fill uv by TFI (METHOD §2).
+   Then evaluates the surface at every node (fills xyz, d18) and checks that
+   no node is degenerate (|ru x rv| tiny): ESG_EDEGENERATE names the node. */
+esg_status esg_patch_init_tfi(esg_patch_t *self, esg_error_t *err);
+
+/* Re-evaluate xyz and d18 at the current uv, with the degeneracy check. */
+esg_status esg_patch_evaluate(esg_patch_t *self, esg_error_t *err);
+
+/* Interpolate the grid of `from` (same surface, any dims) onto `self`'s
+   dims bilinearly in index space; used for warm starts after a dims change. */
+esg_status esg_patch_resample(esg_patch_t *self, const esg_patch_t *from, esg_error_t *err);
+
+/* Name of edge side s (0..3): "imin", "imax", "jmin", "jmax". */
+const char *esg_edge_side_name(int s);
+
+#endif
