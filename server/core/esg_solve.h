@@ -1,0 +1,115 @@
+/* esg_solve.h: the global nonlinear grid system over every patch and the
+   damped Newton solver that drives it (METHOD §3, §5). GSL multiroots shape:
+   a system (residual + Jacobian), a solver with iterate, separate
+   convergence tests, and a driver on top that the caller can watch/cancel. */
+#ifndef ESG_SOLVE_H
+#define ESG_SOLVE_H
+
+#include "esg_patch.h"
+
+typedef enum {
+    ESG_SPACE_PHYSICAL = 0,   /* stencils projected on the tangent plane (METHOD §3) */
+    ESG_SPACE_PARAMETRIC = 1, /* the classic baseline on (u,v) directly (METHOD §6)  */
+} esg_space;
+
+/* Solver options; esg_solve_opts_default fills the documented defaults. */
+typedef struct {
+    esg_space space;     /* physical (default) or parametric                    */
+    double tol;          /* stop when the scaled residual is below (1e-10)      */
+    int max_iter;        /* Newton iteration limit (50)                         */
+    int max_backtrack;   /* step halvings per iteration (20)                    */
+    double freeze_tol;   /* automatic control is recomputed every iteration     */
+                         /* until the scaled residual is below this, then       */
+                         /* frozen for the exact-Newton end game (1e-8)         */
+} esg_solve_opts_t;
+
+void esg_solve_opts_default(esg_solve_opts_t *opt);
+
+/* One Newton iteration, as reported to progress callbacks and in results. */
+typedef struct {
+    int iter;            /* 1-based                                             */
+    double residual;     /* scaled residual after the step                      */
+    double step;         /* max node displacement of the step / mean cell size  */
+    double lambda;       /* damping factor taken (1 = full Newton step)          */
+    int frozen;          /* control functions were frozen for this iteration     */
+    double t_eval;       /* seconds: surface evaluation                          */
+    double t_assemble;   /* seconds: residual + Jacobian assembly                */
+    double t_symbolic;   /* seconds: symbolic analysis (first iteration only)    */
+    double t_numeric;    /* seconds: numeric factorization                       */
+    double t_solve;      /* seconds: triangular solves                           */
+    double elapsed;      /* seconds since the solve began                        */
+} esg_iter_t;
+
+/* Called after every iteration; return nonzero to cancel the solve. */
+typedef int (*esg_progress_fn)(void *ctx, const esg_iter_t *it);
+
+/* The outcome of a solve; owned by the caller, released with
+   esg_solve_result_free. */
+typedef struct {
+    int converged;       /* scaled residual reached opt.tol                     */
+    int iterations;      /* Newton iterations taken                             */
+    double residual0;    /* scaled residual of the initial grid                 */
+    double residual;     /* final scaled residual                               */
+    size_t nhist;        /* entries in hist (== iterations)                     */
+    esg_iter_t *hist;    /* owned: per-iteration history                        */
+    size_t unknowns;     /* size of the global system                           */
+    size_t nnz;          /* nonzeros of its matrix                              */
+    double t_eval, t_assemble, t_symbolic, t_numeric, t_solve, t_total; /* sums */
+} esg_solve_result_t;
+
+void esg_solve_result_free(esg_solve_result_t *res);
+
+/* A shared edge between two patches (multi-block issue). */
+typedef enum { ESG_SHARE_FIXED = 0, ESG_SHARE_FLOATING = 1 } esg_share_kind;
+typedef struct {
+    int pa, sa;          /* patch index and side (ESG_IMIN..) of the first edge  */
+    int pb, sb;          /* the second edge                                      */
+    int reversed;        /* node k of a is node n-1-k of b                       */
+    double wa, wb;       /* weights, wa + wb = 1                                 */
+    esg_share_kind kind; /* fixed curve or floating interface                    */
+} esg_shared_t;
+
+/* The global system: every node of every patch, one unknown block per node
+   (2 or 4 unknowns), shared nodes counted once. Borrows the patches, which
+   must have an initial grid (esg_patch_init_tfi) and outlive the system. */
+typedef struct esg_system esg_system_t;
+
+esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
+                             const esg_shared_t *shared, size_t nshared,
+                             const esg_solve_opts_t *opt, esg_error_t *err);
+void esg_system_destroy(esg_system_t **self_p);
+
+/* Number of unknowns. */
+size_t esg_system_size(const esg_system_t *self);
+
+/* Gather every patch's uv into x[esg_system_size], or scatter x back into
+   the patches and re-evaluate their surfaces. */
+void esg_system_get_x(const esg_system_t *self, double *x);
+esg_status esg_system_set_x(esg_system_t *self, const double *x, esg_error_t *err);
+
+/* Residual at the patches' current state (after esg_system_set_x), and,
+   when `trip` is non-NULL, the analytic Jacobian as triplets (row, col,
+   value), duplicates summed. The triplet arrays stay owned by the system
+   and are valid until the next call. */
+typedef struct {
+    size_t nz;            /* entries                                            */
+    const long *row, *col;
+    const double *val;
+} esg_triplets_t;
+esg_status esg_system_eval(esg_system_t *self, double *R, esg_triplets_t *trip,
+                           esg_error_t *err);
+
+/* Scaled residual (scale-free: interior rows / h^3, edge rows / h, with h
+   the mean cell size; the max over rows) of a residual vector. */
+double esg_system_scaled_norm(const esg_system_t *self, const double *R);
+
+/* Convergence test: ESG_OK when residual < tol. Separate, GSL style. */
+int esg_test_residual(double residual, double tol);
+
+/* Driver: TFI must already be done. Solves in place (the patches hold the
+   grid afterwards), calling `progress` after each iteration (may be NULL). */
+esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t *shared,
+                     size_t nshared, const esg_solve_opts_t *opt, esg_progress_fn progress,
+                     void *progress_ctx, esg_solve_result_t *res, esg_error_t *err);
+
+#endif
