@@ -1,0 +1,57 @@
+/* esg_case.h: the JSON objects of ESG (surfaces, patches, shared edges,
+   solver options) decoded into core structs, and whole case files made of
+   them. The daemon's `surface define` / `patch define` carry the same
+   objects; the schema is in proto/PROTOCOL.md, "Case files". */
+#ifndef ESG_CASE_H
+#define ESG_CASE_H
+
+#include "esg_solve.h"
+
+#include <cjson/cJSON.h>
+
+#define ESG_NAME_MAX 63   /* longest object name, bytes */
+
+/* Resolves a surface name to a surface (the case's own list, or a daemon
+   session's); returns NULL when there is none. */
+typedef const esg_surface_t *(*esg_surface_lookup_fn)(void *ctx, const char *name);
+
+/* Decode one surface object of kind "builtin" (other kinds belong to the
+   daemon). `path` names the object in messages ("surfaces[0]"). Caller owns
+   *out. */
+esg_status esg_surface_from_json(const cJSON *obj, const char *path, esg_surface_t **out,
+                                 esg_error_t *err);
+
+/* Decode one patch object; its surface (and intersection surfaces) are
+   resolved through `lookup`. Does not run TFI. Caller owns *out. */
+esg_status esg_patch_from_json(const cJSON *obj, const char *path, esg_surface_lookup_fn lookup,
+                               void *lookup_ctx, esg_patch_t **out, esg_error_t *err);
+
+/* Decode the "solver" object into *opt, starting from esg_solve_opts_default. */
+esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solve_opts_t *opt,
+                                    esg_error_t *err);
+
+/* A decoded case file. Owns its surfaces and patches. */
+typedef struct {
+    char name[ESG_NAME_MAX + 1];   /* case name ("t2-p1")                    */
+    size_t nsurf;                  /* surfaces                               */
+    esg_surface_t **surf;          /* [nsurf], owned                         */
+    size_t npatch;                 /* patches                                */
+    esg_patch_t **patch;           /* [npatch], owned                        */
+    size_t nshared;                /* shared edges                           */
+    esg_shared_t *shared;          /* [nshared], owned                       */
+    esg_solve_opts_t opt;          /* solver options                         */
+} esg_case_t;
+
+/* Decode a whole case from parsed JSON / from a file (size-capped, strict
+   parse). Caller owns *out (esg_case_destroy). */
+esg_status esg_case_from_json(const cJSON *root, esg_case_t **out, esg_error_t *err);
+esg_status esg_case_load(const char *path, esg_case_t **out, esg_error_t *err);
+void esg_case_destroy(esg_case_t **self_p);
+
+/* The report object of a solve (schema in PROTOCOL.md, "Reports"): converged,
+   iterations, residual_history, blocks[] (name, I, J, xyz, uv, f, g,
+   quality), timing. Doubles print with 17 digits. Caller owns it. */
+cJSON *esg_report_json(const char *case_name, esg_patch_t *const *patches, size_t np,
+                       const esg_solve_result_t *res);
+
+#endif
