@@ -1,0 +1,314 @@
+/* esg_json.c: strict JSON parsing, 17-digit number printing and typed,
+   path-naming field access on top of cJSON. */
+#include "esg_json.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* "<path>.<key>", or "<key>" at the top level. */
+static void field_name(char *buf, size_t n, const char *path, const char *key)
+{
+    if (path && path[0])
+        snprintf(buf, n, "%s.%s", path, key);
+    else
+        snprintf(buf, n, "%s", key);
+}
+
+static const char *type_name(const cJSON *item)
+{
+    if (cJSON_IsNumber(item) || cJSON_IsRaw(item))
+        return "a number";
+    if (cJSON_IsString(item))
+        return "a string";
+    if (cJSON_IsBool(item))
+        return "a boolean";
+    if (cJSON_IsNull(item))
+        return "null";
+    if (cJSON_IsArray(item))
+        return "an array";
+    if (cJSON_IsObject(item))
+        return "an object";
+    return "an invalid value";
+}
+
+static int is_ws(char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; }
+
+cJSON *esg_json_parse(const char *buf, size_t len, esg_error_t *err)
+{
+    if (!buf) {
+        esg_error_set(err, ESG_EINVAL, "JSON: no input");
+        return NULL;
+    }
+    /* cJSON would silently end a string at an embedded NUL. */
+    const char *nul = memchr(buf, '\0', len);
+    if (nul) {
+        esg_error_set(err, ESG_EINVAL, "JSON: NUL byte at offset %zu", (size_t)(nul - buf));
+        return NULL;
+    }
+    size_t start = 0;
+    while (start < len && is_ws(buf[start]))
+        start++;
+    if (start == len) {
+        esg_error_set(err, ESG_EINVAL, "JSON: empty input");
+        return NULL;
+    }
+    const char *end = NULL;
+    cJSON *root = cJSON_ParseWithLengthOpts(buf, len, &end, 0);
+    if (!root) {
+        size_t off = end && end >= buf && end <= buf + len ? (size_t)(end - buf) : 0;
+        esg_error_set(err, ESG_EINVAL,
+                      "JSON: syntax error at byte offset %zu (or nesting deeper than %d)", off,
+                      CJSON_NESTING_LIMIT);
+        return NULL;
+    }
+    size_t off = end && end >= buf && end <= buf + len ? (size_t)(end - buf) : len;
+    while (off < len && is_ws(buf[off]))
+        off++;
+    if (off < len) {
+        cJSON_Delete(root);
+        esg_error_set(err, ESG_EINVAL, "JSON: trailing bytes after the value at byte offset %zu",
+                      off);
+        return NULL;
+    }
+    return root;
+}
+
+/* A Raw node holding the %.17g text; valuedouble is set too, so that code
+   reading the tree in process (and the getters below) sees the value. */
+cJSON *esg_json_number(double v)
+{
+    if (!isfinite(v))
+        return NULL;
+    char text[32];
+    snprintf(text, sizeof text, "%.17g", v);
+    cJSON *n = cJSON_CreateRaw(text);
+    if (!n)
+        return NULL;
+    n->valuedouble = v;
+    n->valueint = v >= (double)INT32_MAX ? INT32_MAX
+                  : v <= (double)INT32_MIN ? INT32_MIN
+                                           : (int)v;
+    return n;
+}
+
+cJSON *esg_json_array(const double *v, size_t n)
+{
+    cJSON *arr = cJSON_CreateArray();
+    if (!arr)
+        return NULL;
+    for (size_t k = 0; k < n; k++) {
+        cJSON *x = esg_json_number(v[k]);
+        if (!x || !cJSON_AddItemToArray(arr, x)) {
+            cJSON_Delete(x);
+            cJSON_Delete(arr);
+            return NULL;
+        }
+    }
+    return arr;
+}
+
+int esg_json_add_number(cJSON *obj, const char *key, double v)
+{
+    cJSON *x = esg_json_number(v);
+    if (!x || !cJSON_AddItemToObject(obj, key, x)) {
+        cJSON_Delete(x);
+        return 0;
+    }
+    return 1;
+}
+
+int esg_json_add_array(cJSON *obj, const char *key, const double *v, size_t n)
+{
+    cJSON *x = esg_json_array(v, n);
+    if (!x || !cJSON_AddItemToObject(obj, key, x)) {
+        cJSON_Delete(x);
+        return 0;
+    }
+    return 1;
+}
+
+char *esg_json_print(const cJSON *item)
+{
+    if (!item)
+        return NULL;
+    return cJSON_PrintUnformatted(item);
+}
+
+/* The numeric value of a Number node, or of a Raw node made by
+   esg_json_number (its text must be a whole number literal). */
+static int item_number(const cJSON *item, double *out)
+{
+    if (cJSON_IsNumber(item)) {
+        *out = item->valuedouble;
+        return 1;
+    }
+    if (cJSON_IsRaw(item) && item->valuestring && item->valuestring[0]) {
+        char *end = NULL;
+        errno = 0;
+        double v = strtod(item->valuestring, &end);
+        if (end && *end == '\0') {
+            *out = v;
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* Look up `key`; ESG_OK with *item NULL when it is absent and optional. */
+static esg_status lookup(const cJSON *obj, const char *key, const char *path, int required,
+                         const cJSON **item, char *field, size_t nfield, esg_error_t *err)
+{
+    field_name(field, nfield, path, key);
+    *item = NULL;
+    if (!cJSON_IsObject(obj))
+        return esg_error_set(err, ESG_EINVAL, "%s: expected an object, got %s",
+                             path && path[0] ? path : "(top level)", obj ? type_name(obj)
+                                                                         : "nothing");
+    *item = cJSON_GetObjectItemCaseSensitive(obj, key);
+    if (!*item && required)
+        return esg_error_set(err, ESG_EINVAL, "%s: missing (required)", field);
+    return ESG_OK;
+}
+
+esg_status esg_json_get_double(const cJSON *obj, const char *key, const char *path,
+                               int required, double *out, esg_error_t *err)
+{
+    char field[256];
+    const cJSON *item;
+    esg_status st = lookup(obj, key, path, required, &item, field, sizeof field, err);
+    if (st != ESG_OK || !item)
+        return st;
+    double v;
+    if (!item_number(item, &v))
+        return esg_error_set(err, ESG_EINVAL, "%s: expected a number, got %s", field,
+                             type_name(item));
+    if (!isfinite(v))
+        return esg_error_set(err, ESG_EINVAL, "%s: not a finite number (overflows a double)",
+                             field);
+    *out = v;
+    return ESG_OK;
+}
+
+esg_status esg_json_get_int(const cJSON *obj, const char *key, const char *path,
+                            int required, long lo, long hi, long *out, esg_error_t *err)
+{
+    char field[256];
+    const cJSON *item;
+    esg_status st = lookup(obj, key, path, required, &item, field, sizeof field, err);
+    if (st != ESG_OK || !item)
+        return st;
+    double v;
+    if (!item_number(item, &v))
+        return esg_error_set(err, ESG_EINVAL, "%s: expected an integer, got %s", field,
+                             type_name(item));
+    if (!isfinite(v))
+        return esg_error_set(err, ESG_EINVAL, "%s: not a finite number", field);
+    if (v != floor(v))
+        return esg_error_set(err, ESG_EINVAL, "%s: expected an integer, got %.17g", field, v);
+    if (v < (double)lo)
+        return esg_error_set(err, ESG_EINVAL, "%s: must be >= %ld, got %.17g", field, lo, v);
+    if (v > (double)hi)
+        return esg_error_set(err, ESG_EINVAL, "%s: must be <= %ld, got %.17g", field, hi, v);
+    *out = (long)v;
+    return ESG_OK;
+}
+
+esg_status esg_json_get_bool(const cJSON *obj, const char *key, const char *path,
+                             int required, int *out, esg_error_t *err)
+{
+    char field[256];
+    const cJSON *item;
+    esg_status st = lookup(obj, key, path, required, &item, field, sizeof field, err);
+    if (st != ESG_OK || !item)
+        return st;
+    if (!cJSON_IsBool(item))
+        return esg_error_set(err, ESG_EINVAL, "%s: expected a boolean, got %s", field,
+                             type_name(item));
+    *out = cJSON_IsTrue(item) ? 1 : 0;
+    return ESG_OK;
+}
+
+esg_status esg_json_get_string(const cJSON *obj, const char *key, const char *path,
+                               int required, size_t maxlen, const char **out,
+                               esg_error_t *err)
+{
+    char field[256];
+    const cJSON *item;
+    esg_status st = lookup(obj, key, path, required, &item, field, sizeof field, err);
+    if (st != ESG_OK || !item)
+        return st;
+    if (!cJSON_IsString(item) || !item->valuestring)
+        return esg_error_set(err, ESG_EINVAL, "%s: expected a string, got %s", field,
+                             type_name(item));
+    size_t n = strlen(item->valuestring);
+    if (n > maxlen)
+        return esg_error_set(err, ESG_EINVAL, "%s: longer than %zu bytes (%zu)", field, maxlen,
+                             n);
+    *out = item->valuestring;
+    return ESG_OK;
+}
+
+esg_status esg_json_get_doubles(const cJSON *arr, const char *path, double *out, size_t n,
+                                esg_error_t *err)
+{
+    const char *p = path && path[0] ? path : "(value)";
+    if (!cJSON_IsArray(arr))
+        return esg_error_set(err, ESG_EINVAL, "%s: expected an array of %zu numbers, got %s", p,
+                             n, arr ? type_name(arr) : "nothing");
+    size_t k = 0;
+    for (const cJSON *x = arr->child; x; x = x->next, k++) {
+        if (k >= n)
+            return esg_error_set(err, ESG_EINVAL, "%s: expected %zu numbers, got more", p, n);
+        double v;
+        if (!item_number(x, &v))
+            return esg_error_set(err, ESG_EINVAL, "%s[%zu]: expected a number, got %s", p, k,
+                                 type_name(x));
+        if (!isfinite(v))
+            return esg_error_set(err, ESG_EINVAL, "%s[%zu]: not a finite number", p, k);
+        out[k] = v;
+    }
+    if (k != n)
+        return esg_error_set(err, ESG_EINVAL, "%s: expected %zu numbers, got %zu", p, n, k);
+    return ESG_OK;
+}
+
+esg_status esg_json_check_keys(const cJSON *obj, const char *path, const char *const *allowed,
+                               esg_error_t *err)
+{
+    const char *p = path && path[0] ? path : "(top level)";
+    if (!cJSON_IsObject(obj))
+        return esg_error_set(err, ESG_EINVAL, "%s: expected an object, got %s", p,
+                             obj ? type_name(obj) : "nothing");
+    char field[256];
+    for (const cJSON *x = obj->child; x; x = x->next) {
+        const char *key = x->string ? x->string : "";
+        int ok = 0;
+        for (size_t a = 0; allowed && allowed[a]; a++)
+            if (strcmp(allowed[a], key) == 0) {
+                ok = 1;
+                break;
+            }
+        field_name(field, sizeof field, path, key);
+        if (!ok) {
+            char list[200] = "";
+            size_t used = 0;
+            for (size_t a = 0; allowed && allowed[a] && used < sizeof list; a++) {
+                int w = snprintf(list + used, sizeof list - used, "%s%s", a ? ", " : "",
+                                 allowed[a]);
+                if (w < 0)
+                    break;
+                used += (size_t)w;
+            }
+            return esg_error_set(err, ESG_EINVAL, "%s: unknown key (allowed: %s)", field, list);
+        }
+        /* cJSON keeps both copies of a repeated key and reads the first. */
+        for (const cJSON *y = obj->child; y != x; y = y->next)
+            if (y->string && strcmp(y->string, key) == 0)
+                return esg_error_set(err, ESG_EINVAL, "%s: duplicate key", field);
+    }
+    return ESG_OK;
+}
