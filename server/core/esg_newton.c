@@ -1,0 +1,366 @@
+/* esg_newton.c: damped Newton on the global system with UMFPACK (symbolic
+   analysis once, numeric factorization per iteration), automatic control
+   recomputed until the freeze threshold, and the solve driver (METHOD §5). */
+#include "esg_control.h"
+#include "esg_system_impl.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <umfpack.h>
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* The sparse direct solver: CSC pattern built once from the triplets (the
+   triplet sequence is the same every iteration), symbolic analysis once. */
+typedef struct {
+    long n;              /* order                                       */
+    long *Ap, *Ai;       /* [n+1], [nnz] column pointers, row indices    */
+    double *Ax;          /* [nnz] values                                 */
+    long *Map;           /* [nz] triplet -> CSC slot                     */
+    size_t nz;           /* triplets in the pattern                      */
+    void *Symbolic, *Numeric;
+    double Control[UMFPACK_CONTROL], Info[UMFPACK_INFO];
+} lin_t;
+
+static void lin_free(lin_t *L)
+{
+    if (L->Symbolic)
+        umfpack_dl_free_symbolic(&L->Symbolic);
+    if (L->Numeric)
+        umfpack_dl_free_numeric(&L->Numeric);
+    free(L->Ap);
+    free(L->Ai);
+    free(L->Ax);
+    free(L->Map);
+    memset(L, 0, sizeof *L);
+}
+
+/* Factor the Jacobian given as triplets; the first call builds the pattern
+   and runs the symbolic analysis (timed separately). */
+static esg_status lin_factor(lin_t *L, long n, const esg_triplets_t *T, double *t_sym,
+                             double *t_num, esg_error_t *err)
+{
+    double t0 = now();
+    *t_sym = 0;
+    if (!L->Ap) {
+        L->n = n;
+        L->nz = T->nz;
+        L->Ap = malloc((size_t)(n + 1) * sizeof *L->Ap);
+        L->Ai = malloc(T->nz * sizeof *L->Ai);
+        L->Ax = malloc(T->nz * sizeof *L->Ax);
+        L->Map = malloc(T->nz * sizeof *L->Map);
+        if (!L->Ap || !L->Ai || !L->Ax || !L->Map)
+            return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
+        long st = umfpack_dl_triplet_to_col(n, n, (long)T->nz, T->row, T->col, T->val, L->Ap,
+                                            L->Ai, L->Ax, L->Map);
+        if (st != UMFPACK_OK)
+            return esg_error_set(err, ESG_EINVAL, "solve: matrix assembly failed (UMFPACK %ld)",
+                                 st);
+        umfpack_dl_defaults(L->Control);
+        L->Control[UMFPACK_IRSTEP] = 0;   /* Newton needs no iterative refinement */
+        L->Control[UMFPACK_ORDERING] = UMFPACK_ORDERING_AMD;
+        st = umfpack_dl_symbolic(n, n, L->Ap, L->Ai, L->Ax, &L->Symbolic, L->Control, L->Info);
+        if (st != UMFPACK_OK)
+            return esg_error_set(err, st == UMFPACK_ERROR_out_of_memory ? ESG_ENOMEM : ESG_EINVAL,
+                                 "solve: symbolic analysis failed (UMFPACK %ld)", st);
+        *t_sym = now() - t0;
+        t0 = now();
+    } else {
+        if (T->nz != L->nz)
+            return esg_error_set(err, ESG_EINVAL, "solve: matrix pattern changed");
+        long nnz = L->Ap[L->n];
+        memset(L->Ax, 0, (size_t)nnz * sizeof *L->Ax);
+        for (size_t k = 0; k < T->nz; k++)
+            L->Ax[L->Map[k]] += T->val[k];   /* Ax = sum of duplicate triplets */
+    }
+    if (L->Numeric)
+        umfpack_dl_free_numeric(&L->Numeric);
+    long st = umfpack_dl_numeric(L->Ap, L->Ai, L->Ax, L->Symbolic, &L->Numeric, L->Control,
+                                 L->Info);
+    *t_num = now() - t0;
+    if (st == UMFPACK_WARNING_singular_matrix)
+        return esg_error_set(err, ESG_ESINGULAR,
+                             "solve: the Newton matrix is singular (a degenerate or folded "
+                             "grid, or an edge that does not constrain its nodes)");
+    if (st != UMFPACK_OK)
+        return esg_error_set(err, st == UMFPACK_ERROR_out_of_memory ? ESG_ENOMEM : ESG_EINVAL,
+                             "solve: numeric factorization failed (UMFPACK %ld)", st);
+    return ESG_OK;
+}
+
+/* x = A \ b */
+static esg_status lin_solve(lin_t *L, double *x, const double *b, esg_error_t *err)
+{
+    long st = umfpack_dl_solve(UMFPACK_A, L->Ap, L->Ai, L->Ax, x, b, L->Numeric, L->Control,
+                               L->Info);
+    if (st != UMFPACK_OK)
+        return esg_error_set(err, ESG_ESINGULAR, "solve: triangular solve failed (UMFPACK %ld)",
+                             st);
+    return ESG_OK;
+}
+
+/* Sum of squares of the scaled residual: the line-search merit. */
+static double merit(const esg_system_t *S, const double *R)
+{
+    double s = 0;
+    for (size_t r = 0; r < S->n; r++) {
+        double a = R[r] * S->rscale[r];
+        s += a * a;
+    }
+    return s;
+}
+
+static int any_auto(const esg_system_t *S)
+{
+    for (size_t q = 0; q < S->np; q++)
+        if (S->patch[q]->autoctl.enabled)
+            return 1;
+    return 0;
+}
+
+static void update_control(esg_system_t *S)
+{
+    for (size_t q = 0; q < S->np; q++)
+        esg_control_update(S->patch[q]);
+}
+
+/* Keep every node inside its surface's parameter domain. */
+static void clamp_to_domain(const esg_system_t *S, double *x)
+{
+    for (size_t q = 0; q < S->np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        double dom[4];
+        esg_surface_domain(p->surf, dom);
+        double *y = x + S->off[q];
+        size_t n = (size_t)p->I * (size_t)p->J;
+        for (size_t k = 0; k < n; k++) {
+            y[2 * k] = fmin(fmax(y[2 * k], dom[0]), dom[1]);
+            y[2 * k + 1] = fmin(fmax(y[2 * k + 1], dom[2]), dom[3]);
+        }
+    }
+}
+
+/* Largest node displacement between two position sets, over the patches. */
+static double max_move(const esg_system_t *S, const double *xyz_old)
+{
+    double m = 0;
+    size_t o = 0;
+    for (size_t q = 0; q < S->np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        size_t n = (size_t)p->I * (size_t)p->J;
+        for (size_t k = 0; k < n; k++) {
+            const double *a = p->xyz + 3 * k, *b = xyz_old + o + 3 * k;
+            double d = sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                            (a[2] - b[2]) * (a[2] - b[2]));
+            if (d > m)
+                m = d;
+        }
+        o += 3 * n;
+    }
+    return m;
+}
+
+void esg_solve_result_free(esg_solve_result_t *res)
+{
+    if (!res)
+        return;
+    free(res->hist);
+    memset(res, 0, sizeof *res);
+}
+
+static esg_status push_hist(esg_solve_result_t *res, const esg_iter_t *it, size_t *cap)
+{
+    if (res->nhist == *cap) {
+        size_t nc = *cap ? 2 * *cap : 16;
+        esg_iter_t *h = realloc(res->hist, nc * sizeof *h);
+        if (!h)
+            return ESG_ENOMEM;
+        res->hist = h;
+        *cap = nc;
+    }
+    res->hist[res->nhist++] = *it;
+    return ESG_OK;
+}
+
+esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t *shared,
+                     size_t nshared, const esg_solve_opts_t *opt_in, esg_progress_fn progress,
+                     void *progress_ctx, esg_solve_result_t *res, esg_error_t *err)
+{
+    esg_solve_opts_t opt;
+    if (opt_in)
+        opt = *opt_in;
+    else
+        esg_solve_opts_default(&opt);
+    memset(res, 0, sizeof *res);
+    if (!(opt.tol > 0) || opt.max_iter < 0 || opt.max_backtrack < 0 || !(opt.freeze_tol >= 0))
+        return esg_error_set(err, ESG_EINVAL, "solve: bad solver options");
+
+    const double t_start = now();
+    esg_status st = ESG_OK;
+    lin_t L = {0};
+    size_t hcap = 0, nxyz = 0;
+    double *x = NULL, *dx = NULL, *xt = NULL, *R = NULL, *Rt = NULL, *rhs = NULL, *xyz0 = NULL;
+    esg_system_t *S = esg_system_new(patches, np, shared, nshared, &opt, err);
+    if (!S)
+        return err ? err->status : ESG_EINVAL;
+    const size_t n = S->n;
+    for (size_t q = 0; q < np; q++)
+        nxyz += 3 * (size_t)patches[q]->I * (size_t)patches[q]->J;
+    x = malloc(n * sizeof *x);
+    dx = malloc(n * sizeof *dx);
+    xt = malloc(n * sizeof *xt);
+    R = malloc(n * sizeof *R);
+    Rt = malloc(n * sizeof *Rt);
+    rhs = malloc(n * sizeof *rhs);
+    xyz0 = malloc(nxyz * sizeof *xyz0);
+    if (!x || !dx || !xt || !R || !Rt || !rhs || !xyz0) {
+        st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for %zu unknowns", n);
+        goto done;
+    }
+    res->unknowns = n;
+    esg_system_get_x(S, x);
+
+    const int autoctl = any_auto(S);
+    int frozen = !autoctl;
+    if (autoctl)
+        update_control(S);
+    else
+        for (size_t q = 0; q < np; q++) {
+            esg_patch_t *p = patches[q];
+            size_t m = (size_t)p->I * (size_t)p->J;
+            memcpy(p->f, p->fman, m * sizeof *p->f);
+            memcpy(p->g, p->gman, m * sizeof *p->g);
+        }
+
+    esg_triplets_t T;
+    double t0 = now();
+    if ((st = esg_system_eval(S, R, &T, err)) != ESG_OK)
+        goto done;
+    double t_asm = now() - t0, t_eval = 0;
+    double resid = esg_system_scaled_norm(S, R);
+    res->residual0 = res->residual = resid;
+
+    for (int it = 1;; it++) {
+        if (esg_test_residual(resid, opt.tol) && frozen) {
+            res->converged = 1;
+            break;
+        }
+        if (it > opt.max_iter) {
+            st = esg_error_set(err, ESG_ENOCONV,
+                               "solve: no convergence in %d iterations (scaled residual %.3g, "
+                               "tolerance %.3g)",
+                               opt.max_iter, resid, opt.tol);
+            break;
+        }
+        esg_iter_t info = {.iter = it, .frozen = frozen};
+        info.t_assemble = t_asm;
+        info.t_eval = t_eval;
+        if ((st = lin_factor(&L, (long)n, &T, &info.t_symbolic, &info.t_numeric, err)) != ESG_OK)
+            break;
+        res->nnz = (size_t)L.Ap[n];
+        t0 = now();
+        for (size_t r = 0; r < n; r++)
+            rhs[r] = -R[r];
+        if ((st = lin_solve(&L, dx, rhs, err)) != ESG_OK)
+            break;
+        info.t_solve = now() - t0;
+
+        /* backtracking on the residual (control functions held fixed) */
+        size_t o = 0;
+        for (size_t q = 0; q < np; q++) {
+            size_t m = 3 * (size_t)patches[q]->I * (size_t)patches[q]->J;
+            memcpy(xyz0 + o, patches[q]->xyz, m * sizeof *xyz0);
+            o += m;
+        }
+        const double phi0 = merit(S, R);
+        double lambda = 1.0;
+        int accepted = 0;
+        t_eval = 0;
+        for (int bt = 0; bt <= opt.max_backtrack; bt++, lambda *= 0.5) {
+            for (size_t r = 0; r < n; r++)
+                xt[r] = x[r] + lambda * dx[r];
+            clamp_to_domain(S, xt);
+            t0 = now();
+            esg_status est = esg_system_set_x(S, xt, err);
+            t_eval += now() - t0;
+            if (est == ESG_EDEGENERATE)
+                continue;               /* a trial on a singular point: shorter step */
+            if (est != ESG_OK) {
+                st = est;
+                goto done;
+            }
+            t0 = now();
+            est = esg_system_eval(S, Rt, NULL, err);
+            info.t_assemble += now() - t0;
+            if (est == ESG_EEVAL)
+                continue;
+            if (est != ESG_OK) {
+                st = est;
+                goto done;
+            }
+            double phi = merit(S, Rt);
+            if (phi <= (1.0 - 1e-4 * lambda) * phi0 || phi == 0.0 ||
+                bt == opt.max_backtrack) {
+                accepted = 1;
+                break;
+            }
+        }
+        if (!accepted) {
+            st = esg_error_set(err, ESG_ENOCONV,
+                               "solve: line search found no valid step at iteration %d", it);
+            goto done;
+        }
+        info.t_eval += t_eval;
+        memcpy(x, xt, n * sizeof *x);
+        info.lambda = lambda;
+        info.step = max_move(S, xyz0) / S->h;
+
+        /* next residual and Jacobian; control recomputed until frozen */
+        if (!frozen)
+            update_control(S);
+        t0 = now();
+        if ((st = esg_system_eval(S, R, &T, err)) != ESG_OK)
+            break;
+        t_asm = now() - t0;
+        t_eval = 0;
+        resid = esg_system_scaled_norm(S, R);
+        if (!frozen && resid < opt.freeze_tol)
+            frozen = 1;   /* METHOD §4: freeze on the residual, not an iteration count */
+        info.residual = resid;
+        info.elapsed = now() - t_start;
+        res->iterations = it;
+        res->residual = resid;
+        res->t_eval += info.t_eval;
+        res->t_assemble += info.t_assemble;
+        res->t_symbolic += info.t_symbolic;
+        res->t_numeric += info.t_numeric;
+        res->t_solve += info.t_solve;
+        if (push_hist(res, &info, &hcap) != ESG_OK) {
+            st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the history");
+            break;
+        }
+        if (progress && progress(progress_ctx, &info)) {
+            st = esg_error_set(err, ESG_ECANCEL, "solve: cancelled at iteration %d", it);
+            break;
+        }
+    }
+done:
+    res->t_total = now() - t_start;
+    lin_free(&L);
+    free(x);
+    free(dx);
+    free(xt);
+    free(R);
+    free(Rt);
+    free(rhs);
+    free(xyz0);
+    esg_system_destroy(&S);
+    return st;
+}
