@@ -60,9 +60,22 @@ cJSON *esg_json_parse(const char *buf, size_t len, esg_error_t *err)
     cJSON *root = cJSON_ParseWithLengthOpts(buf, len, &end, 0);
     if (!root) {
         size_t off = end && end >= buf && end <= buf + len ? (size_t)(end - buf) : 0;
+        size_t line = 1, col = 1;
+        for (size_t k = 0; k < off; k++, col++)
+            if (buf[k] == '\n') {
+                line++;
+                col = 0;
+            }
+        /* Quote a little of the text there, printable bytes only. */
+        char near[24];
+        size_t n = 0;
+        for (size_t k = off; k < len && n < sizeof near - 1; k++)
+            near[n++] = (buf[k] >= 0x20 && buf[k] < 0x7f) ? buf[k] : ' ';
+        near[n] = '\0';
         esg_error_set(err, ESG_EINVAL,
-                      "JSON: syntax error at byte offset %zu (or nesting deeper than %d)", off,
-                      CJSON_NESTING_LIMIT);
+                      "JSON: syntax error at byte offset %zu (line %zu, column %zu) near '%s' "
+                      "(NaN and Infinity are not JSON; nesting is limited to %d)",
+                      off, line, col, near, CJSON_NESTING_LIMIT);
         return NULL;
     }
     size_t off = end && end >= buf && end <= buf + len ? (size_t)(end - buf) : len;

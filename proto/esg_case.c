@@ -1,0 +1,946 @@
+/* esg_case.c: decoding of surface, patch, shared-edge and solver objects
+   and of whole case files (schema: proto/PROTOCOL.md, "Case files"), and
+   the report object of a solve ("Reports"). Everything decoded here comes
+   from outside: every field is checked and every message names its path. */
+#include "esg_case.h"
+
+#include "esg_builtin.h"
+#include "esg_json.h"
+#include "esg_quality.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Limits on hostile input; override at build time with -D. */
+#ifndef ESG_CASE_DIM_MAX
+#define ESG_CASE_DIM_MAX 4096L            /* nodes per direction of a patch     */
+#endif
+#ifndef ESG_CASE_NODES_MAX
+#define ESG_CASE_NODES_MAX (1L << 24)     /* nodes of one case, all patches      */
+#endif
+#ifndef ESG_CASE_OBJECTS_MAX
+#define ESG_CASE_OBJECTS_MAX 1024L        /* surfaces, patches, shared edges     */
+#endif
+#ifndef ESG_CASE_FILE_MAX
+#define ESG_CASE_FILE_MAX (64L << 20)     /* bytes of a case file                */
+#endif
+
+/* Defaults of an "auto" control object (METHOD §8, T3 and T5). */
+#define AUTO_C_DEFAULT 0.2
+#define AUTO_A_DEFAULT 0.5
+#define AUTO_C_MAX 100.0
+#define AUTO_A_MAX 10.0
+
+#define PATH_MAX_LEN 192
+
+static esg_status oom(esg_error_t *err, const char *path)
+{
+    return esg_error_set(err, ESG_ENOMEM, "%s: out of memory", path && path[0] ? path : "case");
+}
+
+/* Names end up in file names (grid_<patch>.vts): a conservative alphabet. */
+static esg_status check_name(const char *s, const char *field, esg_error_t *err)
+{
+    if (!s[0])
+        return esg_error_set(err, ESG_EINVAL, "%s: must not be empty", field);
+    if (s[0] == '.' || s[0] == '-')
+        return esg_error_set(err, ESG_EINVAL, "%s: '%s' must not start with '%c'", field, s,
+                             s[0]);
+    for (const char *c = s; *c; c++) {
+        int ok = (*c >= 'a' && *c <= 'z') || (*c >= 'A' && *c <= 'Z') || (*c >= '0' && *c <= '9') ||
+                 *c == '_' || *c == '-' || *c == '.';
+        if (!ok)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s: '%s' may hold only letters, digits, '_', '-' and '.'",
+                                 field, s);
+    }
+    return ESG_OK;
+}
+
+/* A name field: required string of 1..ESG_NAME_MAX safe bytes. */
+static esg_status get_name(const cJSON *obj, const char *key, const char *path,
+                           const char **out, esg_error_t *err)
+{
+    esg_status st = esg_json_get_string(obj, key, path, 1, ESG_NAME_MAX, out, err);
+    if (st != ESG_OK)
+        return st;
+    char field[PATH_MAX_LEN + 16];
+    snprintf(field, sizeof field, "%s%s%s", path && path[0] ? path : "", path && path[0] ? "." : "",
+             key);
+    return check_name(*out, field, err);
+}
+
+static const char *kind_of(const cJSON *x)
+{
+    if (cJSON_IsNumber(x) || cJSON_IsRaw(x))
+        return "a number";
+    if (cJSON_IsString(x))
+        return "a string";
+    if (cJSON_IsBool(x))
+        return "a boolean";
+    if (cJSON_IsNull(x))
+        return "null";
+    if (cJSON_IsArray(x))
+        return "an array";
+    return "an object";
+}
+
+/* An array of exactly n integers in [lo, hi], named `field`. */
+static esg_status get_int_pair(const cJSON *obj, const char *key, const char *path, long lo,
+                               long hi, long out[2], esg_error_t *err)
+{
+    char field[PATH_MAX_LEN + 16];
+    snprintf(field, sizeof field, "%s.%s", path, key);
+    const cJSON *arr = cJSON_GetObjectItemCaseSensitive(obj, key);
+    if (!arr)
+        return esg_error_set(err, ESG_EINVAL, "%s: missing (required)", field);
+    if (!cJSON_IsArray(arr))
+        return esg_error_set(err, ESG_EINVAL, "%s: expected an array of 2 integers, got %s",
+                             field, kind_of(arr));
+    if (cJSON_GetArraySize(arr) != 2)
+        return esg_error_set(err, ESG_EINVAL, "%s: expected 2 integers, got %d entries", field,
+                             cJSON_GetArraySize(arr));
+    int k = 0;
+    for (const cJSON *x = arr->child; x; x = x->next, k++) {
+        double v = x->valuedouble;
+        if (!cJSON_IsNumber(x))
+            return esg_error_set(err, ESG_EINVAL, "%s[%d]: expected an integer, got %s", field, k,
+                                 kind_of(x));
+        if (!isfinite(v))
+            return esg_error_set(err, ESG_EINVAL, "%s[%d]: not a finite number", field, k);
+        if (v != floor(v))
+            return esg_error_set(err, ESG_EINVAL, "%s[%d]: expected an integer, got %.17g", field,
+                                 k, v);
+        if (v < (double)lo)
+            return esg_error_set(err, ESG_EINVAL, "%s[%d]: must be >= %ld, got %.17g", field, k,
+                                 lo, v);
+        if (v > (double)hi)
+            return esg_error_set(err, ESG_EINVAL, "%s[%d]: must be <= %ld, got %.17g", field, k,
+                                 hi, v);
+        out[k] = (long)v;
+    }
+    return ESG_OK;
+}
+
+/* A double in (0, inf) or [0, inf) etc.: get it, then check lo < v (open)
+   or lo <= v, and v <= hi. */
+static esg_status get_ranged(const cJSON *obj, const char *key, const char *path, int required,
+                             double lo, int lo_open, double hi, double *out, esg_error_t *err)
+{
+    double v = *out;
+    int present = cJSON_GetObjectItemCaseSensitive(obj, key) != NULL;
+    esg_status st = esg_json_get_double(obj, key, path, required, &v, err);
+    if (st != ESG_OK || !present)
+        return st;
+    if (!(lo_open ? v > lo : v >= lo) || !(v <= hi)) {
+        char upper[48] = "";
+        if (hi < INFINITY)
+            snprintf(upper, sizeof upper, " and <= %g", hi);
+        return esg_error_set(err, ESG_EINVAL, "%s.%s: must be %s %g%s, got %.17g", path, key,
+                             lo_open ? ">" : ">=", lo, upper, v);
+    }
+    *out = v;
+    return ESG_OK;
+}
+
+/* ---- surfaces ---------------------------------------------------------- */
+
+static const char *const common_params[] = {"scale", "umin", "umax", "vmin", "vmax"};
+#define NCOMMON (sizeof common_params / sizeof common_params[0])
+
+esg_status esg_surface_from_json(const cJSON *obj, const char *path, esg_surface_t **out,
+                                 esg_error_t *err)
+{
+    static const char *const keys[] = {"name", "kind", "builtin", "params", NULL};
+    if (!out)
+        return esg_error_set(err, ESG_EINVAL, "%s: no output pointer", path);
+    *out = NULL;
+    esg_status st = esg_json_check_keys(obj, path, keys, err);
+    if (st != ESG_OK)
+        return st;
+    const char *name = NULL, *kind = NULL, *builtin = NULL;
+    if ((st = get_name(obj, "name", path, &name, err)) != ESG_OK ||
+        (st = esg_json_get_string(obj, "kind", path, 1, ESG_NAME_MAX, &kind, err)) != ESG_OK)
+        return st;
+    if (strcmp(kind, "builtin") != 0)
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s.kind: '%s' is not supported here (case files take \"builtin\")",
+                             path, kind);
+    if ((st = esg_json_get_string(obj, "builtin", path, 1, ESG_NAME_MAX, &builtin, err)) != ESG_OK)
+        return st;
+    const esg_builtin_info_t *info = esg_builtin_find(builtin);
+    if (!info) {
+        char list[400] = "";
+        size_t used = 0;
+        for (size_t k = 0; k < esg_builtin_count() && used < sizeof list; k++) {
+            int w = snprintf(list + used, sizeof list - used, "%s%s", k ? ", " : "",
+                             esg_builtin_info(k)->name);
+            if (w < 0)
+                break;
+            used += (size_t)w;
+        }
+        return esg_error_set(err, ESG_EINVAL, "%s.builtin: unknown builtin surface '%s' (known: %s)",
+                             path, builtin, list);
+    }
+
+    esg_param_t params[NCOMMON + ESG_BUILTIN_MAX_PARAMS];
+    size_t np = 0;
+    const cJSON *pj = cJSON_GetObjectItemCaseSensitive(obj, "params");
+    if (pj) {
+        char ppath[PATH_MAX_LEN + 16];
+        snprintf(ppath, sizeof ppath, "%s.params", path);
+        const char *allowed[NCOMMON + ESG_BUILTIN_MAX_PARAMS + 1];
+        size_t na = 0;
+        for (size_t k = 0; k < info->nparams && k < ESG_BUILTIN_MAX_PARAMS; k++)
+            allowed[na++] = info->param_names[k];
+        for (size_t k = 0; k < NCOMMON; k++)
+            allowed[na++] = common_params[k];
+        allowed[na] = NULL;
+        if ((st = esg_json_check_keys(pj, ppath, allowed, err)) != ESG_OK)
+            return st;
+        /* check_keys admits each allowed key once, so np <= na. */
+        for (const cJSON *x = pj->child; x && np < na; x = x->next) {
+            double v = 0;
+            if ((st = esg_json_get_double(pj, x->string, ppath, 1, &v, err)) != ESG_OK)
+                return st;
+            params[np].key = x->string;
+            params[np].value = v;
+            np++;
+        }
+    }
+    st = esg_builtin_new(builtin, name, params, np, out, err);
+    if (st != ESG_OK) {
+        esg_error_prefix(err, "%s: ", path);
+        *out = NULL;
+    }
+    return st;
+}
+
+/* ---- patches ----------------------------------------------------------- */
+
+static esg_status decode_edge(const cJSON *obj, const char *path, const double dom[4],
+                              const char *surf_name, esg_edge_t *e, esg_error_t *err)
+{
+    static const char *const keys[] = {"u", "v", "orthogonal", "intersect", NULL};
+    esg_status st = esg_json_check_keys(obj, path, keys, err);
+    if (st != ESG_OK)
+        return st;
+    if (cJSON_GetObjectItemCaseSensitive(obj, "intersect"))
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s.intersect: intersection edges are not supported yet", path);
+    int has_u = cJSON_GetObjectItemCaseSensitive(obj, "u") != NULL;
+    int has_v = cJSON_GetObjectItemCaseSensitive(obj, "v") != NULL;
+    if (has_u == has_v)
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s: needs exactly one of \"u\" (a u = c line) or \"v\" (a v = d "
+                             "line)%s",
+                             path, has_u ? ", got both" : "");
+    const char *key = has_u ? "u" : "v";
+    double v = 0;
+    if ((st = esg_json_get_double(obj, key, path, 1, &v, err)) != ESG_OK)
+        return st;
+    const double *lim = has_u ? dom : dom + 2;
+    if (v < lim[0] || v > lim[1])
+        return esg_error_set(err, ESG_EDOMAIN,
+                             "%s.%s: %.17g is outside the domain %s in [%.17g, %.17g] of "
+                             "surface '%s'",
+                             path, key, v, key, lim[0], lim[1], surf_name);
+    int orth = 0;
+    if ((st = esg_json_get_bool(obj, "orthogonal", path, 0, &orth, err)) != ESG_OK)
+        return st;
+    e->kind = has_u ? ESG_EDGE_ULINE : ESG_EDGE_VLINE;
+    e->value = v;
+    e->orthogonal = orth;
+    e->other = NULL;
+    return ESG_OK;
+}
+
+static esg_status decode_edges(const cJSON *obj, const char *path, esg_patch_t *p,
+                               esg_error_t *err)
+{
+    static const char *const keys[] = {"imin", "imax", "jmin", "jmax", NULL};
+    char epath[PATH_MAX_LEN + 16];
+    snprintf(epath, sizeof epath, "%s.edges", path);
+    if (!obj)
+        return esg_error_set(err, ESG_EINVAL, "%s: missing (required)", epath);
+    esg_status st = esg_json_check_keys(obj, epath, keys, err);
+    if (st != ESG_OK)
+        return st;
+    double dom[4];
+    esg_surface_domain(p->surf, dom);
+    for (int s = 0; s < 4; s++) {
+        char spath[PATH_MAX_LEN + 24];
+        snprintf(spath, sizeof spath, "%s.%s", epath, keys[s]);
+        const cJSON *ej = cJSON_GetObjectItemCaseSensitive(obj, keys[s]);
+        if (!ej)
+            return esg_error_set(err, ESG_EINVAL, "%s: missing (required)", spath);
+        if ((st = decode_edge(ej, spath, dom, esg_surface_name(p->surf), &p->edge[s], err)) !=
+            ESG_OK)
+            return st;
+    }
+    /* Opposite edges are parameter lines of the same kind, and the two
+       pairs are of different kinds, so that the four corners exist. */
+    const esg_edge_t *e = p->edge;
+    const char *kn[2] = {"u", "v"};
+    if (e[ESG_IMAX].kind != e[ESG_IMIN].kind)
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s.imax: must be a %s-line like imin (opposite edges face each "
+                             "other)",
+                             epath, kn[e[ESG_IMIN].kind]);
+    if (e[ESG_JMIN].kind == e[ESG_IMIN].kind)
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s.jmin: must be a %s-line (imin and imax are %s-lines)", epath,
+                             kn[1 - e[ESG_IMIN].kind], kn[e[ESG_IMIN].kind]);
+    if (e[ESG_JMAX].kind != e[ESG_JMIN].kind)
+        return esg_error_set(err, ESG_EINVAL, "%s.jmax: must be a %s-line like jmin", epath,
+                             kn[e[ESG_JMIN].kind]);
+    if (e[ESG_IMAX].value == e[ESG_IMIN].value)
+        return esg_error_set(err, ESG_EINVAL, "%s.imax.%s: equals imin.%s (an empty patch)",
+                             epath, kn[e[ESG_IMIN].kind], kn[e[ESG_IMIN].kind]);
+    if (e[ESG_JMAX].value == e[ESG_JMIN].value)
+        return esg_error_set(err, ESG_EINVAL, "%s.jmax.%s: equals jmin.%s (an empty patch)",
+                             epath, kn[e[ESG_JMIN].kind], kn[e[ESG_JMIN].kind]);
+    return ESG_OK;
+}
+
+/* Multiply man[k] by the I*J node values in arr (i fastest). */
+static esg_status apply_nodes(const cJSON *arr, const char *field, double *man, size_t n,
+                              esg_error_t *err)
+{
+    if (!cJSON_IsArray(arr))
+        return esg_error_set(err, ESG_EINVAL, "%s: expected an array of %zu numbers, got %s",
+                             field, n, kind_of(arr));
+    size_t k = 0;
+    for (const cJSON *x = arr->child; x; x = x->next, k++) {
+        if (k >= n)
+            return esg_error_set(err, ESG_EINVAL, "%s: expected I*J = %zu numbers, got more",
+                                 field, n);
+        if (!cJSON_IsNumber(x))
+            return esg_error_set(err, ESG_EINVAL, "%s[%zu]: expected a number, got %s", field, k,
+                                 kind_of(x));
+        double v = x->valuedouble;
+        if (!isfinite(v) || !(v > 0))
+            return esg_error_set(err, ESG_EINVAL, "%s[%zu]: must be finite and > 0, got %.17g",
+                                 field, k, v);
+        double m = man[k] * v;
+        if (!isfinite(m) || !(m > 0))
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s[%zu]: %.17g times the box value %.17g is not a positive "
+                                 "finite number",
+                                 field, k, v, man[k]);
+        man[k] = m;
+    }
+    if (k != n)
+        return esg_error_set(err, ESG_EINVAL, "%s: expected I*J = %zu numbers, got %zu", field, n,
+                             k);
+    return ESG_OK;
+}
+
+static esg_status decode_box(const cJSON *bj, const char *bpath, esg_patch_t *p,
+                             esg_error_t *err)
+{
+    static const char *const keys[] = {"i", "j", "f", "g", NULL};
+    esg_status st = esg_json_check_keys(bj, bpath, keys, err);
+    if (st != ESG_OK)
+        return st;
+    long ir[2], jr[2];
+    if ((st = get_int_pair(bj, "i", bpath, 1, p->I, ir, err)) != ESG_OK ||
+        (st = get_int_pair(bj, "j", bpath, 1, p->J, jr, err)) != ESG_OK)
+        return st;
+    if (ir[0] > ir[1])
+        return esg_error_set(err, ESG_EINVAL, "%s.i: empty range [%ld, %ld]", bpath, ir[0], ir[1]);
+    if (jr[0] > jr[1])
+        return esg_error_set(err, ESG_EINVAL, "%s.j: empty range [%ld, %ld]", bpath, jr[0], jr[1]);
+    int has_f = cJSON_GetObjectItemCaseSensitive(bj, "f") != NULL;
+    int has_g = cJSON_GetObjectItemCaseSensitive(bj, "g") != NULL;
+    if (!has_f && !has_g)
+        return esg_error_set(err, ESG_EINVAL, "%s: needs \"f\" or \"g\" (or both)", bpath);
+    double f = 1, g = 1;
+    if ((st = get_ranged(bj, "f", bpath, 0, 0, 1, INFINITY, &f, err)) != ESG_OK ||
+        (st = get_ranged(bj, "g", bpath, 0, 0, 1, INFINITY, &g, err)) != ESG_OK)
+        return st;
+    for (long j = jr[0] - 1; j < jr[1]; j++)
+        for (long i = ir[0] - 1; i < ir[1]; i++) {
+            size_t k = (size_t)i + (size_t)p->I * (size_t)j;
+            if (has_f)
+                p->fman[k] = f;
+            if (has_g)
+                p->gman[k] = g;
+        }
+    return ESG_OK;
+}
+
+static esg_status decode_auto(const cJSON *aj, const char *apath, esg_autoctl_t *a,
+                              esg_error_t *err)
+{
+    static const char *const keys[] = {"C", "a", "C_xi", "a_xi", "C_eta", "a_eta", NULL};
+    esg_status st = esg_json_check_keys(aj, apath, keys, err);
+    if (st != ESG_OK)
+        return st;
+    double C = AUTO_C_DEFAULT, e = AUTO_A_DEFAULT;
+    if ((st = get_ranged(aj, "C", apath, 0, 0, 0, AUTO_C_MAX, &C, err)) != ESG_OK ||
+        (st = get_ranged(aj, "a", apath, 0, 0, 1, AUTO_A_MAX, &e, err)) != ESG_OK)
+        return st;
+    a->enabled = 1;
+    a->C_xi = a->C_eta = C;
+    a->a_xi = a->a_eta = e;
+    if ((st = get_ranged(aj, "C_xi", apath, 0, 0, 0, AUTO_C_MAX, &a->C_xi, err)) != ESG_OK ||
+        (st = get_ranged(aj, "a_xi", apath, 0, 0, 1, AUTO_A_MAX, &a->a_xi, err)) != ESG_OK ||
+        (st = get_ranged(aj, "C_eta", apath, 0, 0, 0, AUTO_C_MAX, &a->C_eta, err)) != ESG_OK ||
+        (st = get_ranged(aj, "a_eta", apath, 0, 0, 1, AUTO_A_MAX, &a->a_eta, err)) != ESG_OK)
+        return st;
+    return ESG_OK;
+}
+
+static esg_status decode_control(const cJSON *obj, const char *path, esg_patch_t *p,
+                                 esg_error_t *err)
+{
+    static const char *const keys[] = {"boxes", "f_nodes", "g_nodes", "auto", NULL};
+    char cpath[PATH_MAX_LEN + 16];
+    snprintf(cpath, sizeof cpath, "%s.control", path);
+    esg_status st = esg_json_check_keys(obj, cpath, keys, err);
+    if (st != ESG_OK)
+        return st;
+    char sub[PATH_MAX_LEN + 48];
+    const cJSON *boxes = cJSON_GetObjectItemCaseSensitive(obj, "boxes");
+    if (boxes) {
+        snprintf(sub, sizeof sub, "%s.boxes", cpath);
+        if (!cJSON_IsArray(boxes))
+            return esg_error_set(err, ESG_EINVAL, "%s: expected an array, got %s", sub,
+                                 kind_of(boxes));
+        size_t k = 0;
+        for (const cJSON *bj = boxes->child; bj; bj = bj->next, k++) {
+            snprintf(sub, sizeof sub, "%s.boxes[%zu]", cpath, k);
+            if ((st = decode_box(bj, sub, p, err)) != ESG_OK)
+                return st;
+        }
+    }
+    size_t n = (size_t)p->I * (size_t)p->J;
+    const cJSON *fn = cJSON_GetObjectItemCaseSensitive(obj, "f_nodes");
+    if (fn) {
+        snprintf(sub, sizeof sub, "%s.f_nodes", cpath);
+        if ((st = apply_nodes(fn, sub, p->fman, n, err)) != ESG_OK)
+            return st;
+    }
+    const cJSON *gn = cJSON_GetObjectItemCaseSensitive(obj, "g_nodes");
+    if (gn) {
+        snprintf(sub, sizeof sub, "%s.g_nodes", cpath);
+        if ((st = apply_nodes(gn, sub, p->gman, n, err)) != ESG_OK)
+            return st;
+    }
+    const cJSON *aj = cJSON_GetObjectItemCaseSensitive(obj, "auto");
+    if (aj) {
+        snprintf(sub, sizeof sub, "%s.auto", cpath);
+        if ((st = decode_auto(aj, sub, &p->autoctl, err)) != ESG_OK)
+            return st;
+    }
+    return ESG_OK;
+}
+
+esg_status esg_patch_from_json(const cJSON *obj, const char *path, esg_surface_lookup_fn lookup,
+                               void *lookup_ctx, esg_patch_t **out, esg_error_t *err)
+{
+    static const char *const keys[] = {"name", "surface", "dims", "edges", "control", NULL};
+    if (!out || !lookup)
+        return esg_error_set(err, ESG_EINVAL, "%s: no output pointer or surface lookup", path);
+    *out = NULL;
+    esg_status st = esg_json_check_keys(obj, path, keys, err);
+    if (st != ESG_OK)
+        return st;
+    const char *name = NULL, *sname = NULL;
+    if ((st = get_name(obj, "name", path, &name, err)) != ESG_OK ||
+        (st = esg_json_get_string(obj, "surface", path, 1, ESG_NAME_MAX, &sname, err)) != ESG_OK)
+        return st;
+    const esg_surface_t *surf = lookup(lookup_ctx, sname);
+    if (!surf)
+        return esg_error_set(err, ESG_EINVAL, "%s.surface: unknown surface '%s'", path, sname);
+    long dims[2];
+    if ((st = get_int_pair(obj, "dims", path, 3, ESG_CASE_DIM_MAX, dims, err)) != ESG_OK)
+        return st;
+    if (dims[0] * dims[1] > ESG_CASE_NODES_MAX)
+        return esg_error_set(err, ESG_ELIMIT, "%s.dims: %ld x %ld nodes exceeds the limit of %ld",
+                             path, dims[0], dims[1], (long)ESG_CASE_NODES_MAX);
+    esg_patch_t *p = esg_patch_new(name, surf, (int)dims[0], (int)dims[1], err);
+    if (!p) {
+        esg_error_prefix(err, "%s: ", path);
+        return err ? err->status : ESG_ENOMEM;
+    }
+    if ((st = decode_edges(cJSON_GetObjectItemCaseSensitive(obj, "edges"), path, p, err)) !=
+        ESG_OK)
+        goto fail;
+    const cJSON *cj = cJSON_GetObjectItemCaseSensitive(obj, "control");
+    if (cj && (st = decode_control(cj, path, p, err)) != ESG_OK)
+        goto fail;
+    /* Effective control starts as the manual one; automatic control (if
+       any) is applied by the solver from the grid. */
+    size_t n = (size_t)p->I * (size_t)p->J;
+    memcpy(p->f, p->fman, n * sizeof *p->f);
+    memcpy(p->g, p->gman, n * sizeof *p->g);
+    *out = p;
+    return ESG_OK;
+fail:
+    esg_patch_destroy(&p);
+    return st;
+}
+
+/* ---- solver options ---------------------------------------------------- */
+
+esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solve_opts_t *opt,
+                                    esg_error_t *err)
+{
+    static const char *const keys[] = {"space", "tol", "max_iter", "max_backtrack",
+                                       "freeze_tol", NULL};
+    esg_solve_opts_default(opt);
+    if (!obj)
+        return ESG_OK;
+    esg_status st = esg_json_check_keys(obj, path, keys, err);
+    if (st != ESG_OK)
+        return st;
+    const char *space = NULL;
+    if ((st = esg_json_get_string(obj, "space", path, 0, 32, &space, err)) != ESG_OK)
+        return st;
+    if (space) {
+        if (strcmp(space, "physical") == 0)
+            opt->space = ESG_SPACE_PHYSICAL;
+        else if (strcmp(space, "parametric") == 0)
+            opt->space = ESG_SPACE_PARAMETRIC;
+        else
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s.space: must be \"physical\" or \"parametric\", got '%s'",
+                                 path, space);
+    }
+    long mi = opt->max_iter, mb = opt->max_backtrack;
+    if ((st = get_ranged(obj, "tol", path, 0, 0, 1, 1, &opt->tol, err)) != ESG_OK ||
+        (st = get_ranged(obj, "freeze_tol", path, 0, 0, 0, 1, &opt->freeze_tol, err)) != ESG_OK ||
+        (st = esg_json_get_int(obj, "max_iter", path, 0, 1, 1000, &mi, err)) != ESG_OK ||
+        (st = esg_json_get_int(obj, "max_backtrack", path, 0, 0, 100, &mb, err)) != ESG_OK)
+        return st;
+    opt->max_iter = (int)mi;
+    opt->max_backtrack = (int)mb;
+    return ESG_OK;
+}
+
+/* ---- whole cases ------------------------------------------------------- */
+
+typedef struct {
+    esg_surface_t **surf;
+    size_t n;
+} surf_list_t;
+
+static const esg_surface_t *case_lookup(void *ctx, const char *name)
+{
+    const surf_list_t *l = ctx;
+    for (size_t k = 0; k < l->n; k++)
+        if (strcmp(esg_surface_name(l->surf[k]), name) == 0)
+            return l->surf[k];
+    return NULL;
+}
+
+static int side_of(const char *s)
+{
+    for (int k = 0; k < 4; k++)
+        if (strcmp(s, esg_edge_side_name(k)) == 0)
+            return k;
+    return -1;
+}
+
+/* {"patch": "p", "edge": "imax"} -> patch index and side. */
+static esg_status decode_edge_ref(const cJSON *obj, const char *path, const esg_case_t *c,
+                                  int *pi, int *side, esg_error_t *err)
+{
+    static const char *const keys[] = {"patch", "edge", NULL};
+    if (!obj)
+        return esg_error_set(err, ESG_EINVAL, "%s: missing (required)", path);
+    esg_status st = esg_json_check_keys(obj, path, keys, err);
+    if (st != ESG_OK)
+        return st;
+    const char *pn = NULL, *en = NULL;
+    if ((st = esg_json_get_string(obj, "patch", path, 1, ESG_NAME_MAX, &pn, err)) != ESG_OK ||
+        (st = esg_json_get_string(obj, "edge", path, 1, 8, &en, err)) != ESG_OK)
+        return st;
+    *pi = -1;
+    for (size_t k = 0; k < c->npatch; k++)
+        if (strcmp(c->patch[k]->name, pn) == 0)
+            *pi = (int)k;
+    if (*pi < 0)
+        return esg_error_set(err, ESG_EINVAL, "%s.patch: unknown patch '%s'", path, pn);
+    if ((*side = side_of(en)) < 0)
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s.edge: must be \"imin\", \"imax\", \"jmin\" or \"jmax\", got '%s'",
+                             path, en);
+    return ESG_OK;
+}
+
+static int edge_nodes(const esg_patch_t *p, int side)
+{
+    return side == ESG_IMIN || side == ESG_IMAX ? p->J : p->I;
+}
+
+static esg_status decode_shared(const cJSON *obj, const char *path, const esg_case_t *c,
+                                esg_shared_t *sh, esg_error_t *err)
+{
+    static const char *const keys[] = {"a", "b", "reversed", "weights", "kind", NULL};
+    esg_status st = esg_json_check_keys(obj, path, keys, err);
+    if (st != ESG_OK)
+        return st;
+    char sub[PATH_MAX_LEN + 16];
+    snprintf(sub, sizeof sub, "%s.a", path);
+    if ((st = decode_edge_ref(cJSON_GetObjectItemCaseSensitive(obj, "a"), sub, c, &sh->pa, &sh->sa,
+                              err)) != ESG_OK)
+        return st;
+    snprintf(sub, sizeof sub, "%s.b", path);
+    if ((st = decode_edge_ref(cJSON_GetObjectItemCaseSensitive(obj, "b"), sub, c, &sh->pb, &sh->sb,
+                              err)) != ESG_OK)
+        return st;
+    if (sh->pa == sh->pb && sh->sa == sh->sb)
+        return esg_error_set(err, ESG_EINVAL, "%s.b: is the same edge as a", path);
+    int na = edge_nodes(c->patch[sh->pa], sh->sa), nb = edge_nodes(c->patch[sh->pb], sh->sb);
+    if (na != nb)
+        return esg_error_set(err, ESG_EINVAL, "%s: edge a has %d nodes but edge b has %d", path, na,
+                             nb);
+    sh->reversed = 0;
+    if ((st = esg_json_get_bool(obj, "reversed", path, 0, &sh->reversed, err)) != ESG_OK)
+        return st;
+    double w[2] = {0.5, 0.5};
+    const cJSON *wj = cJSON_GetObjectItemCaseSensitive(obj, "weights");
+    if (wj) {
+        snprintf(sub, sizeof sub, "%s.weights", path);
+        if ((st = esg_json_get_doubles(wj, sub, w, 2, err)) != ESG_OK)
+            return st;
+        if (!(w[0] >= 0) || !(w[1] >= 0) || fabs(w[0] + w[1] - 1) > 1e-12)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s: must be two numbers >= 0 with sum 1, got [%.17g, %.17g]",
+                                 sub, w[0], w[1]);
+    }
+    sh->wa = w[0];
+    sh->wb = w[1];
+    const char *kind = NULL;
+    if ((st = esg_json_get_string(obj, "kind", path, 0, 16, &kind, err)) != ESG_OK)
+        return st;
+    sh->kind = ESG_SHARE_FIXED;
+    if (kind) {
+        if (strcmp(kind, "floating") == 0)
+            sh->kind = ESG_SHARE_FLOATING;
+        else if (strcmp(kind, "fixed") != 0)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s.kind: must be \"fixed\" or \"floating\", got '%s'", path,
+                                 kind);
+    }
+    return ESG_OK;
+}
+
+/* A top-level array field of 1..ESG_CASE_OBJECTS_MAX (or 0.. when optional)
+   entries; *n is its length. */
+static esg_status get_array(const cJSON *root, const char *key, int required, const cJSON **arr,
+                            size_t *n, esg_error_t *err)
+{
+    *arr = cJSON_GetObjectItemCaseSensitive(root, key);
+    *n = 0;
+    if (!*arr) {
+        if (required)
+            return esg_error_set(err, ESG_EINVAL, "%s: missing (required)", key);
+        return ESG_OK;
+    }
+    if (!cJSON_IsArray(*arr))
+        return esg_error_set(err, ESG_EINVAL, "%s: expected an array, got %s", key,
+                             kind_of(*arr));
+    for (const cJSON *x = (*arr)->child; x; x = x->next)
+        if (++*n > (size_t)ESG_CASE_OBJECTS_MAX)
+            return esg_error_set(err, ESG_ELIMIT, "%s: more than %ld entries", key,
+                                 (long)ESG_CASE_OBJECTS_MAX);
+    if (required && *n == 0)
+        return esg_error_set(err, ESG_EINVAL, "%s: must not be empty", key);
+    return ESG_OK;
+}
+
+esg_status esg_case_from_json(const cJSON *root, esg_case_t **out, esg_error_t *err)
+{
+    static const char *const keys[] = {"name", "surfaces", "patches", "shared_edges", "solver",
+                                       NULL};
+    if (!out)
+        return esg_error_set(err, ESG_EINVAL, "case: no output pointer");
+    *out = NULL;
+    esg_status st = esg_json_check_keys(root, "", keys, err);
+    if (st != ESG_OK)
+        return st;
+    const char *name = NULL;
+    if ((st = get_name(root, "name", "", &name, err)) != ESG_OK)
+        return st;
+    const cJSON *sarr, *parr, *sharr;
+    size_t ns, np, nsh;
+    if ((st = get_array(root, "surfaces", 1, &sarr, &ns, err)) != ESG_OK ||
+        (st = get_array(root, "patches", 1, &parr, &np, err)) != ESG_OK ||
+        (st = get_array(root, "shared_edges", 0, &sharr, &nsh, err)) != ESG_OK)
+        return st;
+
+    esg_case_t *c = calloc(1, sizeof *c);
+    if (!c)
+        return oom(err, "case");
+    memcpy(c->name, name, strlen(name) + 1);
+    c->surf = calloc(ns, sizeof *c->surf);
+    c->patch = calloc(np, sizeof *c->patch);
+    c->shared = calloc(nsh ? nsh : 1, sizeof *c->shared);
+    if (!c->surf || !c->patch || !c->shared) {
+        st = oom(err, "case");
+        goto fail;
+    }
+    char path[PATH_MAX_LEN];
+    size_t k = 0;
+    for (const cJSON *x = sarr->child; x; x = x->next, k++) {
+        snprintf(path, sizeof path, "surfaces[%zu]", k);
+        if ((st = esg_surface_from_json(x, path, &c->surf[k], err)) != ESG_OK)
+            goto fail;
+        c->nsurf++;
+        for (size_t q = 0; q < k; q++)
+            if (strcmp(esg_surface_name(c->surf[q]), esg_surface_name(c->surf[k])) == 0) {
+                st = esg_error_set(err, ESG_EINVAL,
+                                   "%s.name: duplicate surface name '%s' (also surfaces[%zu])",
+                                   path, esg_surface_name(c->surf[k]), q);
+                goto fail;
+            }
+    }
+    surf_list_t list = {c->surf, c->nsurf};
+    long nodes = 0;
+    k = 0;
+    for (const cJSON *x = parr->child; x; x = x->next, k++) {
+        snprintf(path, sizeof path, "patches[%zu]", k);
+        if ((st = esg_patch_from_json(x, path, case_lookup, &list, &c->patch[k], err)) != ESG_OK)
+            goto fail;
+        c->npatch++;
+        for (size_t q = 0; q < k; q++)
+            if (strcmp(c->patch[q]->name, c->patch[k]->name) == 0) {
+                st = esg_error_set(err, ESG_EINVAL,
+                                   "%s.name: duplicate patch name '%s' (also patches[%zu])", path,
+                                   c->patch[k]->name, q);
+                goto fail;
+            }
+        nodes += (long)c->patch[k]->I * c->patch[k]->J;
+        if (nodes > ESG_CASE_NODES_MAX) {
+            st = esg_error_set(err, ESG_ELIMIT,
+                               "%s.dims: the case's patches exceed %ld nodes in all", path,
+                               (long)ESG_CASE_NODES_MAX);
+            goto fail;
+        }
+    }
+    k = 0;
+    if (sharr)
+        for (const cJSON *x = sharr->child; x; x = x->next, k++) {
+            snprintf(path, sizeof path, "shared_edges[%zu]", k);
+            if ((st = decode_shared(x, path, c, &c->shared[k], err)) != ESG_OK)
+                goto fail;
+            c->nshared++;
+        }
+    if ((st = esg_solve_opts_from_json(cJSON_GetObjectItemCaseSensitive(root, "solver"), "solver",
+                                       &c->opt, err)) != ESG_OK)
+        goto fail;
+    *out = c;
+    return ESG_OK;
+fail:
+    esg_case_destroy(&c);
+    return st;
+}
+
+esg_status esg_case_load(const char *path, esg_case_t **out, esg_error_t *err)
+{
+    if (!out)
+        return esg_error_set(err, ESG_EINVAL, "case: no output pointer");
+    *out = NULL;
+    FILE *fp = fopen(path, "rb");
+    if (!fp)
+        return esg_error_set(err, ESG_EIO, "cannot open: %s", strerror(errno));
+    size_t cap = 1 << 16, len = 0;
+    char *buf = malloc(cap);
+    esg_status st = ESG_OK;
+    if (!buf) {
+        st = oom(err, "case file");
+        goto done;
+    }
+    for (;;) {
+        if (len == cap) {
+            if (cap > (size_t)ESG_CASE_FILE_MAX) {
+                st = esg_error_set(err, ESG_ELIMIT, "file is larger than %ld bytes",
+                                   (long)ESG_CASE_FILE_MAX);
+                goto done;
+            }
+            char *nb = realloc(buf, cap * 2);
+            if (!nb) {
+                st = oom(err, "case file");
+                goto done;
+            }
+            buf = nb;
+            cap *= 2;
+        }
+        size_t got = fread(buf + len, 1, cap - len, fp);
+        len += got;
+        if (got == 0) {
+            if (ferror(fp)) {
+                st = esg_error_set(err, ESG_EIO, "cannot read: %s", strerror(errno));
+                goto done;
+            }
+            break;
+        }
+    }
+    if (len > (size_t)ESG_CASE_FILE_MAX) {
+        st = esg_error_set(err, ESG_ELIMIT, "file is larger than %ld bytes",
+                           (long)ESG_CASE_FILE_MAX);
+        goto done;
+    }
+    cJSON *root = esg_json_parse(buf, len, err);
+    if (!root) {
+        st = err ? err->status : ESG_EINVAL;
+        goto done;
+    }
+    free(buf);
+    buf = NULL;
+    st = esg_case_from_json(root, out, err);
+    cJSON_Delete(root);
+done:
+    free(buf);
+    fclose(fp);
+    return st;
+}
+
+void esg_case_destroy(esg_case_t **self_p)
+{
+    if (!self_p || !*self_p)
+        return;
+    esg_case_t *c = *self_p;
+    /* Patches borrow surfaces: patches first. */
+    for (size_t k = 0; c->patch && k < c->npatch; k++)
+        esg_patch_destroy(&c->patch[k]);
+    for (size_t k = 0; c->surf && k < c->nsurf; k++)
+        esg_surface_destroy(&c->surf[k]);
+    free(c->patch);
+    free(c->surf);
+    free(c->shared);
+    free(c);
+    *self_p = NULL;
+}
+
+/* ---- reports ----------------------------------------------------------- */
+
+/* A number, or null when it is not finite (a failed solve may leave one). */
+static cJSON *num_or_null(double v)
+{
+    return isfinite(v) ? esg_json_number(v) : cJSON_CreateNull();
+}
+
+static int add_num(cJSON *obj, const char *key, double v)
+{
+    cJSON *x = num_or_null(v);
+    if (!x || !cJSON_AddItemToObject(obj, key, x)) {
+        cJSON_Delete(x);
+        return 0;
+    }
+    return 1;
+}
+
+/* Array of n values v[k*stride] (null where not finite). */
+static int add_arr(cJSON *obj, const char *key, const double *v, size_t n)
+{
+    cJSON *arr = cJSON_CreateArray();
+    if (!arr || !cJSON_AddItemToObject(obj, key, arr)) {
+        cJSON_Delete(arr);
+        return 0;
+    }
+    for (size_t k = 0; k < n; k++) {
+        cJSON *x = num_or_null(v[k]);
+        if (!x || !cJSON_AddItemToArray(arr, x)) {
+            cJSON_Delete(x);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static cJSON *block_json(const esg_patch_t *p)
+{
+    cJSON *b = cJSON_CreateObject();
+    if (!b)
+        return NULL;
+    size_t n = (size_t)p->I * (size_t)p->J;
+    esg_quality_t q;
+    esg_quality_compute(p, &q);
+    cJSON *qj = NULL;
+    int ok = cJSON_AddStringToObject(b, "name", p->name) &&
+             cJSON_AddStringToObject(b, "surface", esg_surface_name(p->surf)) &&
+             cJSON_AddNumberToObject(b, "I", p->I) && cJSON_AddNumberToObject(b, "J", p->J) &&
+             add_arr(b, "xyz", p->xyz, 3 * n) && add_arr(b, "uv", p->uv, 2 * n) &&
+             add_arr(b, "f", p->f, n) && add_arr(b, "g", p->g, n) &&
+             (qj = cJSON_AddObjectToObject(b, "quality"));
+    ok = ok && cJSON_AddNumberToObject(qj, "cells", (double)q.cells) &&
+         cJSON_AddNumberToObject(qj, "folded", (double)q.folded) &&
+         add_num(qj, "area_min", q.area_min) && add_num(qj, "area_max", q.area_max) &&
+         add_num(qj, "orth_max", q.orth_max) && add_num(qj, "orth_rms", q.orth_rms) &&
+         add_num(qj, "skew_max", q.skew_max) && add_num(qj, "aspect_max", q.aspect_max) &&
+         add_num(qj, "stretch_max", q.stretch_max);
+    if (!ok) {
+        cJSON_Delete(b);
+        return NULL;
+    }
+    return b;
+}
+
+cJSON *esg_report_json(const char *case_name, esg_patch_t *const *patches, size_t np,
+                       const esg_solve_result_t *res)
+{
+    static const esg_solve_result_t none = {0};
+    if (!res)
+        res = &none;
+    cJSON *r = cJSON_CreateObject();
+    if (!r)
+        return NULL;
+    cJSON *hist = NULL, *timing = NULL, *blocks = NULL, *iters = NULL;
+    int ok = cJSON_AddStringToObject(r, "name", case_name ? case_name : "") &&
+             cJSON_AddBoolToObject(r, "converged", res->converged != 0) &&
+             cJSON_AddNumberToObject(r, "iterations", res->iterations) &&
+             add_num(r, "residual0", res->residual0) && add_num(r, "residual", res->residual) &&
+             cJSON_AddNumberToObject(r, "unknowns", (double)res->unknowns) &&
+             cJSON_AddNumberToObject(r, "nnz", (double)res->nnz) &&
+             (hist = cJSON_AddArrayToObject(r, "residual_history")) &&
+             (iters = cJSON_AddArrayToObject(r, "history")) &&
+             (timing = cJSON_AddObjectToObject(r, "timing")) &&
+             (blocks = cJSON_AddArrayToObject(r, "blocks"));
+    for (size_t k = 0; ok && k < res->nhist; k++) {
+        const esg_iter_t *it = &res->hist[k];
+        cJSON *x = num_or_null(it->residual);
+        ok = x && cJSON_AddItemToArray(hist, x);
+        if (!ok) {
+            cJSON_Delete(x);
+            break;
+        }
+        cJSON *o = cJSON_CreateObject();
+        ok = o && cJSON_AddItemToArray(iters, o);
+        if (!ok) {
+            cJSON_Delete(o);
+            break;
+        }
+        ok = cJSON_AddNumberToObject(o, "iter", it->iter) && add_num(o, "residual", it->residual) &&
+             add_num(o, "step", it->step) && add_num(o, "lambda", it->lambda) &&
+             cJSON_AddBoolToObject(o, "frozen", it->frozen != 0) &&
+             add_num(o, "evaluation", it->t_eval) && add_num(o, "assembly", it->t_assemble) &&
+             add_num(o, "symbolic", it->t_symbolic) && add_num(o, "numeric", it->t_numeric) &&
+             add_num(o, "solve", it->t_solve) && add_num(o, "elapsed", it->elapsed);
+    }
+    ok = ok && add_num(timing, "evaluation", res->t_eval) &&
+         add_num(timing, "assembly", res->t_assemble) &&
+         add_num(timing, "factorization", res->t_symbolic + res->t_numeric) &&
+         add_num(timing, "symbolic", res->t_symbolic) &&
+         add_num(timing, "numeric", res->t_numeric) && add_num(timing, "solve", res->t_solve) &&
+         add_num(timing, "total", res->t_total);
+    for (size_t k = 0; ok && k < np; k++) {
+        cJSON *b = block_json(patches[k]);
+        ok = b && cJSON_AddItemToArray(blocks, b);
+        if (!ok)
+            cJSON_Delete(b);
+    }
+    if (!ok) {
+        cJSON_Delete(r);
+        return NULL;
+    }
+    return r;
+}

@@ -1,0 +1,209 @@
+/* esg_run.c: `esgd run CASE.json --out DIR`: load a case, TFI, solve in
+   process, write report.json, grid.xyz (Plot3D) and grid.vtm/.vts. */
+#include "esg_run.h"
+
+#include "esg_case.h"
+#include "esg_json.h"
+#include "esg_writer.h"
+
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/types.h>
+
+#define PROG "esgd run"
+
+static void usage(FILE *fp)
+{
+    fprintf(fp,
+            "usage: esgd run CASE.json --out DIR [--format ascii|binary] [--quiet]\n"
+            "  solves CASE.json in process and writes DIR/report.json, DIR/grid.xyz\n"
+            "  (Plot3D), DIR/grid.vtm and its .vts files. Exit 0 when converged,\n"
+            "  1 on a bad case or a failed solve, 2 on a usage error.\n");
+}
+
+/* mkdir -p: every missing component of `dir`. */
+static int make_dirs(const char *dir)
+{
+    size_t n = strlen(dir);
+    char *p = malloc(n + 1);
+    if (!p)
+        return -1;
+    memcpy(p, dir, n + 1);
+    for (size_t k = 1; k <= n; k++) {
+        if (p[k] != '/' && p[k] != '\0')
+            continue;
+        char c = p[k];
+        p[k] = '\0';
+        if (mkdir(p, 0777) != 0 && errno != EEXIST) {
+            free(p);
+            return -1;
+        }
+        p[k] = c;
+    }
+    free(p);
+    struct stat sb;
+    if (stat(dir, &sb) != 0)
+        return -1;
+    if (!S_ISDIR(sb.st_mode)) {
+        errno = ENOTDIR;
+        return -1;
+    }
+    return 0;
+}
+
+/* One line per Newton iteration; ctx points to "some patch has automatic
+   control" (only then is "frozen" news). */
+static int progress(void *ctx, const esg_iter_t *it)
+{
+    const int *any_auto = ctx;
+    fprintf(stderr, "iter %d  residual %.3e  step %.3e  lambda %.3g%s  elapsed %.3fs\n", it->iter,
+            it->residual, it->step, it->lambda, *any_auto && it->frozen ? "  frozen" : "",
+            it->elapsed);
+    return 0;
+}
+
+static esg_status write_text(const char *path, const char *text, esg_error_t *err)
+{
+    FILE *fp = fopen(path, "wb");
+    if (!fp)
+        return esg_error_set(err, ESG_EIO, "%s: %s", path, strerror(errno));
+    size_t n = strlen(text);
+    int bad = fwrite(text, 1, n, fp) != n || fputc('\n', fp) == EOF;
+    if (fclose(fp) != 0)
+        bad = 1;
+    if (bad)
+        return esg_error_set(err, ESG_EIO, "%s: write failed: %s", path, strerror(errno));
+    return ESG_OK;
+}
+
+static esg_status write_outputs(const char *dir, const esg_case_t *c,
+                                const esg_solve_result_t *res, esg_p3d_format fmt,
+                                esg_error_t *err)
+{
+    size_t n = strlen(dir) + 32;
+    char *path = malloc(n);
+    if (!path)
+        return esg_error_set(err, ESG_ENOMEM, "out of memory");
+    esg_status st = ESG_OK;
+    cJSON *rep = esg_report_json(c->name, c->patch, c->npatch, res);
+    char *text = rep ? esg_json_print(rep) : NULL;
+    cJSON_Delete(rep);
+    if (!text) {
+        st = esg_error_set(err, ESG_ENOMEM, "out of memory building report.json");
+        goto done;
+    }
+    snprintf(path, n, "%s/report.json", dir);
+    if ((st = write_text(path, text, err)) != ESG_OK)
+        goto done;
+    snprintf(path, n, "%s/grid.xyz", dir);
+    if ((st = esg_write_plot3d(path, (const esg_patch_t *const *)c->patch, c->npatch, fmt,
+                               err)) != ESG_OK)
+        goto done;
+    st = esg_write_vtk(dir, "grid", (const esg_patch_t *const *)c->patch, c->npatch, err);
+done:
+    free(text);
+    free(path);
+    return st;
+}
+
+int esg_run_main(int argc, char **argv)
+{
+    const char *case_path = NULL, *out = NULL;
+    esg_p3d_format fmt = ESG_P3D_BINARY;
+    int quiet = 0;
+    for (int k = 1; k < argc; k++) {
+        const char *a = argv[k];
+        if (strcmp(a, "-h") == 0 || strcmp(a, "--help") == 0) {
+            usage(stdout);
+            return 0;
+        } else if (strcmp(a, "--quiet") == 0 || strcmp(a, "-q") == 0) {
+            quiet = 1;
+        } else if (strcmp(a, "--out") == 0 || strcmp(a, "--format") == 0) {
+            if (k + 1 >= argc) {
+                fprintf(stderr, PROG ": %s needs a value\n", a);
+                usage(stderr);
+                return 2;
+            }
+            const char *v = argv[++k];
+            if (strcmp(a, "--out") == 0) {
+                out = v;
+            } else if (strcmp(v, "ascii") == 0) {
+                fmt = ESG_P3D_ASCII;
+            } else if (strcmp(v, "binary") == 0) {
+                fmt = ESG_P3D_BINARY;
+            } else {
+                fprintf(stderr, PROG ": --format must be ascii or binary, got '%s'\n", v);
+                return 2;
+            }
+        } else if (a[0] == '-' && a[1] != '\0') {
+            fprintf(stderr, PROG ": unknown option '%s'\n", a);
+            usage(stderr);
+            return 2;
+        } else if (!case_path) {
+            case_path = a;
+        } else {
+            fprintf(stderr, PROG ": more than one case file ('%s', '%s')\n", case_path, a);
+            return 2;
+        }
+    }
+    if (!case_path || !out || !out[0]) {
+        fprintf(stderr, PROG ": %s\n", !case_path ? "no case file given" : "no --out DIR given");
+        usage(stderr);
+        return 2;
+    }
+
+    esg_error_t err = {0};
+    esg_case_t *c = NULL;
+    esg_solve_result_t res;
+    memset(&res, 0, sizeof res);
+    int rc = 1;
+    if (esg_case_load(case_path, &c, &err) != ESG_OK) {
+        fprintf(stderr, PROG ": %s: %s\n", case_path, err.msg);
+        goto done;
+    }
+    for (size_t k = 0; k < c->npatch; k++)
+        if (esg_patch_init_tfi(c->patch[k], &err) != ESG_OK) {
+            fprintf(stderr, PROG ": %s: patches[%zu]: %s\n", case_path, k, err.msg);
+            goto done;
+        }
+    int any_auto = 0;
+    for (size_t k = 0; k < c->npatch; k++)
+        any_auto |= c->patch[k]->autoctl.enabled;
+    esg_status st = esg_solve(c->patch, c->npatch, c->shared, c->nshared, &c->opt,
+                              quiet ? NULL : progress, &any_auto, &res, &err);
+    if (st != ESG_OK && st != ESG_ENOCONV) {
+        fprintf(stderr, PROG ": %s: solve failed (%s): %s\n", case_path, esg_strerror(st),
+                err.msg);
+        goto done;
+    }
+    if (st == ESG_OK && !res.converged) {
+        st = ESG_ENOCONV;
+        snprintf(err.msg, sizeof err.msg, "residual %.3e above solver.tol", res.residual);
+    }
+    if (make_dirs(out) != 0) {
+        fprintf(stderr, PROG ": --out %s: cannot create the directory: %s\n", out,
+                strerror(errno));
+        goto done;
+    }
+    esg_error_t werr = {0};
+    if (write_outputs(out, c, &res, fmt, &werr) != ESG_OK) {
+        fprintf(stderr, PROG ": %s: writing the results: %s\n", case_path, werr.msg);
+        goto done;
+    }
+    if (st == ESG_ENOCONV) {
+        fprintf(stderr, PROG ": %s: did not converge in %d iterations (solver.max_iter): %s\n",
+                case_path, res.iterations, err.msg);
+        goto done;
+    }
+    rc = 0;
+    if (!quiet)
+        fprintf(stderr, PROG ": %s: converged in %d iterations, residual %.3e, %.3fs; wrote %s\n",
+                case_path, res.iterations, res.residual, res.t_total, out);
+done:
+    esg_solve_result_free(&res);
+    esg_case_destroy(&c);
+    return rc;
+}
