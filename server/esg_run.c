@@ -164,6 +164,12 @@ int esg_run_main(int argc, char **argv)
         fprintf(stderr, PROG ": %s: %s\n", case_path, err.msg);
         goto done;
     }
+    /* Before the solve, so that a bad --out fails fast. */
+    if (make_dirs(out) != 0) {
+        fprintf(stderr, PROG ": --out %s: cannot create the directory: %s\n", out,
+                strerror(errno));
+        goto done;
+    }
     for (size_t k = 0; k < c->npatch; k++)
         if (esg_patch_init_tfi(c->patch[k], &err) != ESG_OK) {
             fprintf(stderr, PROG ": %s: patches[%zu]: %s\n", case_path, k, err.msg);
@@ -182,11 +188,6 @@ int esg_run_main(int argc, char **argv)
     if (st == ESG_OK && !res.converged) {
         st = ESG_ENOCONV;
         snprintf(err.msg, sizeof err.msg, "residual %.3e above solver.tol", res.residual);
-    }
-    if (make_dirs(out) != 0) {
-        fprintf(stderr, PROG ": --out %s: cannot create the directory: %s\n", out,
-                strerror(errno));
-        goto done;
     }
     esg_error_t werr = {0};
     if (write_outputs(out, c, &res, fmt, &werr) != ESG_OK) {
