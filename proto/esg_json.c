@@ -37,6 +37,81 @@ static const char *type_name(const cJSON *item)
 
 static int is_ws(char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; }
 
+static int is_digit(char c) { return c >= '0' && c <= '9'; }
+
+/* JSON number grammar, -?(0|[1-9][0-9]*)(.[0-9]+)?([eE][+-]?[0-9]+)?, on
+   exactly t[0..n). */
+static int valid_number(const char *t, size_t n)
+{
+    size_t k = 0;
+    if (k < n && t[k] == '-')
+        k++;
+    if (k < n && t[k] == '0')
+        k++;
+    else if (k < n && t[k] >= '1' && t[k] <= '9')
+        while (k < n && is_digit(t[k]))
+            k++;
+    else
+        return 0;
+    if (k < n && t[k] == '.') {
+        k++;
+        if (!(k < n && is_digit(t[k])))
+            return 0;
+        while (k < n && is_digit(t[k]))
+            k++;
+    }
+    if (k < n && (t[k] == 'e' || t[k] == 'E')) {
+        k++;
+        if (k < n && (t[k] == '+' || t[k] == '-'))
+            k++;
+        if (!(k < n && is_digit(t[k])))
+            return 0;
+        while (k < n && is_digit(t[k]))
+            k++;
+    }
+    return k == n;
+}
+
+/* What cJSON lets through but RFC 8259 does not: numbers such as 01 or 1.,
+   raw control characters in strings, and \u0000 (cJSON would cut the
+   string there). Runs on text cJSON accepted; returns the offending
+   offset, or len when the text is clean. */
+static size_t strict_scan(const char *buf, size_t len, const char **why)
+{
+    size_t k = 0;
+    while (k < len) {
+        char c = buf[k];
+        if (c == '"') {
+            for (k++; k < len && buf[k] != '"'; k++) {
+                if ((unsigned char)buf[k] < 0x20) {
+                    *why = "a control character inside a string (escape it)";
+                    return k;
+                }
+                if (buf[k] == '\\') {
+                    if (k + 5 < len && buf[k + 1] == 'u' && memcmp(buf + k + 2, "0000", 4) == 0) {
+                        *why = "\\u0000 inside a string";
+                        return k;
+                    }
+                    k++;
+                }
+            }
+            k++;
+        } else if (c == '-' || is_digit(c)) {
+            size_t s = k;
+            while (k < len && (is_digit(buf[k]) || buf[k] == '-' || buf[k] == '+' ||
+                               buf[k] == '.' || buf[k] == 'e' || buf[k] == 'E'))
+                k++;
+            if (!valid_number(buf + s, k - s)) {
+                *why = "a number that is not JSON (leading zero or bare '.')";
+                return s;
+            }
+        } else {
+            k++;
+        }
+    }
+    return len;
+}
+
 cJSON *esg_json_parse(const char *buf, size_t len, esg_error_t *err)
 {
     if (!buf) {
@@ -79,6 +154,13 @@ cJSON *esg_json_parse(const char *buf, size_t len, esg_error_t *err)
         return NULL;
     }
     size_t off = end && end >= buf && end <= buf + len ? (size_t)(end - buf) : len;
+    const char *why = NULL;
+    size_t bad = strict_scan(buf, off, &why);
+    if (bad < off) {
+        cJSON_Delete(root);
+        esg_error_set(err, ESG_EINVAL, "JSON: %s at byte offset %zu", why, bad);
+        return NULL;
+    }
     while (off < len && is_ws(buf[off]))
         off++;
     if (off < len) {

@@ -76,6 +76,29 @@ START_TEST(rejects_deep_nesting)
 }
 END_TEST
 
+/* cJSON alone would take these; RFC 8259 does not. */
+START_TEST(rejects_what_cjson_lets_through)
+{
+    const char *bad[] = {"[01]", "[1.]", "[-01.5]", "{\"a\": 1.e5}", "[\"tab\there\"]",
+                         "[\"a\\u0000b\"]", "{\"k\": [00]}"};
+    for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
+        esg_error_t err = {0};
+        cJSON *j = parse_s(bad[k], &err);
+        ck_assert_msg(j == NULL, "accepted '%s'", bad[k]);
+        ck_assert_msg(err.status == ESG_EINVAL && strstr(err.msg, "offset"), "'%s': %s", bad[k],
+                      err.msg);
+    }
+    const char *good[] = {"[0, -0, 1.5e-3, 10, 0.0, 1E+5, -2e7, 123456789]",
+                          "[\"a\\u0001\", \"\\\\u0000\", \"x\\ty\"]", "{\"e\": true, \"n\": null}"};
+    for (size_t k = 0; k < sizeof good / sizeof good[0]; k++) {
+        esg_error_t err = {0};
+        cJSON *j = parse_s(good[k], &err);
+        ck_assert_msg(j != NULL, "rejected '%s': %s", good[k], err.msg);
+        cJSON_Delete(j);
+    }
+}
+END_TEST
+
 /* The exact-size heap copy lets ASan catch any read past len. */
 START_TEST(not_nul_terminated)
 {
@@ -321,6 +344,7 @@ static Suite *json_suite(void)
     tcase_add_test(tc, accepts_trailing_whitespace);
     tcase_add_test(tc, rejects_empty_and_nul);
     tcase_add_test(tc, rejects_deep_nesting);
+    tcase_add_test(tc, rejects_what_cjson_lets_through);
     tcase_add_test(tc, not_nul_terminated);
     tcase_add_test(tc, numbers_round_trip_bit_for_bit);
     tcase_add_test(tc, number_prints_17_digits);
