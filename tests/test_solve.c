@@ -35,14 +35,32 @@ static esg_surface_t *builtin(const char *name, const esg_param_t *par, size_t n
     return s;
 }
 
+static esg_solve_result_t solve_opts(esg_patch_t *p, const esg_solve_opts_t *opt);
+
 static esg_solve_result_t solve1(esg_patch_t *p, esg_space space)
 {
     esg_solve_opts_t opt;
     esg_solve_opts_default(&opt);
     opt.space = space;
+    return solve_opts(p, &opt);
+}
+
+/* Exact Newton: one factorization per iteration, no sequencing. */
+static esg_solve_result_t solve_exact(esg_patch_t *p)
+{
+    esg_solve_opts_t opt;
+    esg_solve_opts_default(&opt);
+    opt.chord = 0;
+    opt.sequencing = 0;
+    return solve_opts(p, &opt);
+}
+
+static esg_solve_result_t solve_opts(esg_patch_t *p, const esg_solve_opts_t *opt_in)
+{
+    esg_solve_opts_t o = *opt_in, *opt = &o;
     esg_solve_result_t res;
     esg_error_t err = {0};
-    esg_status st = esg_solve(&p, 1, NULL, 0, &opt, NULL, NULL, &res, &err);
+    esg_status st = esg_solve(&p, 1, NULL, 0, opt, NULL, NULL, &res, &err);
     ck_assert_msg(st == ESG_OK, "solve: %s", err.msg);
     ck_assert(res.converged);
     return res;
@@ -146,11 +164,12 @@ START_TEST(convergence_quadratic)
 {
     esg_surface_t *s0 = builtin("distorted_plane", NULL, 0);
     esg_patch_t *p0 = make_patch(s0, 21, 17, 0, 1, 0, 1);
-    esg_solve_result_t r0 = solve1(p0, ESG_SPACE_PHYSICAL);
+    esg_solve_result_t r0 = solve_exact(p0);
+    ck_assert_int_eq(r0.factorizations, r0.iterations);
     check_quadratic("T0", &r0);
     esg_surface_t *s2 = builtin("wing_p1", NULL, 0);
     esg_patch_t *p2 = make_patch(s2, 33, 17, 0.1, 1, 0, 1);
-    esg_solve_result_t r2 = solve1(p2, ESG_SPACE_PHYSICAL);
+    esg_solve_result_t r2 = solve_exact(p2);
     check_quadratic("T2", &r2);
     esg_solve_result_free(&r0);
     esg_solve_result_free(&r2);
@@ -350,6 +369,47 @@ START_TEST(bad_definitions)
 }
 END_TEST
 
+/* Every solver path gives the same grid: exact Newton, chord steps, grid
+   sequencing, both together (T2 and the monkey saddle with manual control). */
+START_TEST(solver_paths_agree)
+{
+    const char *names[2] = {"wing_p1", "monkey_saddle"};
+    const double lim[2][4] = {{0.1, 1, 0, 1}, {-1, 1, -1, 1}};
+    for (int c = 0; c < 2; c++) {
+        esg_surface_t *s = builtin(names[c], NULL, 0);
+        esg_patch_t *ref = NULL;
+        for (int path = 0; path < 4; path++) {
+            esg_patch_t *p = make_patch(s, 65, 33, lim[c][0], lim[c][1], lim[c][2], lim[c][3]);
+            esg_error_t err = {0};
+            ck_assert(esg_patch_set_control_box(p, 10, 30, 5, 20, 1.5, 0.8, &err) == ESG_OK);
+            esg_solve_opts_t opt;
+            esg_solve_opts_default(&opt);
+            opt.chord = path & 1;
+            opt.sequencing = (path & 2) ? 1 : 0;
+            esg_solve_result_t r = solve_opts(p, &opt);
+            printf("%s 65x33 chord=%d sequencing=%d: %d iterations (+%d coarse, %d levels), "
+                   "%d factorizations, residual %.2e",
+                   names[c], opt.chord, opt.sequencing, r.iterations, r.coarse_iterations,
+                   r.levels, r.factorizations, r.residual);
+            if (!ref) {
+                ref = p;
+                printf("\n");
+            } else {
+                double d = grid_dist(ref, p);
+                printf(", distance to exact Newton %.2e\n", d);
+                ck_assert_double_lt(d, 1e-9);
+                if (opt.sequencing)
+                    ck_assert_int_gt(r.levels, 1);
+                esg_patch_destroy(&p);
+            }
+            esg_solve_result_free(&r);
+        }
+        esg_patch_destroy(&ref);
+        esg_surface_destroy(&s);
+    }
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("solve");
@@ -362,6 +422,7 @@ int main(void)
     tcase_add_test(tc, manual_control_attracts);
     tcase_add_test(tc, jacobian_fd_every_builtin);
     tcase_add_test(tc, bad_definitions);
+    tcase_add_test(tc, solver_paths_agree);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
     srunner_run_all(sr, CK_NORMAL);

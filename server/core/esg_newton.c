@@ -189,25 +189,17 @@ static esg_status push_hist(esg_solve_result_t *res, const esg_iter_t *it, size_
     return ESG_OK;
 }
 
-esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t *shared,
-                     size_t nshared, const esg_solve_opts_t *opt_in, esg_progress_fn progress,
-                     void *progress_ctx, esg_solve_result_t *res, esg_error_t *err)
+/* One level of damped Newton from the patches' current grid. */
+static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_shared_t *shared,
+                         size_t nshared, const esg_solve_opts_t *opt, esg_progress_fn progress,
+                         void *progress_ctx, double t_start, esg_solve_result_t *res,
+                         esg_error_t *err)
 {
-    esg_solve_opts_t opt;
-    if (opt_in)
-        opt = *opt_in;
-    else
-        esg_solve_opts_default(&opt);
-    memset(res, 0, sizeof *res);
-    if (!(opt.tol > 0) || opt.max_iter < 0 || opt.max_backtrack < 0 || !(opt.freeze_tol >= 0))
-        return esg_error_set(err, ESG_EINVAL, "solve: bad solver options");
-
-    const double t_start = now();
     esg_status st = ESG_OK;
     lin_t L = {0};
-    size_t hcap = 0, nxyz = 0;
+    size_t hcap = res->nhist, nxyz = 0;
     double *x = NULL, *dx = NULL, *xt = NULL, *R = NULL, *Rt = NULL, *rhs = NULL, *xyz0 = NULL;
-    esg_system_t *S = esg_system_new(patches, np, shared, nshared, &opt, err);
+    esg_system_t *S = esg_system_new(patches, np, shared, nshared, opt, err);
     if (!S)
         return err ? err->status : ESG_EINVAL;
     const size_t n = S->n;
@@ -241,30 +233,46 @@ esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t 
 
     esg_triplets_t T;
     double t0 = now();
-    if ((st = esg_system_eval(S, R, &T, err)) != ESG_OK)
+    if ((st = esg_system_eval(S, R, NULL, err)) != ESG_OK)
         goto done;
-    double t_asm = now() - t0, t_eval = 0;
+    double t_res = now() - t0, t_eval = 0;
     double resid = esg_system_scaled_norm(S, R);
-    res->residual0 = res->residual = resid;
+    if (opt->seq_level == 0)
+        res->residual0 = resid;
+    res->residual = resid;
+    int have_factor = 0, force_factor = 0, it = 0;
 
-    for (int it = 1;; it++) {
-        if (esg_test_residual(resid, opt.tol) && frozen) {
+    for (;;) {
+        if (esg_test_residual(resid, opt->tol) && frozen) {
             res->converged = 1;
             break;
         }
-        if (it > opt.max_iter) {
+        if (it >= opt->max_iter) {
             st = esg_error_set(err, ESG_ENOCONV,
                                "solve: no convergence in %d iterations (scaled residual %.3g, "
                                "tolerance %.3g)",
-                               opt.max_iter, resid, opt.tol);
+                               opt->max_iter, resid, opt->tol);
             break;
         }
-        esg_iter_t info = {.iter = it, .frozen = frozen};
-        info.t_assemble = t_asm;
+        esg_iter_t info = {.iter = it + 1, .frozen = frozen, .level = opt->seq_level};
+        info.t_assemble = t_res;
         info.t_eval = t_eval;
-        if ((st = lin_factor(&L, (long)n, &T, &info.t_symbolic, &info.t_numeric, err)) != ESG_OK)
-            break;
-        res->nnz = (size_t)L.Ap[n];
+        info.chord = opt->chord && have_factor && !force_factor && frozen &&
+                     resid < opt->chord_tol;
+        if (!info.chord) {
+            t0 = now();
+            if ((st = esg_system_eval(S, R, &T, err)) != ESG_OK)
+                break;
+            info.t_assemble += now() - t0;
+            if ((st = lin_factor(&L, (long)n, &T, &info.t_symbolic, &info.t_numeric, err)) !=
+                ESG_OK)
+                break;
+            have_factor = 1;
+            if (opt->seq_level == 0)
+                res->factorizations++;
+            res->nnz = (size_t)L.Ap[n];
+        }
+        force_factor = 0;
         t0 = now();
         for (size_t r = 0; r < n; r++)
             rhs[r] = -R[r];
@@ -272,18 +280,20 @@ esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t 
             break;
         info.t_solve = now() - t0;
 
-        /* backtracking on the residual (control functions held fixed) */
         size_t o = 0;
         for (size_t q = 0; q < np; q++) {
             size_t m = 3 * (size_t)patches[q]->I * (size_t)patches[q]->J;
             memcpy(xyz0 + o, patches[q]->xyz, m * sizeof *xyz0);
             o += m;
         }
+        /* backtracking on the residual (control functions held fixed); a
+           chord step gets one full trial and must contract 10x */
         const double phi0 = merit(S, R);
         double lambda = 1.0;
         int accepted = 0;
         t_eval = 0;
-        for (int bt = 0; bt <= opt.max_backtrack; bt++, lambda *= 0.5) {
+        const int maxbt = info.chord ? 0 : opt->max_backtrack;
+        for (int bt = 0; bt <= maxbt; bt++, lambda *= 0.5) {
             for (size_t r = 0; r < n; r++)
                 xt[r] = x[r] + lambda * dx[r];
             clamp_to_domain(S, xt);
@@ -306,37 +316,60 @@ esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t 
                 goto done;
             }
             double phi = merit(S, Rt);
-            if (phi <= (1.0 - 1e-4 * lambda) * phi0 || phi == 0.0 ||
-                bt == opt.max_backtrack) {
+            if (info.chord) {
+                accepted = phi <= 1e-2 * phi0;
+                break;
+            }
+            if (phi <= (1.0 - 1e-4 * lambda) * phi0 || phi == 0.0 || bt == maxbt) {
                 accepted = 1;
                 break;
             }
         }
+        if (!accepted && info.chord) {
+            /* the old factorization no longer contracts: back, and refactor */
+            t0 = now();
+            if ((st = esg_system_set_x(S, x, err)) != ESG_OK)
+                break;
+            t_eval += now() - t0;
+            force_factor = 1;
+            continue;
+        }
         if (!accepted) {
             st = esg_error_set(err, ESG_ENOCONV,
-                               "solve: line search found no valid step at iteration %d", it);
+                               "solve: line search found no valid step at iteration %d",
+                               it + 1);
             goto done;
         }
+        it++;
         info.t_eval += t_eval;
         memcpy(x, xt, n * sizeof *x);
         info.lambda = lambda;
         info.step = max_move(S, xyz0) / S->h;
 
-        /* next residual and Jacobian; control recomputed until frozen */
-        if (!frozen)
-            update_control(S);
+        /* the next residual; control recomputed until frozen */
         t0 = now();
-        if ((st = esg_system_eval(S, R, &T, err)) != ESG_OK)
-            break;
-        t_asm = now() - t0;
+        if (!frozen) {
+            update_control(S);
+            if ((st = esg_system_eval(S, R, NULL, err)) != ESG_OK)
+                break;
+        } else {
+            double *tmp = R;
+            R = Rt;
+            Rt = tmp;
+        }
+        t_res = now() - t0;
         t_eval = 0;
         resid = esg_system_scaled_norm(S, R);
-        if (!frozen && resid < opt.freeze_tol)
+        if (!frozen && resid < opt->freeze_tol)
             frozen = 1;   /* METHOD §4: freeze on the residual, not an iteration count */
         info.residual = resid;
         info.elapsed = now() - t_start;
-        res->iterations = it;
-        res->residual = resid;
+        if (opt->seq_level == 0) {
+            res->iterations = it;
+            res->residual = resid;
+        } else {
+            res->coarse_iterations++;
+        }
         res->t_eval += info.t_eval;
         res->t_assemble += info.t_assemble;
         res->t_symbolic += info.t_symbolic;
@@ -352,7 +385,6 @@ esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t 
         }
     }
 done:
-    res->t_total = now() - t_start;
     lin_free(&L);
     free(x);
     free(dx);
@@ -362,5 +394,117 @@ done:
     free(rhs);
     free(xyz0);
     esg_system_destroy(&S);
+    return st;
+}
+
+/* Grid sequencing: can every patch be halved (odd node counts, coarse dims
+   >= 9), and is the system big enough to pay for it? */
+static int can_coarsen(esg_patch_t *const *patches, size_t np, const esg_solve_opts_t *opt)
+{
+    size_t nodes = 0;
+    for (size_t q = 0; q < np; q++) {
+        const esg_patch_t *p = patches[q];
+        if ((p->I - 1) % 2 || (p->J - 1) % 2 || (p->I - 1) / 2 + 1 < 9 ||
+            (p->J - 1) / 2 + 1 < 9)
+            return 0;
+        nodes += (size_t)p->I * (size_t)p->J;
+    }
+    if (opt->sequencing == 0)
+        return 0;
+    return opt->sequencing == 1 || nodes >= opt->seq_min_nodes;
+}
+
+/* The coarse copy of patch p: every other node, the same surface, edges and
+   control settings. */
+static esg_patch_t *coarsen(const esg_patch_t *p, esg_error_t *err)
+{
+    const int I = (p->I - 1) / 2 + 1, J = (p->J - 1) / 2 + 1;
+    esg_patch_t *c = esg_patch_new(p->name, p->surf, I, J, err);
+    if (!c)
+        return NULL;
+    memcpy(c->edge, p->edge, sizeof c->edge);
+    c->autoctl = p->autoctl;
+    memcpy(c->corner_guess, p->corner_guess, sizeof c->corner_guess);
+    for (int j = 0; j < J; j++)
+        for (int i = 0; i < I; i++) {
+            size_t kc = (size_t)i + (size_t)I * j, kf = (size_t)(2 * i) + (size_t)p->I * (2 * j);
+            c->fman[kc] = c->f[kc] = p->fman[kf];
+            c->gman[kc] = c->g[kc] = p->gman[kf];
+            c->uv[2 * kc] = p->uv[2 * kf];
+            c->uv[2 * kc + 1] = p->uv[2 * kf + 1];
+        }
+    if (esg_patch_evaluate(c, err) != ESG_OK)
+        esg_patch_destroy(&c);
+    return c;
+}
+
+/* Prolong a coarse solution onto the fine patch: coarse nodes are copied,
+   the others interpolated (bilinearly in index space) in parameter space. */
+static esg_status prolong(esg_patch_t *p, const esg_patch_t *c, esg_error_t *err)
+{
+    const int I = p->I;
+    for (int j = 0; j < p->J; j++)
+        for (int i = 0; i < I; i++) {
+            int i0 = i / 2, j0 = j / 2, i1 = i0 + (i & 1), j1 = j0 + (j & 1);
+            for (int q = 0; q < 2; q++) {
+#define CUV(a, b) c->uv[2 * ((size_t)(a) + (size_t)c->I * (size_t)(b)) + q]
+                p->uv[2 * ((size_t)i + (size_t)I * j) + q] =
+                    0.25 * (CUV(i0, j0) + CUV(i1, j0) + CUV(i0, j1) + CUV(i1, j1));
+#undef CUV
+            }
+        }
+    return esg_patch_evaluate(p, err);
+}
+
+static esg_status solve_level(esg_patch_t *const *patches, size_t np, const esg_shared_t *shared,
+                              size_t nshared, const esg_solve_opts_t *opt,
+                              esg_progress_fn progress, void *progress_ctx, double t_start,
+                              esg_solve_result_t *res, esg_error_t *err)
+{
+    if (can_coarsen(patches, np, opt)) {
+        esg_patch_t **coarse = calloc(np, sizeof *coarse);
+        esg_status st = coarse ? ESG_OK : esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
+        for (size_t q = 0; st == ESG_OK && q < np; q++)
+            if (!(coarse[q] = coarsen(patches[q], err)))
+                st = err ? err->status : ESG_ENOMEM;
+        if (st == ESG_OK) {
+            esg_solve_opts_t copt = *opt;
+            copt.seq_level = opt->seq_level + 1;
+            copt.sequencing = 1;
+            st = solve_level(coarse, np, shared, nshared, &copt, progress, progress_ctx, t_start,
+                             res, err);
+            for (size_t q = 0; st == ESG_OK && q < np; q++)
+                st = prolong(patches[q], coarse[q], err);
+        }
+        for (size_t q = 0; coarse && q < np; q++)
+            esg_patch_destroy(&coarse[q]);
+        free(coarse);
+        if (st != ESG_OK)
+            return st;
+        res->converged = 0;
+    }
+    if (opt->seq_level + 1 > res->levels)
+        res->levels = opt->seq_level + 1;
+    return newton(patches, np, shared, nshared, opt, progress, progress_ctx, t_start, res, err);
+}
+
+esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t *shared,
+                     size_t nshared, const esg_solve_opts_t *opt_in, esg_progress_fn progress,
+                     void *progress_ctx, esg_solve_result_t *res, esg_error_t *err)
+{
+    esg_solve_opts_t opt;
+    if (opt_in)
+        opt = *opt_in;
+    else
+        esg_solve_opts_default(&opt);
+    opt.seq_level = 0;
+    memset(res, 0, sizeof *res);
+    if (!(opt.tol > 0) || opt.max_iter < 0 || opt.max_backtrack < 0 || !(opt.freeze_tol >= 0) ||
+        !(opt.chord_tol >= 0) || opt.sequencing < -1 || opt.sequencing > 1)
+        return esg_error_set(err, ESG_EINVAL, "solve: bad solver options");
+    const double t_start = now();
+    esg_status st =
+        solve_level(patches, np, shared, nshared, &opt, progress, progress_ctx, t_start, res, err);
+    res->t_total = now() - t_start;
     return st;
 }

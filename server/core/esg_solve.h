@@ -21,6 +21,14 @@ typedef struct {
     double freeze_tol;   /* automatic control is recomputed every iteration     */
                          /* until the scaled residual is below this, then       */
                          /* frozen for the exact-Newton end game (1e-8)         */
+    int chord;           /* 1: below chord_tol, reuse the last factorization    */
+                         /* while it contracts the residual >= 10x per step      */
+                         /* (modified Newton); 0: a factorization per iteration  */
+    double chord_tol;    /* scaled residual below which chord steps are tried   */
+    int sequencing;      /* grid sequencing: 1 on, 0 off, -1 auto (on when the  */
+                         /* system has >= seq_min_nodes nodes)                   */
+    size_t seq_min_nodes; /* auto threshold (4096)                               */
+    int seq_level;       /* set by the driver: 0 on the finest level             */
 } esg_solve_opts_t;
 
 void esg_solve_opts_default(esg_solve_opts_t *opt);
@@ -32,6 +40,8 @@ typedef struct {
     double step;         /* max node displacement of the step / mean cell size  */
     double lambda;       /* damping factor taken (1 = full Newton step)          */
     int frozen;          /* control functions were frozen for this iteration     */
+    int chord;           /* the step reused an earlier factorization             */
+    int level;           /* grid-sequencing level (0 = finest)                   */
     double t_eval;       /* seconds: surface evaluation                          */
     double t_assemble;   /* seconds: residual + Jacobian assembly                */
     double t_symbolic;   /* seconds: symbolic analysis (first iteration only)    */
@@ -54,6 +64,9 @@ typedef struct {
     esg_iter_t *hist;    /* owned: per-iteration history                        */
     size_t unknowns;     /* size of the global system                           */
     size_t nnz;          /* nonzeros of its matrix                              */
+    int factorizations;  /* numeric factorizations on the finest level          */
+    int levels;          /* grid-sequencing levels used (1 = none)              */
+    int coarse_iterations; /* Newton iterations on all coarser levels           */
     double t_eval, t_assemble, t_symbolic, t_numeric, t_solve, t_total; /* sums */
 } esg_solve_result_t;
 

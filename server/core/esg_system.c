@@ -31,6 +31,11 @@ void esg_solve_opts_default(esg_solve_opts_t *opt)
     opt->max_iter = 50;
     opt->max_backtrack = 20;
     opt->freeze_tol = 1e-8;
+    opt->chord = 1;
+    opt->chord_tol = 1e-4;
+    opt->sequencing = -1;
+    opt->seq_min_nodes = 4096;
+    opt->seq_level = 0;
 }
 
 /* Fill the stencil data of patch q: the surface's derivatives (physical
