@@ -23,8 +23,8 @@ endif
 
 # pkg-config answers are looked up once, on first use (after scripts/deps.sh).
 memo = $(eval $1 := $(shell $2))$($1)
-PKG_CFLAGS = $(call memo,PKG_CFLAGS,pkg-config --cflags libzmq libcjson check)
-PKG_LIBS   = $(call memo,PKG_LIBS,pkg-config --libs libzmq libcjson)
+PKG_CFLAGS = $(call memo,PKG_CFLAGS,pkg-config --cflags libzmq libcjson cairo check)
+PKG_LIBS   = $(call memo,PKG_LIBS,pkg-config --libs libzmq libcjson cairo)
 CHECK_LIBS = $(call memo,CHECK_LIBS,pkg-config --libs check)
 
 CPPFLAGS := -Iserver/core -Iserver -Iproto -Iclient -I/usr/include/suitesparse \
@@ -32,7 +32,9 @@ CPPFLAGS := -Iserver/core -Iserver -Iproto -Iclient -I/usr/include/suitesparse \
 CFLAGS_ALL = -std=c11 $(OPT) $(WARN) -pthread -MMD -MP $(PKG_CFLAGS) $(CFLAGS)
 # OpenBLAS is named before UMFPACK so that its BLAS symbols bind first.
 LA_LIBS := -Wl,--no-as-needed -lopenblas -Wl,--as-needed -lumfpack -lamd -lsuitesparseconfig
-LDLIBS_ALL = $(PKG_LIBS) $(LA_LIBS) -lm -pthread $(LDFLAGS)
+# Debian's libcgns-dev ships no pkg-config file.
+CGNS_LIBS := -lcgns
+LDLIBS_ALL = $(PKG_LIBS) $(CGNS_LIBS) $(LA_LIBS) -lm -pthread $(LDFLAGS)
 
 CORE_SRC   := $(wildcard server/core/*.c)
 PROTO_SRC  := $(wildcard proto/*.c)

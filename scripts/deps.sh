@@ -19,6 +19,11 @@ need_pc libcjson libcjson-dev
 need_pc check check
 need_pc openblas libopenblas-dev
 need_file /usr/include/suitesparse/umfpack.h libsuitesparse-dev
+need_pc cairo libcairo2-dev
+# Debian's CGNS has no pkg-config file: the header, then -lcgns (HDF5 inside).
+need_file /usr/include/cgnslib.h libcgns-dev
+# cgnscheck (tests/test_cgns validates every file it writes) is in cgns-convert.
+need_file /usr/bin/cgnscheck cgns-convert
 
 [ -z "$missing" ] && exit 0
 
