@@ -79,6 +79,36 @@ static esg_status write_text(const char *path, const char *text, esg_error_t *er
     return ESG_OK;
 }
 
+/* Add to every block of the report the ranges of the effective control
+   functions, "control": {"f_min", "f_max", "g_min", "g_max", "fg_min",
+   "fg_max"} (fg = f + g, the thesis' shading); 0 on OOM. */
+static int add_control_ranges(cJSON *rep, esg_patch_t *const *patches, size_t np)
+{
+    cJSON *blocks = cJSON_GetObjectItemCaseSensitive(rep, "blocks");
+    for (size_t q = 0; q < np; q++) {
+        cJSON *b = cJSON_GetArrayItem(blocks, (int)q);
+        const esg_patch_t *p = patches[q];
+        size_t n = (size_t)p->I * (size_t)p->J;
+        double lo[3] = {p->f[0], p->g[0], p->f[0] + p->g[0]}, hi[3] = {lo[0], lo[1], lo[2]};
+        for (size_t k = 1; k < n; k++) {
+            double v[3] = {p->f[k], p->g[k], p->f[k] + p->g[k]};
+            for (int c = 0; c < 3; c++) {
+                lo[c] = v[c] < lo[c] ? v[c] : lo[c];
+                hi[c] = v[c] > hi[c] ? v[c] : hi[c];
+            }
+        }
+        cJSON *o = b ? cJSON_AddObjectToObject(b, "control") : NULL;
+        if (!o || !esg_json_add_number(o, "f_min", lo[0]) ||
+            !esg_json_add_number(o, "f_max", hi[0]) ||
+            !esg_json_add_number(o, "g_min", lo[1]) ||
+            !esg_json_add_number(o, "g_max", hi[1]) ||
+            !esg_json_add_number(o, "fg_min", lo[2]) ||
+            !esg_json_add_number(o, "fg_max", hi[2]))
+            return 0;
+    }
+    return 1;
+}
+
 static esg_status write_outputs(const char *dir, const esg_case_t *c,
                                 const esg_solve_result_t *res, esg_p3d_format fmt,
                                 esg_error_t *err)
@@ -89,7 +119,7 @@ static esg_status write_outputs(const char *dir, const esg_case_t *c,
         return esg_error_set(err, ESG_ENOMEM, "out of memory");
     esg_status st = ESG_OK;
     cJSON *rep = esg_report_json(c->name, c->patch, c->npatch, res);
-    char *text = rep ? esg_json_print(rep) : NULL;
+    char *text = rep && add_control_ranges(rep, c->patch, c->npatch) ? esg_json_print(rep) : NULL;
     cJSON_Delete(rep);
     if (!text) {
         st = esg_error_set(err, ESG_ENOMEM, "out of memory building report.json");
