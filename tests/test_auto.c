@@ -2,8 +2,10 @@
    METHOD §4): parameterization independence with curvature control (T3 swept
    wing, a reparameterized monkey saddle), the T5 monkey saddle against the
    independent reference, C = 0, the chord curvature on solved grids against
-   Euler's formula, and the T6-T8 surfaces converging without folds. */
+   Euler's formula, the T6-T8 surfaces converging without folds, and the
+   shipped examples of automatic control. */
 #include "esg_builtin.h"
+#include "esg_case.h"
 #include "esg_control.h"
 #include "esg_patch.h"
 #include "esg_quality.h"
@@ -188,6 +190,34 @@ START_TEST(t5_monkey_saddle)
     free(f0);
     esg_solve_result_free(&r);
     esg_patch_destroy(&p);
+    esg_surface_destroy(&s);
+}
+END_TEST
+
+START_TEST(t5_small_a)
+{
+    /* the sweep's a = 0.1 and 0.3: |kappa l|^a is steep at 0, and the
+       straight lines through the saddle point carry round-off curvature;
+       without the |kappa l| < 1e-10 floor (esg_control.h) these runs stall
+       (measured: scaled residual 6e-4 and 7e-7 after 50 iterations). With
+       it they converge, and the straight-line nodes get f + g = 2 exactly. */
+    static const double as[] = {0.1, 0.3};
+    esg_surface_t *s = builtin("monkey_saddle", NULL, 0);
+    for (int k = 0; k < 2; k++) {
+        esg_patch_t *p = make_patch(s, 27, 27, -1, 1, -1, 1, 0.2, as[k]);
+        esg_solve_result_t r = solve(p, 0);
+        double lo, hi;
+        fg_range(p, &lo, &hi);
+        printf("T5 C=0.2 a=%g: %d iterations (frozen from %d), f+g [%.17g, %.6f]\n", as[k],
+               r.iterations, first_frozen(&r), lo, hi);
+        ck_assert_double_eq(lo, 2.0);
+        ck_assert_double_gt(hi, 2.4);
+        esg_quality_t q;
+        esg_quality_compute(p, &q);
+        ck_assert_uint_eq(q.folded, 0);
+        esg_solve_result_free(&r);
+        esg_patch_destroy(&p);
+    }
     esg_surface_destroy(&s);
 }
 END_TEST
@@ -458,6 +488,61 @@ START_TEST(t8_mobius)
 }
 END_TEST
 
+/* ---- the shipped examples ------------------------------------------------ */
+
+/* Load examples/NAME.json, TFI, solve with its own solver options; must
+   converge without folds. Caller destroys the case. */
+static esg_case_t *run_example(const char *name)
+{
+    char path[128];
+    snprintf(path, sizeof path, "examples/%s.json", name);
+    esg_case_t *c = NULL;
+    esg_error_t err = {0};
+    ck_assert_msg(esg_case_load(path, &c, &err) == ESG_OK, "%s: %s", path, err.msg);
+    for (size_t k = 0; k < c->npatch; k++) {
+        ck_assert_msg(c->patch[k]->autoctl.enabled, "%s: no automatic control", path);
+        ck_assert_msg(esg_patch_init_tfi(c->patch[k], &err) == ESG_OK, "%s: %s", path, err.msg);
+    }
+    esg_solve_result_t res;
+    esg_status st = esg_solve(c->patch, c->npatch, c->shared, c->nshared, &c->opt, NULL, NULL,
+                              &res, &err);
+    ck_assert_msg(st == ESG_OK && res.converged, "%s: %s", path, err.msg);
+    for (size_t k = 0; k < c->npatch; k++) {
+        esg_quality_t q;
+        esg_quality_compute(c->patch[k], &q);
+        double lo, hi;
+        fg_range(c->patch[k], &lo, &hi);
+        printf("example %s: %d iterations, block %s f+g [%.4f, %.4f], folded %zu\n", name,
+               res.iterations, c->patch[k]->name, lo, hi, q.folded);
+        ck_assert_uint_eq(q.folded, 0);
+    }
+    esg_solve_result_free(&res);
+    return c;
+}
+
+START_TEST(examples_run)
+{
+    static const char *const names[] = {"t6", "t7", "t8"};
+    for (size_t k = 0; k < sizeof names / sizeof names[0]; k++) {
+        esg_case_t *c = run_example(names[k]);
+        esg_case_destroy(&c);
+    }
+    /* t3-p1 and t3-p2 give one grid; t5 has the reference range */
+    esg_case_t *a = run_example("t3-p1"), *b = run_example("t3-p2");
+    double d = esg_grid_distance(a->patch[0], b->patch[0]);
+    printf("examples t3-p1 / t3-p2: max distance %.3g\n", d);
+    ck_assert_double_lt(d, 1e-8);
+    esg_case_destroy(&a);
+    esg_case_destroy(&b);
+    esg_case_t *c = run_example("t5");
+    double lo, hi;
+    fg_range(c->patch[0], &lo, &hi);
+    ck_assert_double_lt(fabs(lo - 2.000), 0.01);
+    ck_assert_double_lt(fabs(hi - 3.031), 0.01);
+    esg_case_destroy(&c);
+}
+END_TEST
+
 static Suite *auto_suite(void)
 {
     Suite *s = suite_create("auto");
@@ -466,6 +551,7 @@ static Suite *auto_suite(void)
     tcase_add_test(c, t3_swept_wing);
     tcase_add_test(c, t3_early_freeze_differs);
     tcase_add_test(c, t5_monkey_saddle);
+    tcase_add_test(c, t5_small_a);
     tcase_add_test(c, t5_C0_is_uncontrolled);
     tcase_add_test(c, t5_reparameterized);
     tcase_add_test(c, curvature_on_solved_grids);
@@ -474,6 +560,10 @@ static Suite *auto_suite(void)
     tcase_add_test(c, t7_hyperboloid);
     tcase_add_test(c, t8_mobius);
     suite_add_tcase(s, c);
+    TCase *e = tcase_create("examples");
+    tcase_set_timeout(e, 60);
+    tcase_add_test(e, examples_run);
+    suite_add_tcase(s, e);
     return s;
 }
 
