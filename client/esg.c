@@ -1,0 +1,537 @@
+/* esg.c: bin/esg, the command-line client of esgd: hello, status, stats,
+   solve (a case file through the daemon, writing what `esgd run` writes),
+   get (a solved grid as JSON) and export (grid files into the daemon's
+   --export-dir). */
+#include "esg_json.h"
+#include "esg_writer.h"
+#include "lib/esg_client.h"
+#include "lib/esg_client_case.h"
+
+#include <errno.h>
+#include <limits.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#define PROG "esg"
+#define DEFAULT_SERVER "tcp://127.0.0.1:5570"
+
+static void usage(FILE *fp)
+{
+    fprintf(fp,
+            "usage: esg [--server EP] [--timeout S] COMMAND [args]\n"
+            "commands:\n"
+            "  hello                    protocol, version, capabilities and limits (JSON)\n"
+            "  status                   the daemon's state, and the session's with --session-file\n"
+            "  stats                    the daemon's counters\n"
+            "  solve CASE.json --out DIR  solve through the daemon; writes DIR/report.json,\n"
+            "                           DIR/grid.xyz, DIR/grid.vtm and .vts as `esgd run` does\n"
+            "  get --patch NAME         a solved grid as JSON (needs --session-file)\n"
+            "  export --format F --path REL  write grid files into the daemon's --export-dir\n"
+            "                           (F: plot3d, plot3d-ascii, vtk; needs --session-file)\n"
+            "options:\n"
+            "  --server EP              daemon endpoint (default " DEFAULT_SERVER ")\n"
+            "  --timeout S              longest silence from the daemon, seconds (default 60)\n"
+            "  --session-file FILE      join the session named in FILE (esg-engine writes one)\n"
+            "  --keep-session FILE      solve: keep the session open and write its FILE\n"
+            "  --format ascii|binary    solve: Plot3D flavour (default binary)\n"
+            "  --json                   solve: fetch the grids as JSON arrays, not binary frames\n"
+            "  --fields a,b,...         get: among xyz, uv, f, g, quality (default all)\n"
+            "  --summary                solve: print one summary line on stdout\n"
+            "  --quiet, -q              no progress lines\n"
+            "  --help, -h               this text\n"
+            "Exit status: 0 success; 1 failure (message on stderr); 2 usage error.\n");
+}
+
+typedef struct {
+    const char *server, *command, *case_path, *out, *session_file, *keep_session;
+    const char *patch, *fields, *format, *path;
+    double timeout;
+    int quiet, json, summary;
+    esg_p3d_format p3d;
+} args_t;
+
+/* ---- small helpers ---- */
+
+static int fail(const char *what, const esg_rpc_fault_t *f, int rc)
+{
+    fprintf(stderr, PROG ": %s: %s (%s %d)\n", what, f->msg,
+            rc > 0 ? "client" : esg_rpc_code_name(rc), rc);
+    return 1;
+}
+
+static void print_json(const cJSON *x)
+{
+    char *t = cJSON_Print(x);
+    if (t)
+        printf("%s\n", t);
+    free(t);
+}
+
+static int make_dirs(const char *dir)
+{
+    char p[PATH_MAX];
+    if (snprintf(p, sizeof p, "%s", dir) >= (int)sizeof p) {
+        errno = ENAMETOOLONG;
+        return -1;
+    }
+    size_t n = strlen(p);
+    for (size_t k = 1; k <= n; k++) {
+        if (p[k] != '/' && p[k] != '\0')
+            continue;
+        char c = p[k];
+        p[k] = '\0';
+        if (mkdir(p, 0777) != 0 && errno != EEXIST)
+            return -1;
+        p[k] = c;
+    }
+    struct stat sb;
+    if (stat(dir, &sb) != 0)
+        return -1;
+    if (!S_ISDIR(sb.st_mode)) {
+        errno = ENOTDIR;
+        return -1;
+    }
+    return 0;
+}
+
+static int write_text(const char *path, const char *text)
+{
+    FILE *fp = fopen(path, "wb");
+    if (!fp)
+        return -1;
+    size_t n = strlen(text);
+    int bad = fwrite(text, 1, n, fp) != n || fputc('\n', fp) == EOF;
+    bad |= fclose(fp) != 0;
+    return bad ? -1 : 0;
+}
+
+/* Join the session of a session file, or open a new one. *opened says
+   which. */
+static int bind_session(esg_client_t *cl, const args_t *a, int *opened, char *sid, char *tok,
+                        size_t n)
+{
+    esg_rpc_fault_t f = {0};
+    esg_msg_t rep;
+    cJSON *p = NULL;
+    *opened = !a->session_file;
+    if (a->session_file) {
+        FILE *fp = fopen(a->session_file, "rb");
+        char buf[1024];
+        size_t len = fp ? fread(buf, 1, sizeof buf, fp) : 0;
+        if (fp)
+            fclose(fp);
+        esg_error_t e = {0};
+        cJSON *sf = len ? esg_json_parse(buf, len, &e) : NULL;
+        const char *id = esg_client_str(sf, "session"), *t = esg_client_str(sf, "token");
+        if (!id || !t) {
+            fprintf(stderr, PROG ": --session-file %s: not a session file (%s)\n",
+                    a->session_file, fp ? e.msg : strerror(errno));
+            cJSON_Delete(sf);
+            return 1;
+        }
+        p = cJSON_CreateObject();
+        cJSON_AddStringToObject(p, "session", id);
+        cJSON_AddStringToObject(p, "token", t);
+        cJSON_Delete(sf);
+    }
+    int rc = esg_client_call(cl, a->session_file ? "session.resume" : "session.open", p,
+                             a->timeout, &rep, &f);
+    if (rc)
+        return fail(a->session_file ? "session.resume" : "session.open", &f, rc);
+    snprintf(sid, n, "%s", esg_client_str(rep.result, "session"));
+    snprintf(tok, n, "%s", esg_client_str(rep.result, "token"));
+    esg_msg_clear(&rep);
+    return 0;
+}
+
+static int write_session_file(const char *path, const char *id, const char *token,
+                              const char *server)
+{
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "session", id);
+    cJSON_AddStringToObject(o, "token", token);
+    cJSON_AddStringToObject(o, "server", server);
+    char *text = esg_json_print(o);
+    cJSON_Delete(o);
+    int rc = text ? write_text(path, text) : -1;
+    free(text);
+    return rc;
+}
+
+/* ---- progress ---- */
+
+typedef struct {
+    int tty;
+    int lines;
+} progress_t;
+
+static void on_progress(void *ctx, const esg_msg_t *m)
+{
+    progress_t *p = ctx;
+    if (strcmp(m->method, "progress") != 0)
+        return;
+    double it = esg_client_num(m->params, "iteration");
+    double res = esg_client_num(m->params, "residual");
+    double el = esg_client_num(m->params, "elapsed");
+    if (p->tty)
+        fprintf(stderr, "\r  iteration %3.0f  residual %.3e  elapsed %.3fs   ", it, res, el);
+    else
+        fprintf(stderr, "iteration %.0f  residual %.3e  elapsed %.3fs\n", it, res, el);
+    p->lines++;
+}
+
+/* ---- solve ---- */
+
+/* Fetch one patch's grid (binary frames or JSON) into the local patch, so
+   that the core's writers produce the files. */
+static int fetch_patch(esg_client_t *cl, const args_t *a, esg_patch_t *p)
+{
+    cJSON *params = cJSON_CreateObject(), *fields = cJSON_CreateArray();
+    cJSON_AddStringToObject(params, "patch", p->name);
+    const char *const want[] = {"xyz", "uv", "f", "g"};
+    for (size_t k = 0; k < 4; k++)
+        cJSON_AddItemToArray(fields, cJSON_CreateString(want[k]));
+    cJSON_AddItemToObject(params, "fields", fields);
+    cJSON_AddBoolToObject(params, "binary", !a->json);
+    esg_rpc_fault_t f = {0};
+    esg_msg_t rep;
+    int rc = esg_client_call(cl, "grid.get", params, a->timeout, &rep, &f);
+    if (rc)
+        return fail(p->name, &f, rc);
+    size_t n = (size_t)p->I * (size_t)p->J;
+    struct {
+        const char *key;
+        double *dst;
+        size_t cols;
+    } arr[] = {{"xyz", p->xyz, 3}, {"uv", p->uv, 2}, {"f", p->f, 1}, {"g", p->g, 1}};
+    double *buf = NULL;
+    size_t cap = 0, got = 0;
+    rc = 0;
+    if (esg_client_num(rep.result, "I") != p->I || esg_client_num(rep.result, "J") != p->J) {
+        fprintf(stderr, PROG ": grid.get %s: dims differ from the case\n", p->name);
+        rc = 1;
+    }
+    for (size_t k = 0; !rc && k < 4; k++) {
+        char path[32];
+        snprintf(path, sizeof path, "result.%s", arr[k].key);
+        if (esg_msg_get_array(&rep, cJSON_GetObjectItemCaseSensitive(rep.result, arr[k].key),
+                              path, arr[k].cols, n, &buf, &cap, &got, &f) ||
+            got != n) {
+            fprintf(stderr, PROG ": grid.get %s: %s\n", p->name, f.msg[0] ? f.msg : "short");
+            rc = 1;
+        } else {
+            memcpy(arr[k].dst, buf, n * arr[k].cols * sizeof *buf);
+        }
+    }
+    free(buf);
+    esg_msg_clear(&rep);
+    return rc;
+}
+
+/* The worst of each quality measure over the report's blocks. */
+static void summary_quality(const cJSON *report, double *orth, double *skew, double *folded)
+{
+    *orth = *skew = *folded = 0;
+    const cJSON *blocks = cJSON_GetObjectItemCaseSensitive(report, "blocks");
+    for (const cJSON *b = blocks ? blocks->child : NULL; b; b = b->next) {
+        const cJSON *q = cJSON_GetObjectItemCaseSensitive(b, "quality");
+        *orth = fmax(*orth, esg_client_num(q, "orth_max"));
+        *skew = fmax(*skew, esg_client_num(q, "skew_max"));
+        *folded += esg_client_num(q, "folded");
+    }
+}
+
+static int cmd_solve(esg_client_t *cl, const args_t *a)
+{
+    if (!a->case_path || !a->out) {
+        fprintf(stderr, PROG ": solve needs CASE.json and --out DIR\n");
+        return 2;
+    }
+    double t0 = esg_rpc_now();
+    cJSON *root = NULL, *report = NULL;
+    esg_case_t *c = NULL;
+    esg_error_t e = {0};
+    int rc = 1, opened = 0, converged = 0;
+    char sid[64] = "", tok[64] = "", path[PATH_MAX + 32];
+    esg_rpc_fault_t f = {0};
+    esg_msg_t rep;
+    if (esg_case_read(a->case_path, &root, &c, &e) != ESG_OK) {
+        fprintf(stderr, PROG ": %s: %s\n", a->case_path, e.msg);
+        return 1;
+    }
+    if (make_dirs(a->out) != 0) {
+        fprintf(stderr, PROG ": --out %s: cannot create the directory: %s\n", a->out,
+                strerror(errno));
+        goto done;
+    }
+    if (bind_session(cl, a, &opened, sid, tok, sizeof sid))
+        goto done;
+    int crc = esg_client_send_case(cl, root, a->timeout, &f);
+    if (crc) {
+        fail(a->case_path, &f, crc);
+        goto done;
+    }
+    progress_t prog = {.tty = isatty(STDERR_FILENO)};
+    esg_client_on_notify(cl, on_progress, &prog);
+    cJSON *sp = cJSON_CreateObject();
+    const cJSON *solver = cJSON_GetObjectItemCaseSensitive(root, "solver");
+    if (solver)
+        cJSON_AddItemToObject(sp, "solver", cJSON_Duplicate(solver, 1));
+    cJSON_AddBoolToObject(sp, "progress", !a->quiet);
+    int src = esg_client_call(cl, "solve", sp, a->timeout, &rep, &f);
+    if (prog.tty && prog.lines)
+        fputc('\n', stderr);
+    esg_client_on_notify(cl, NULL, NULL);
+    int iterations = -1;
+    double t_solve = NAN;
+    if (src == 0) {
+        converged = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(rep.result, "converged"));
+        iterations = (int)esg_client_num(rep.result, "iterations");
+        t_solve = esg_client_num(cJSON_GetObjectItemCaseSensitive(rep.result, "time"), "total");
+        esg_msg_clear(&rep);
+    } else if (src != ESG_RPC_SOLVE_FAILED || !strstr(f.msg, "converge")) {
+        fail("solve", &f, src);
+        goto done;
+    }
+    /* The report and the grids, even of an unconverged solve (as esgd run). */
+    cJSON *gp = cJSON_CreateObject();
+    cJSON_AddStringToObject(gp, "format", "report");
+    cJSON_AddStringToObject(gp, "case", c->name);
+    int grc = esg_client_call(cl, "grid.get", gp, a->timeout, &rep, &f);
+    if (grc) {
+        fail("grid.get report", &f, grc);
+        goto done;
+    }
+    report = cJSON_Duplicate(rep.result, 1);
+    esg_msg_clear(&rep);
+    char *text = report ? esg_json_print(report) : NULL;
+    snprintf(path, sizeof path, "%s/report.json", a->out);
+    if (!text || write_text(path, text)) {
+        fprintf(stderr, PROG ": %s: cannot write: %s\n", path, strerror(errno));
+        free(text);
+        goto done;
+    }
+    free(text);
+    for (size_t k = 0; k < c->npatch; k++)
+        if (fetch_patch(cl, a, c->patch[k]))
+            goto done;
+    snprintf(path, sizeof path, "%s/grid.xyz", a->out);
+    if (esg_write_plot3d(path, (const esg_patch_t *const *)c->patch, c->npatch, a->p3d, &e) ||
+        esg_write_vtk(a->out, "grid", (const esg_patch_t *const *)c->patch, c->npatch, &e)) {
+        fprintf(stderr, PROG ": writing the grids: %s\n", e.msg);
+        goto done;
+    }
+    if (src) {
+        fprintf(stderr, PROG ": %s: %s; wrote %s\n", a->case_path, f.msg, a->out);
+        goto done;
+    }
+    rc = 0;
+    double wall = esg_rpc_now() - t0;
+    if (!a->quiet)
+        fprintf(stderr, PROG ": %s: converged in %d iterations (solve %.3fs, %.3fs end to end); "
+                        "wrote %s\n",
+                a->case_path, iterations, t_solve, wall, a->out);
+    if (a->summary) {
+        double orth, skew, folded;
+        summary_quality(report, &orth, &skew, &folded);
+        printf("%s %s %d %.4f %.4f %.3f %.4f %.0f\n", c->name, converged ? "yes" : "no",
+               iterations, t_solve, wall, orth, skew, folded);
+    }
+done:
+    if (opened && sid[0]) {
+        if (a->keep_session) {
+            if (write_session_file(a->keep_session, sid, tok, a->server)) {
+                fprintf(stderr, PROG ": --keep-session %s: %s\n", a->keep_session,
+                        strerror(errno));
+                rc = 1;
+            }
+        } else if (esg_client_call(cl, "session.close", NULL, a->timeout, &rep, &f) == 0) {
+            esg_msg_clear(&rep);
+        }
+    }
+    cJSON_Delete(report);
+    cJSON_Delete(root);
+    esg_case_destroy(&c);
+    return rc;
+}
+
+/* ---- the other commands ---- */
+
+static int cmd_simple(esg_client_t *cl, const args_t *a, const char *method, cJSON *params)
+{
+    esg_rpc_fault_t f = {0};
+    esg_msg_t rep;
+    int rc = esg_client_call(cl, method, params, a->timeout, &rep, &f);
+    if (rc)
+        return fail(method, &f, rc);
+    print_json(rep.result);
+    esg_msg_clear(&rep);
+    return 0;
+}
+
+static int cmd_session(esg_client_t *cl, const args_t *a, const char *method, cJSON *params)
+{
+    if (!a->session_file) {
+        cJSON_Delete(params);
+        fprintf(stderr, PROG ": %s needs --session-file FILE\n", a->command);
+        return 2;
+    }
+    int opened;
+    char sid[64], tok[64];
+    if (bind_session(cl, a, &opened, sid, tok, sizeof sid)) {
+        cJSON_Delete(params);
+        return 1;
+    }
+    return cmd_simple(cl, a, method, params);
+}
+
+static cJSON *get_params(const args_t *a)
+{
+    cJSON *p = cJSON_CreateObject();
+    cJSON_AddStringToObject(p, "patch", a->patch ? a->patch : "");
+    cJSON_AddBoolToObject(p, "binary", 0);
+    if (a->fields) {
+        cJSON *arr = cJSON_AddArrayToObject(p, "fields");
+        char buf[256];
+        snprintf(buf, sizeof buf, "%s", a->fields);
+        for (char *save = NULL, *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save))
+            cJSON_AddItemToArray(arr, cJSON_CreateString(t));
+    }
+    return p;
+}
+
+static int parse_args(int argc, char **argv, args_t *a)
+{
+    for (int k = 1; k < argc; k++) {
+        const char *s = argv[k];
+        if (!strcmp(s, "-h") || !strcmp(s, "--help")) {
+            usage(stdout);
+            return 1;
+        }
+        if (!strcmp(s, "-q") || !strcmp(s, "--quiet")) {
+            a->quiet = 1;
+            continue;
+        }
+        if (!strcmp(s, "--json")) {
+            a->json = 1;
+            continue;
+        }
+        if (!strcmp(s, "--summary")) {
+            a->summary = 1;
+            continue;
+        }
+        if (s[0] != '-') {
+            if (!a->command)
+                a->command = s;
+            else if (!a->case_path)
+                a->case_path = s;
+            else {
+                fprintf(stderr, PROG ": unexpected argument '%s'\n", s);
+                return 2;
+            }
+            continue;
+        }
+        if (k + 1 >= argc) {
+            fprintf(stderr, PROG ": %s needs a value (or unknown option; esg --help)\n", s);
+            return 2;
+        }
+        const char *v = argv[++k];
+        if (!strcmp(s, "--server")) {
+            a->server = v;
+        } else if (!strcmp(s, "--timeout")) {
+            char *end;
+            a->timeout = strtod(v, &end);
+            if (end == v || *end || !(a->timeout > 0 && a->timeout <= 86400)) {
+                fprintf(stderr, PROG ": --timeout must be seconds in (0, 86400]\n");
+                return 2;
+            }
+        } else if (!strcmp(s, "--out")) {
+            a->out = v;
+        } else if (!strcmp(s, "--session-file")) {
+            a->session_file = v;
+        } else if (!strcmp(s, "--keep-session")) {
+            a->keep_session = v;
+        } else if (!strcmp(s, "--patch")) {
+            a->patch = v;
+        } else if (!strcmp(s, "--fields")) {
+            a->fields = v;
+        } else if (!strcmp(s, "--path")) {
+            a->path = v;
+        } else if (!strcmp(s, "--format")) {
+            a->format = v;
+        } else {
+            fprintf(stderr, PROG ": unknown option '%s' (esg --help)\n", s);
+            return 2;
+        }
+    }
+    if (!a->command) {
+        fprintf(stderr, PROG ": no command given\n");
+        usage(stderr);
+        return 2;
+    }
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    args_t a = {.server = DEFAULT_SERVER, .timeout = 60, .p3d = ESG_P3D_BINARY};
+    int pr = parse_args(argc, argv, &a);
+    if (pr)
+        return pr == 1 ? 0 : 2;
+    const char *cmd = a.command;
+    static const char *const known[] = {"hello", "status", "stats", "solve", "get", "export",
+                                        NULL};
+    int ok = 0;
+    for (size_t k = 0; known[k]; k++)
+        ok |= strcmp(cmd, known[k]) == 0;
+    if (!ok) {
+        fprintf(stderr, PROG ": unknown command '%s' (esg --help)\n", cmd);
+        return 2;
+    }
+    if (!strcmp(cmd, "solve") && a.format) {
+        if (!strcmp(a.format, "ascii"))
+            a.p3d = ESG_P3D_ASCII;
+        else if (strcmp(a.format, "binary")) {
+            fprintf(stderr, PROG ": solve --format must be ascii or binary\n");
+            return 2;
+        }
+    }
+    if (!strcmp(cmd, "export") && (!a.format || !a.path)) {
+        fprintf(stderr, PROG ": export needs --format F and --path REL\n");
+        return 2;
+    }
+    if (!strcmp(cmd, "get") && !a.patch) {
+        fprintf(stderr, PROG ": get needs --patch NAME\n");
+        return 2;
+    }
+    esg_rpc_fault_t f = {0};
+    esg_client_t *cl = esg_client_connect(a.server, PROG, a.timeout, &f);
+    if (!cl) {
+        fprintf(stderr, PROG ": %s: %s\n", a.server, f.msg);
+        return 1;
+    }
+    int rc;
+    if (!strcmp(cmd, "hello")) {
+        print_json(esg_client_hello(cl));
+        rc = 0;
+    } else if (!strcmp(cmd, "status")) {
+        rc = a.session_file ? cmd_session(cl, &a, "status", NULL) : cmd_simple(cl, &a, "status", NULL);
+    } else if (!strcmp(cmd, "stats")) {
+        rc = cmd_simple(cl, &a, "stats", NULL);
+    } else if (!strcmp(cmd, "solve")) {
+        rc = cmd_solve(cl, &a);
+    } else if (!strcmp(cmd, "get")) {
+        rc = cmd_session(cl, &a, "grid.get", get_params(&a));
+    } else {
+        cJSON *p = cJSON_CreateObject();
+        cJSON_AddStringToObject(p, "format", a.format);
+        cJSON_AddStringToObject(p, "path", a.path);
+        rc = cmd_session(cl, &a, "export", p);
+    }
+    esg_client_destroy(&cl);
+    return rc;
+}

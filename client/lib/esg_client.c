@@ -1,0 +1,324 @@
+/* esg_client.c: libesgclient: a DEALER connection to esgd, calls with bulk
+   frames, notifications, and requests served while waiting. */
+#include "esg_client.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <zmq.h>
+
+/* Frames kept per incoming message; more are drained and the message is
+   dropped (an eval batch of 4M points is 576 frames of 1 MB). */
+#define CLIENT_MAX_FRAMES 8192
+
+struct esg_client {
+    void *ctx;                   /* owned ZeroMQ context                     */
+    void *sock;                  /* DEALER                                   */
+    esg_out_t *out;              /* requests                                 */
+    esg_out_t *sout;             /* replies to the daemon's requests          */
+    esg_in_t *in;                /* received messages                        */
+    unsigned long seq;           /* request ids "c<seq>"                      */
+    cJSON *hello;                /* owned hello result                        */
+    esg_client_notify_fn on_notify;
+    void *notify_ctx;
+    esg_client_request_fn on_request;
+    void *request_ctx;
+    unsigned long dropped;
+};
+
+static int transport(esg_rpc_fault_t *f, const char *what)
+{
+    return esg_rpc_fault(f, ESG_CLIENT_ETRANSPORT, "%s: %s", what, zmq_strerror(errno));
+}
+
+esg_out_t *esg_client_out(esg_client_t *self)
+{
+    return self->out;
+}
+
+const cJSON *esg_client_hello(const esg_client_t *self)
+{
+    return self->hello;
+}
+
+void esg_client_on_notify(esg_client_t *self, esg_client_notify_fn fn, void *ctx)
+{
+    self->on_notify = fn;
+    self->notify_ctx = ctx;
+}
+
+void esg_client_on_request(esg_client_t *self, esg_client_request_fn fn, void *ctx)
+{
+    self->on_request = fn;
+    self->request_ctx = ctx;
+}
+
+unsigned long esg_client_dropped(const esg_client_t *self)
+{
+    return self->dropped;
+}
+
+const char *esg_client_str(const cJSON *obj, const char *key)
+{
+    const cJSON *x = cJSON_GetObjectItemCaseSensitive(obj, key);
+    return cJSON_IsString(x) ? x->valuestring : NULL;
+}
+
+double esg_client_num(const cJSON *obj, const char *key)
+{
+    const cJSON *x = cJSON_GetObjectItemCaseSensitive(obj, key);
+    return cJSON_IsNumber(x) ? x->valuedouble : NAN;
+}
+
+void esg_client_destroy(esg_client_t **self_p)
+{
+    if (!self_p || !*self_p)
+        return;
+    esg_client_t *self = *self_p;
+    if (self->sock)
+        zmq_close(self->sock);
+    if (self->ctx)
+        zmq_ctx_term(self->ctx);
+    esg_out_destroy(&self->out);
+    esg_out_destroy(&self->sout);
+    esg_in_destroy(&self->in);
+    cJSON_Delete(self->hello);
+    free(self);
+    *self_p = NULL;
+}
+
+/* Frame 0 of self->out is set: send it with the bulk frames, then forget
+   them. */
+static int send_out(esg_client_t *self, esg_out_t *out, esg_rpc_fault_t *f)
+{
+    int rc = esg_out_send(out, self->sock, NULL, 0, 0);
+    esg_out_reset(out);
+    return rc ? transport(f, "send") : 0;
+}
+
+static int send_request(esg_client_t *self, const char *method, cJSON *params, cJSON **id_out,
+                        esg_rpc_fault_t *f)
+{
+    char idtext[32];
+    snprintf(idtext, sizeof idtext, "c%lu", ++self->seq);
+    cJSON *id = cJSON_CreateString(idtext);
+    if (!id) {
+        cJSON_Delete(params);
+        esg_out_reset(self->out);
+        return esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory");
+    }
+    if (esg_out_request(self->out, id, method, params)) {
+        cJSON_Delete(id);
+        esg_out_reset(self->out);
+        return esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory building %s", method);
+    }
+    int rc = send_out(self, self->out, f);
+    if (rc || !id_out)
+        cJSON_Delete(id);
+    else
+        *id_out = id;
+    return rc;
+}
+
+int esg_client_send(esg_client_t *self, const char *method, cJSON *params, esg_rpc_fault_t *f)
+{
+    return send_request(self, method, params, NULL, f);
+}
+
+int esg_client_notify(esg_client_t *self, const char *method, cJSON *params,
+                      esg_rpc_fault_t *f)
+{
+    if (esg_out_notification(self->out, method, params)) {
+        esg_out_reset(self->out);
+        return esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory building %s", method);
+    }
+    return send_out(self, self->out, f);
+}
+
+/* Answer one request of the daemon's through the request callback. */
+static void serve_request(esg_client_t *self, const esg_msg_t *m)
+{
+    esg_rpc_fault_t rf = {0};
+    cJSON *result = NULL;
+    esg_out_reset(self->sout);
+    int rc;
+    if (!self->on_request)
+        rc = esg_rpc_fault(&rf, ESG_RPC_METHOD_NOT_FOUND, "this client serves no \"%s\"",
+                           m->method);
+    else
+        rc = self->on_request(self->request_ctx, m, self->sout, &result, &rf);
+    if (rc) {
+        cJSON_Delete(result);
+        if (!rf.code)
+            rf.code = rc;
+        if (esg_out_error(self->sout, m->id, &rf) == 0)
+            send_out(self, self->sout, NULL);
+    } else if (esg_out_result(self->sout, m->id, result) == 0) {
+        send_out(self, self->sout, NULL);
+    }
+    esg_out_reset(self->sout);
+}
+
+/* Wait up to ms for one message and decode it into *m (0), or return
+   ESG_CLIENT_ETIMEOUT / ESG_CLIENT_ETRANSPORT. Malformed messages are
+   dropped and waited past. */
+static int receive(esg_client_t *self, long ms, esg_msg_t *m, esg_rpc_fault_t *f)
+{
+    zmq_pollitem_t it = {self->sock, 0, ZMQ_POLLIN, 0};
+    int n = zmq_poll(&it, 1, ms < 0 ? 0 : ms);
+    if (n < 0)
+        return errno == EINTR ? ESG_CLIENT_ETIMEOUT : transport(f, "poll");
+    if (n == 0)
+        return ESG_CLIENT_ETIMEOUT;
+    int nf = esg_in_recv(self->in, self->sock, ZMQ_DONTWAIT);
+    if (nf == 0)
+        return ESG_CLIENT_ETIMEOUT;
+    if (nf == -1)
+        return transport(f, "receive");
+    if (nf == -2) {
+        self->dropped++;
+        return ESG_CLIENT_ETIMEOUT;
+    }
+    esg_rpc_fault_t df = {0};
+    if (esg_msg_decode(esg_in_frames(self->in), esg_in_count(self->in), m, &df)) {
+        esg_msg_clear(m);
+        self->dropped++;
+        return ESG_CLIENT_ETIMEOUT;
+    }
+    return 0;
+}
+
+/* Handle a message that is not the reply being waited for. */
+static void dispatch(esg_client_t *self, esg_msg_t *m)
+{
+    if (m->kind == ESG_MSG_REQUEST)
+        serve_request(self, m);
+    else if (m->kind == ESG_MSG_NOTIFICATION && self->on_notify)
+        self->on_notify(self->notify_ctx, m);
+    else if (m->kind == ESG_MSG_RESULT || m->kind == ESG_MSG_ERROR)
+        self->dropped++;   /* a reply to a request sent without waiting */
+    esg_msg_clear(m);
+}
+
+static long ms_left(double deadline)
+{
+    double left = deadline - esg_rpc_now();
+    return left <= 0 ? 0 : (long)(left * 1000.0) + 1;
+}
+
+int esg_client_call(esg_client_t *self, const char *method, cJSON *params, double timeout,
+                    esg_msg_t *reply, esg_rpc_fault_t *f)
+{
+    memset(reply, 0, sizeof *reply);
+    cJSON *id = NULL;
+    int rc = send_request(self, method, params, &id, f);
+    if (rc)
+        return rc;
+    double deadline = esg_rpc_now() + timeout;
+    for (;;) {
+        long ms = ms_left(deadline);
+        if (ms == 0) {
+            rc = esg_rpc_fault(f, ESG_CLIENT_ETIMEOUT, "%s: no answer from the daemon in %g s",
+                               method, timeout);
+            break;
+        }
+        esg_msg_t m;
+        rc = receive(self, ms, &m, f);
+        if (rc == ESG_CLIENT_ETIMEOUT)
+            continue;
+        if (rc)
+            break;
+        if ((m.kind == ESG_MSG_RESULT || m.kind == ESG_MSG_ERROR) &&
+            esg_rpc_id_equal(m.id, id)) {
+            if (m.kind == ESG_MSG_RESULT) {
+                *reply = m;
+                rc = 0;
+            } else {
+                rc = m.err_code ? m.err_code : ESG_RPC_INTERNAL_ERROR;
+                esg_rpc_fault(f, rc, "%s", m.err_message);
+                esg_msg_clear(&m);
+            }
+            break;
+        }
+        dispatch(self, &m);
+        deadline = esg_rpc_now() + timeout;   /* the daemon is alive */
+    }
+    cJSON_Delete(id);
+    return rc;
+}
+
+int esg_client_serve(esg_client_t *self, double timeout, esg_rpc_fault_t *f)
+{
+    double deadline = esg_rpc_now() + timeout;
+    for (;;) {
+        esg_msg_t m;
+        int rc = receive(self, ms_left(deadline), &m, f);
+        if (rc == 0) {
+            dispatch(self, &m);
+            return 0;
+        }
+        if (rc != ESG_CLIENT_ETIMEOUT || ms_left(deadline) == 0)
+            return rc == ESG_CLIENT_ETIMEOUT
+                       ? esg_rpc_fault(f, rc, "no message in %g s", timeout)
+                       : rc;
+    }
+}
+
+esg_client_t *esg_client_connect(const char *endpoint, const char *name, double timeout,
+                                 esg_rpc_fault_t *f)
+{
+    esg_client_t *self = calloc(1, sizeof *self);
+    if (!self) {
+        esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory");
+        return NULL;
+    }
+    self->ctx = zmq_ctx_new();
+    self->out = esg_out_new();
+    self->sout = esg_out_new();
+    self->in = esg_in_new(CLIENT_MAX_FRAMES);
+    if (!self->ctx || !self->out || !self->sout || !self->in) {
+        esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory");
+        goto fail;
+    }
+    self->sock = zmq_socket(self->ctx, ZMQ_DEALER);
+    int linger = 200, sndtimeo = 10000;
+    if (!self->sock || zmq_setsockopt(self->sock, ZMQ_LINGER, &linger, sizeof linger) ||
+        zmq_setsockopt(self->sock, ZMQ_SNDTIMEO, &sndtimeo, sizeof sndtimeo)) {
+        transport(f, "socket");
+        goto fail;
+    }
+    if (zmq_connect(self->sock, endpoint)) {
+        esg_rpc_fault(f, ESG_CLIENT_ETRANSPORT, "connect %s: %s", endpoint, zmq_strerror(errno));
+        goto fail;
+    }
+    cJSON *p = cJSON_CreateObject();
+    if (!p || !cJSON_AddStringToObject(p, "protocol", ESG_PROTO_NAME) ||
+        (name && !cJSON_AddStringToObject(p, "client", name))) {
+        cJSON_Delete(p);
+        esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory");
+        goto fail;
+    }
+    esg_msg_t rep;
+    if (esg_client_call(self, "hello", p, timeout, &rep, f))
+        goto fail;
+    const char *proto = esg_client_str(rep.result, "protocol");
+    int major = -1;
+    if (!proto || sscanf(proto, "esg/%d.", &major) != 1 || major != ESG_PROTO_MAJOR) {
+        esg_rpc_fault(f, ESG_CLIENT_EPROTO, "hello: the daemon speaks %s, not %s",
+                      proto ? proto : "(nothing)", ESG_PROTO_NAME);
+        esg_msg_clear(&rep);
+        goto fail;
+    }
+    self->hello = cJSON_Duplicate(rep.result, 1);
+    esg_msg_clear(&rep);
+    if (!self->hello) {
+        esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory");
+        goto fail;
+    }
+    return self;
+fail:
+    esg_client_destroy(&self);
+    return NULL;
+}

@@ -1,0 +1,179 @@
+/* esg_client_case.c: read a case file; send its objects to a session. */
+#include "esg_client_case.h"
+
+#include "esg_json.h"
+
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define CASE_FILE_MAX ((size_t)64 << 20)   /* as proto/PROTOCOL.md, "Case files" */
+
+esg_status esg_case_read(const char *path, cJSON **root, esg_case_t **c, esg_error_t *err)
+{
+    *root = NULL;
+    *c = NULL;
+    FILE *fp = fopen(path, "rb");
+    if (!fp)
+        return esg_error_set(err, ESG_EIO, "cannot open: %s", strerror(errno));
+    size_t cap = 1 << 16, len = 0;
+    char *buf = malloc(cap);
+    esg_status st = ESG_OK;
+    while (buf) {
+        if (len == cap) {
+            if (cap > CASE_FILE_MAX) {
+                st = esg_error_set(err, ESG_ELIMIT, "file is larger than %zu bytes",
+                                   CASE_FILE_MAX);
+                goto done;
+            }
+            char *nb = realloc(buf, 2 * cap);
+            if (!nb)
+                break;
+            buf = nb;
+            cap *= 2;
+        }
+        size_t got = fread(buf + len, 1, cap - len, fp);
+        len += got;
+        if (got == 0)
+            break;
+    }
+    if (!buf || len == cap) {
+        st = esg_error_set(err, ESG_ENOMEM, "out of memory reading the file");
+        goto done;
+    }
+    if (ferror(fp)) {
+        st = esg_error_set(err, ESG_EIO, "cannot read: %s", strerror(errno));
+        goto done;
+    }
+    if (len > CASE_FILE_MAX) {
+        st = esg_error_set(err, ESG_ELIMIT, "file is larger than %zu bytes", CASE_FILE_MAX);
+        goto done;
+    }
+    *root = esg_json_parse(buf, len, err);
+    if (!*root) {
+        st = err && err->status ? err->status : ESG_EINVAL;
+        goto done;
+    }
+    st = esg_case_from_json(*root, c, err);
+    if (st != ESG_OK) {
+        cJSON_Delete(*root);
+        *root = NULL;
+    }
+done:
+    free(buf);
+    fclose(fp);
+    return st;
+}
+
+/* Names of the surfaces and patches the bound session holds (status). */
+static int session_names(esg_client_t *cl, double timeout, cJSON **surfaces, cJSON **patches,
+                         esg_rpc_fault_t *f)
+{
+    esg_msg_t rep;
+    int rc = esg_client_call(cl, "status", NULL, timeout, &rep, f);
+    if (rc)
+        return rc;
+    const cJSON *s = cJSON_GetObjectItemCaseSensitive(rep.result, "session");
+    *surfaces = cJSON_Duplicate(cJSON_GetObjectItemCaseSensitive(s, "surfaces"), 1);
+    *patches = cJSON_Duplicate(cJSON_GetObjectItemCaseSensitive(s, "patches"), 1);
+    esg_msg_clear(&rep);
+    if (!*surfaces || !*patches) {
+        cJSON_Delete(*surfaces);
+        cJSON_Delete(*patches);
+        return esg_rpc_fault(f, ESG_CLIENT_EPROTO, "status: no session bound to this client");
+    }
+    return 0;
+}
+
+static int has_name(const cJSON *list, const char *name)
+{
+    for (const cJSON *x = list ? list->child : NULL; x; x = x->next) {
+        const char *n = esg_client_str(x, "name");
+        if (n && strcmp(n, name) == 0)
+            return 1;
+    }
+    return 0;
+}
+
+/* Call and forget the result; on failure prefix f with `what`. */
+static int call_simple(esg_client_t *cl, const char *method, cJSON *params, double timeout,
+                       const char *what, esg_rpc_fault_t *f)
+{
+    esg_msg_t rep;
+    int rc = esg_client_call(cl, method, params, timeout, &rep, f);
+    if (rc) {
+        char msg[sizeof f->msg + 128];
+        int n = snprintf(msg, sizeof msg, "%s: %s", what, f->msg);
+        size_t len = n < 0 ? 0 : (size_t)n < sizeof f->msg ? (size_t)n : sizeof f->msg - 1;
+        memcpy(f->msg, msg, len);
+        f->msg[len] = '\0';
+        return rc;
+    }
+    esg_msg_clear(&rep);
+    return 0;
+}
+
+static cJSON *wrap(const char *key, const cJSON *obj)
+{
+    cJSON *p = cJSON_CreateObject();
+    cJSON *d = cJSON_Duplicate(obj, 1);
+    if (!p || !d || !cJSON_AddItemToObject(p, key, d)) {
+        cJSON_Delete(p);
+        cJSON_Delete(d);
+        return NULL;
+    }
+    return p;
+}
+
+int esg_client_send_case(esg_client_t *cl, const cJSON *root, double timeout,
+                         esg_rpc_fault_t *f)
+{
+    cJSON *have_s = NULL, *have_p = NULL;
+    int rc = session_names(cl, timeout, &have_s, &have_p, f);
+    if (rc)
+        return rc;
+    char what[96];
+    size_t k = 0;
+    const cJSON *arr = cJSON_GetObjectItemCaseSensitive(root, "surfaces");
+    for (const cJSON *s = arr ? arr->child : NULL; !rc && s; s = s->next, k++) {
+        const char *name = esg_client_str(s, "name");
+        if (name && has_name(have_s, name))
+            continue;
+        snprintf(what, sizeof what, "surfaces[%zu]", k);
+        cJSON *p = wrap("surface", s);
+        rc = p ? call_simple(cl, "surface.define", p, timeout, what, f)
+               : esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory");
+    }
+    k = 0;
+    arr = cJSON_GetObjectItemCaseSensitive(root, "patches");
+    for (const cJSON *pt = arr ? arr->child : NULL; !rc && pt; pt = pt->next, k++) {
+        const char *name = esg_client_str(pt, "name");
+        snprintf(what, sizeof what, "patches[%zu]", k);
+        cJSON *p = wrap("patch", pt);
+        if (!p) {
+            rc = esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory");
+        } else if (name && has_name(have_p, name)) {
+            cJSON_AddStringToObject(p, "name", name);
+            rc = call_simple(cl, "patch.update", p, timeout, what, f);
+        } else {
+            rc = call_simple(cl, "patch.define", p, timeout, what, f);
+        }
+    }
+    k = 0;
+    arr = cJSON_GetObjectItemCaseSensitive(root, "shared_edges");
+    for (const cJSON *e = arr ? arr->child : NULL; !rc && e; e = e->next, k++) {
+        /* Edges between patches the session held before were shared then. */
+        const char *pa = esg_client_str(cJSON_GetObjectItemCaseSensitive(e, "a"), "patch");
+        const char *pb = esg_client_str(cJSON_GetObjectItemCaseSensitive(e, "b"), "patch");
+        if (pa && pb && has_name(have_p, pa) && has_name(have_p, pb))
+            continue;
+        snprintf(what, sizeof what, "shared_edges[%zu]", k);
+        cJSON *p = cJSON_Duplicate(e, 1);
+        rc = p ? call_simple(cl, "edge.share", p, timeout, what, f)
+               : esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory");
+    }
+    cJSON_Delete(have_s);
+    cJSON_Delete(have_p);
+    return rc;
+}

@@ -1,0 +1,377 @@
+/* esg_daemon.c: the esgd daemon: options, the ROUTER socket, the poll loop
+   over the ROUTER and the workers' PAIRs, and a clean shutdown on SIGINT or
+   SIGTERM. Requests are handled by esg_server.c; solves run in esg_pool.c. */
+#include "esg_daemon.h"
+
+#include "esg_log.h"
+#include "esg_pool.h"
+#include "esg_rpc.h"
+#include "esg_server.h"
+
+#include <errno.h>
+#include <limits.h>
+#include <signal.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+#include <zmq.h>
+
+#define PROG "esgd"
+#define DEFAULT_BIND "tcp://127.0.0.1:5570"
+
+/* Messages taken from the ROUTER per poll wake-up before the workers get a
+   turn, so that a flood of requests cannot starve engine traffic. */
+#define ROUTER_BATCH 64
+
+/* Seconds running solves get to notice a shutdown cancel and report. */
+#define SHUTDOWN_GRACE 5.0
+
+static volatile sig_atomic_t stop_signal;
+
+static void on_signal(int sig)
+{
+    stop_signal = sig;
+}
+
+static void usage(FILE *fp)
+{
+    fprintf(fp,
+            "usage: esgd [options]            serve JSON-RPC over ZeroMQ\n"
+            "       esgd run CASE.json --out DIR   solve a case in process (esgd run --help)\n"
+            "options:\n"
+            "  --bind EP               tcp://HOST:PORT or ipc://PATH; repeatable\n"
+            "                          (default " DEFAULT_BIND ")\n"
+            "  --threads N             solver worker threads (default: the number of cores)\n"
+            "  --export-dir DIR        the only directory `export` writes into (default: off)\n"
+            "  --ready-file FILE       written with the bound endpoints once listening\n"
+            "  --eval-timeout S        seconds an engine has to answer one eval (10)\n"
+            "  --max-frame-bytes N     largest frame accepted, ZMQ_MAXMSGSIZE (67108864)\n"
+            "  --max-frames N          frames per message (1024)\n"
+            "  --max-patch-nodes N     I*J of one patch (1048576)\n"
+            "  --max-session-nodes N   nodes of every patch of a session (4194304)\n"
+            "  --max-lattice-nodes N   nodes of one lattice surface (4194304)\n"
+            "  --max-sessions N        open sessions (256)\n"
+            "  --max-queue N           solves waiting for a worker (64)\n"
+            "  --heartbeat-ms N        ZMTP heartbeat interval, 0 = off (2000)\n"
+            "  --quiet, -q             log errors and warnings only\n"
+            "  --verbose, -v           log debug messages too\n"
+            "  --version               print the version and exit\n"
+            "  --help, -h              this text\n"
+            "Stops cleanly on SIGINT or SIGTERM. Protocol: proto/PROTOCOL.md.\n");
+}
+
+/* A positive integer option value no larger than max. */
+static int parse_size(const char *opt, const char *v, size_t min, size_t max, size_t *out)
+{
+    char *end;
+    errno = 0;
+    unsigned long long x = strtoull(v, &end, 10);
+    if (errno || end == v || *end || v[0] == '-' || x < min || x > max) {
+        fprintf(stderr, PROG ": %s must be an integer in %zu..%zu, got '%s'\n", opt, min, max,
+                v);
+        return -1;
+    }
+    *out = (size_t)x;
+    return 0;
+}
+
+static int parse_seconds(const char *opt, const char *v, double *out)
+{
+    char *end;
+    errno = 0;
+    double x = strtod(v, &end);
+    if (errno || end == v || *end || !(x > 0 && x <= 86400)) {
+        fprintf(stderr, PROG ": %s must be a number of seconds in (0, 86400], got '%s'\n", opt, v);
+        return -1;
+    }
+    *out = x;
+    return 0;
+}
+
+/* Returns 0 to run, 1 to exit 0 (help, version), 2 on a usage error. */
+static int parse_args(int argc, char **argv, esg_server_opts_t *o, esg_log_level *level)
+{
+    for (int k = 1; k < argc; k++) {
+        const char *a = argv[k];
+        if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+            usage(stdout);
+            return 1;
+        }
+        if (!strcmp(a, "--version")) {
+            printf("esgd %s (protocol %s)\n", ESG_SERVER_VERSION, ESG_PROTO_NAME);
+            return 1;
+        }
+        if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
+            *level = ESG_LOG_WARN;
+            continue;
+        }
+        if (!strcmp(a, "-v") || !strcmp(a, "--verbose")) {
+            *level = ESG_LOG_DEBUG;
+            continue;
+        }
+        if (strncmp(a, "--", 2) != 0) {
+            fprintf(stderr, PROG ": unexpected argument '%s'\n", a);
+            return 2;
+        }
+        if (k + 1 >= argc) {
+            fprintf(stderr, PROG ": %s needs a value (or unknown option)\n", a);
+            return 2;
+        }
+        const char *v = argv[++k];
+        size_t z = 0;
+        int bad = 0;
+        if (!strcmp(a, "--bind")) {
+            if (strncmp(v, "tcp://", 6) && strncmp(v, "ipc://", 6)) {
+                fprintf(stderr, PROG ": --bind takes tcp://... or ipc://..., got '%s'\n", v);
+                return 2;
+            }
+            if (o->nbind >= ESG_MAX_BINDS) {
+                fprintf(stderr, PROG ": at most %d --bind endpoints\n", ESG_MAX_BINDS);
+                return 2;
+            }
+            o->bind[o->nbind++] = v;
+        } else if (!strcmp(a, "--threads")) {
+            bad = parse_size(a, v, 1, 256, &z);
+            o->threads = (int)z;
+        } else if (!strcmp(a, "--export-dir")) {
+            o->export_dir = v;
+        } else if (!strcmp(a, "--ready-file")) {
+            o->ready_file = v;
+        } else if (!strcmp(a, "--eval-timeout")) {
+            bad = parse_seconds(a, v, &o->eval_timeout);
+        } else if (!strcmp(a, "--max-frame-bytes")) {
+            bad = parse_size(a, v, 4096, (size_t)1 << 31, &o->max_frame_bytes);
+        } else if (!strcmp(a, "--max-frames")) {
+            bad = parse_size(a, v, 2, 65536, &o->max_frames);
+        } else if (!strcmp(a, "--max-patch-nodes")) {
+            bad = parse_size(a, v, 9, (size_t)1 << 26, &o->max_patch_nodes);
+        } else if (!strcmp(a, "--max-session-nodes")) {
+            bad = parse_size(a, v, 9, (size_t)1 << 28, &o->max_session_nodes);
+        } else if (!strcmp(a, "--max-lattice-nodes")) {
+            bad = parse_size(a, v, 4, (size_t)1 << 26, &o->max_lattice_nodes);
+        } else if (!strcmp(a, "--max-sessions")) {
+            bad = parse_size(a, v, 1, 1 << 20, &o->max_sessions);
+        } else if (!strcmp(a, "--max-queue")) {
+            bad = parse_size(a, v, 1, 1 << 20, &o->max_queue);
+        } else if (!strcmp(a, "--heartbeat-ms")) {
+            bad = parse_size(a, v, 0, 3600000, &z);
+            o->heartbeat_ms = (int)z;
+        } else {
+            fprintf(stderr, PROG ": unknown option '%s' (esgd --help)\n", a);
+            return 2;
+        }
+        if (bad)
+            return 2;
+    }
+    if (o->nbind == 0)
+        o->bind[o->nbind++] = DEFAULT_BIND;
+    return 0;
+}
+
+static int set_int(void *sock, int opt, int v)
+{
+    return zmq_setsockopt(sock, opt, &v, sizeof v);
+}
+
+/* The ROUTER, with every option set before the first bind. */
+static void *make_router(void *ctx, const esg_server_opts_t *o)
+{
+    void *r = zmq_socket(ctx, ZMQ_ROUTER);
+    if (!r)
+        return NULL;
+    int64_t maxmsg = (int64_t)o->max_frame_bytes;
+    int hb = o->heartbeat_ms;
+    if (set_int(r, ZMQ_ROUTER_MANDATORY, 1) || set_int(r, ZMQ_LINGER, 0) ||
+        zmq_setsockopt(r, ZMQ_MAXMSGSIZE, &maxmsg, sizeof maxmsg) ||
+        set_int(r, ZMQ_HANDSHAKE_IVL, 10000) ||
+        (hb > 0 && (set_int(r, ZMQ_HEARTBEAT_IVL, hb) || set_int(r, ZMQ_HEARTBEAT_TIMEOUT, 3 * hb) ||
+                    set_int(r, ZMQ_HEARTBEAT_TTL, 3 * hb)))) {
+        zmq_close(r);
+        return NULL;
+    }
+    return r;
+}
+
+/* The endpoints actually bound (ports resolved), one a line, written to a
+   temporary file and renamed so that a reader never sees half of it. */
+static int write_ready(const char *path, char ep[][256], size_t n)
+{
+    char tmp[PATH_MAX];
+    if (snprintf(tmp, sizeof tmp, "%s.tmp%ld", path, (long)getpid()) >= (int)sizeof tmp)
+        return -1;
+    FILE *fp = fopen(tmp, "w");
+    if (!fp)
+        return -1;
+    int bad = 0;
+    for (size_t k = 0; k < n; k++)
+        bad |= fprintf(fp, "%s\n", ep[k]) < 0;
+    bad |= fclose(fp) != 0;
+    if (bad || rename(tmp, path) != 0) {
+        unlink(tmp);
+        return -1;
+    }
+    return 0;
+}
+
+/* Drain up to `batch` messages of one socket into the server. */
+static void serve_router(esg_server_t *srv, void *router, esg_in_t *in)
+{
+    for (int k = 0; k < ROUTER_BATCH; k++) {
+        int n = esg_in_recv(in, router, ZMQ_DONTWAIT);
+        if (n == 0)
+            return;
+        if (n == -1) {
+            esg_log(ESG_LOG_WARN, "receive failed: %s", zmq_strerror(errno));
+            return;
+        }
+        esg_server_handle(srv, esg_in_frames(in), esg_in_count(in), n == -2);
+    }
+}
+
+static void serve_worker(esg_server_t *srv, int k, void *sock, esg_in_t *in)
+{
+    for (;;) {
+        int n = esg_in_recv(in, sock, ZMQ_DONTWAIT);
+        if (n == 0)
+            return;
+        if (n < 0) {
+            esg_log(ESG_LOG_ERROR, "worker %d: receive failed: %s", k, zmq_strerror(errno));
+            return;
+        }
+        esg_server_worker_msg(srv, k, esg_in_frames(in), esg_in_count(in));
+    }
+}
+
+/* Jobs still queued or running, according to the pool. */
+static size_t jobs_active(esg_pool_t *pool)
+{
+    size_t q = 0, r = 0;
+    esg_pool_counts(pool, &q, &r);
+    return q + r;
+}
+
+int esg_daemon_main(int argc, char **argv)
+{
+    esg_server_opts_t opt;
+    esg_server_opts_default(&opt);
+    esg_log_level level = ESG_LOG_INFO;
+    int pr = parse_args(argc, argv, &opt, &level);
+    if (pr == 1)
+        return 0;
+    if (pr == 2) {
+        fprintf(stderr, "usage: esgd [--bind EP]... [options]; esgd --help\n");
+        return 2;
+    }
+    esg_log_setup(PROG, level);
+
+    int rc = 1;
+    void *ctx = zmq_ctx_new();
+    void *router = NULL;
+    esg_pool_t *pool = NULL;
+    esg_in_t *in = NULL, *win = NULL;
+    zmq_pollitem_t *items = NULL;
+    esg_server_t srv;
+    int srv_ok = 0;
+    char bound[ESG_MAX_BINDS][256];
+
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    signal(SIGPIPE, SIG_IGN);
+
+    if (!ctx || !(router = make_router(ctx, &opt))) {
+        esg_log(ESG_LOG_ERROR, "cannot make the ROUTER socket: %s", zmq_strerror(errno));
+        goto done;
+    }
+    for (size_t k = 0; k < opt.nbind; k++) {
+        if (zmq_bind(router, opt.bind[k]) != 0) {
+            esg_log(ESG_LOG_ERROR, "--bind %s: %s", opt.bind[k], zmq_strerror(errno));
+            goto done;
+        }
+        size_t len = sizeof bound[k];
+        if (zmq_getsockopt(router, ZMQ_LAST_ENDPOINT, bound[k], &len) != 0)
+            snprintf(bound[k], sizeof bound[k], "%s", opt.bind[k]);
+    }
+    esg_error_t err = {0};
+    if (!(pool = esg_pool_new(ctx, opt.threads, opt.max_queue, &err))) {
+        esg_log(ESG_LOG_ERROR, "%s", err.msg);
+        goto done;
+    }
+    if (esg_server_init(&srv, &opt, router, pool) != 0)
+        goto done;
+    srv_ok = 1;
+    int nw = esg_pool_size(pool);
+    in = esg_in_new(opt.max_frames + 1);   /* + the routing id */
+    win = esg_in_new(ESG_POOL_MAX_FRAMES + 3);
+    items = calloc((size_t)nw + 1, sizeof *items);
+    if (!in || !win || !items) {
+        esg_log(ESG_LOG_ERROR, "out of memory");
+        goto done;
+    }
+    items[0] = (zmq_pollitem_t){router, 0, ZMQ_POLLIN, 0};
+    for (int k = 0; k < nw; k++)
+        items[k + 1] = (zmq_pollitem_t){esg_pool_socket(pool, k), 0, ZMQ_POLLIN, 0};
+    if (opt.ready_file && write_ready(opt.ready_file, bound, opt.nbind) != 0) {
+        esg_log(ESG_LOG_ERROR, "--ready-file %s: %s", opt.ready_file, strerror(errno));
+        goto done;
+    }
+    for (size_t k = 0; k < opt.nbind; k++)
+        esg_log(ESG_LOG_INFO, "listening on %s", bound[k]);
+    esg_log(ESG_LOG_INFO, "esgd %s, protocol %s, %d worker threads%s%s", ESG_SERVER_VERSION,
+            ESG_PROTO_NAME, nw, opt.export_dir ? ", export into " : "",
+            opt.export_dir ? opt.export_dir : "");
+
+    double stop_deadline = 0;
+    for (;;) {
+        if (stop_signal && !srv.stopping) {
+            esg_log(ESG_LOG_INFO, "signal %d: shutting down", (int)stop_signal);
+            esg_server_cancel_all(&srv);
+            stop_deadline = esg_rpc_now() + SHUTDOWN_GRACE;
+        }
+        if (srv.stopping && (jobs_active(pool) == 0 || esg_rpc_now() > stop_deadline))
+            break;
+        int n = zmq_poll(items, nw + 1, srv.stopping ? 50 : 500);
+        if (n < 0) {
+            if (errno == EINTR)
+                continue;
+            esg_log(ESG_LOG_ERROR, "poll failed: %s", zmq_strerror(errno));
+            break;
+        }
+        /* Workers first: their engine calls and progress are waited for. */
+        for (int k = 0; k < nw; k++)
+            if (items[k + 1].revents & ZMQ_POLLIN)
+                serve_worker(&srv, k, items[k + 1].socket, win);
+        if (items[0].revents & ZMQ_POLLIN)
+            serve_router(&srv, router, in);
+    }
+    /* DONE messages of the jobs that finished in the grace period. */
+    for (int k = 0; k < nw; k++)
+        serve_worker(&srv, k, esg_pool_socket(pool, k), win);
+    rc = stop_signal ? 0 : 1;
+done:
+    if (pool) {
+        if (srv_ok)
+            esg_server_cancel_all(&srv);
+        esg_pool_destroy(&pool);
+    }
+    if (srv_ok) {
+        esg_server_abort_jobs(&srv);
+        esg_log(ESG_LOG_INFO, "stopped: %lu requests, %lu solves", srv.n.requests, srv.n.solves);
+        esg_server_fini(&srv);
+    }
+    free(items);
+    esg_in_destroy(&in);
+    esg_in_destroy(&win);
+    if (router)
+        zmq_close(router);
+    if (ctx)
+        zmq_ctx_term(ctx);
+    if (opt.ready_file && rc == 0)
+        unlink(opt.ready_file);
+    return rc;
+}

@@ -1,0 +1,94 @@
+/* esg_server.h: the daemon's state (options, limits, sessions, peers,
+   counters) and its request dispatcher. Main thread only. The dispatcher
+   takes the frames of one received message and sends the reply itself, so
+   it can be driven without a socket loop (tests, fuzzing). */
+#ifndef ESG_SERVER_H
+#define ESG_SERVER_H
+
+#include "esg_pool.h"
+#include "esg_rpc.h"
+#include "esg_session.h"
+
+#include <limits.h>
+#include <stddef.h>
+
+#define ESG_SERVER_VERSION "0.1.0"
+#define ESG_MAX_BINDS 16
+
+/* Options and limits; esg_server_opts_default fills the documented
+   defaults (proto/PROTOCOL.md, "Limits"). */
+typedef struct {
+    const char *bind[ESG_MAX_BINDS]; /* endpoints (borrowed argv strings)          */
+    size_t nbind;
+    int threads;                     /* worker threads                             */
+    double eval_timeout;             /* seconds an engine has to answer one eval   */
+    const char *export_dir;          /* NULL: export refused                       */
+    const char *ready_file;          /* written with the bound endpoints, or NULL  */
+    size_t max_frame_bytes;          /* ZMQ_MAXMSGSIZE                             */
+    size_t max_frames;               /* frames per message                         */
+    size_t max_patch_nodes;          /* I*J of one patch                           */
+    size_t max_session_nodes;        /* every patch of a session                   */
+    size_t max_lattice_nodes;        /* nu*nv of one lattice                       */
+    size_t max_sessions;             /* open sessions                              */
+    size_t max_queue;                /* solves waiting for a worker                */
+    size_t max_peers;                /* connections remembered                     */
+    int heartbeat_ms;                /* ZMTP heartbeat interval (0: off)           */
+} esg_server_opts_t;
+
+void esg_server_opts_default(esg_server_opts_t *opt);
+
+/* A connection, known by its routing id. */
+typedef struct {
+    unsigned char id[ESG_ROUTE_MAX];
+    size_t len;
+    int hello;                       /* said hello                                 */
+    char session[24];                /* bound session id, "" when none             */
+    double last;                     /* last message, esg_rpc_now()                */
+} esg_peer_t;
+
+typedef struct {
+    unsigned long requests, notifications, replies, errors;
+    unsigned long solves, solves_ok, solves_failed, cancels;
+    unsigned long evals_forwarded, eval_replies, engine_unreachable;
+    unsigned long dropped_replies;
+    unsigned long long bytes_in, bytes_out;
+} esg_counters_t;
+
+typedef struct esg_server {
+    esg_server_opts_t opt;
+    char export_real[PATH_MAX];      /* realpath of opt.export_dir                 */
+    void *router;                    /* borrowed ROUTER (owned by esg_daemon.c)    */
+    esg_pool_t *pool;                /* borrowed                                   */
+    esg_out_t *out;                  /* reply builder, reused                      */
+    esg_session_t **sess;            /* owned [nsess]                              */
+    size_t nsess, capsess;
+    unsigned long sess_serial, job_serial;
+    esg_peer_t *peer;                /* [npeer]                                    */
+    size_t npeer, cappeer;
+    esg_counters_t n;
+    double t_start;
+    int stopping;                    /* shutting down: new solves refused           */
+} esg_server_t;
+
+/* Set up / tear down the state (not the sockets). Return 0 or -1. */
+int esg_server_init(esg_server_t *srv, const esg_server_opts_t *opt, void *router,
+                    esg_pool_t *pool);
+void esg_server_fini(esg_server_t *srv);
+
+/* Handle one message received on the ROUTER: frames[0] is the routing id.
+   `too_many` says the message had more frames than the limit. */
+void esg_server_handle(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
+                       int too_many);
+
+/* Handle one message from worker k's PAIR (progress, eval, done). */
+void esg_server_worker_msg(esg_server_t *srv, int k, const esg_frame_t *frames,
+                           size_t nframes);
+
+/* Cancel every job (shutdown); jobs finish through the DONE path. */
+void esg_server_cancel_all(esg_server_t *srv);
+
+/* After the pool is joined: answer solves that never finished with
+   ESG_RPC_SHUTDOWN and free their jobs. */
+void esg_server_abort_jobs(esg_server_t *srv);
+
+#endif
