@@ -58,7 +58,7 @@ BENCHES  := $(patsubst bench/%.c,$(BUILD)/bench/%,$(BENCH_SRC))
 
 DEPS_STAMP := $(BUILD)/.deps-ok
 
-.PHONY: all deps test test-run test-asan bench demo clean
+.PHONY: all deps test test-run test-asan bench demo clean install
 all: $(PROGRAMS) $(LIBS_ALL)
 
 deps: $(DEPS_STAMP)
@@ -101,6 +101,7 @@ test-run: $(TESTS) $(PROGRAMS)
 	@ESG_BIN=$(abspath $(BIN)) sh scripts/run-tests.sh $(TESTS)
 
 test: test-run
+	MAKE="$(MAKE)" sh scripts/check-install.sh
 	$(MAKE) test-asan
 
 test-asan:
@@ -111,6 +112,25 @@ bench: $(BENCHES) $(PROGRAMS)
 
 demo: $(PROGRAMS)
 	sh scripts/demo.sh
+
+# make install [PREFIX=/usr/local] [DESTDIR=]: programs, the client library
+# (with the protocol and core libraries it uses), headers under
+# include/esg, esgclient.pc, man pages, and the example systemd unit under
+# share/doc/esg. Checked by scripts/check-install.sh (part of `make test`).
+INSTALL_HDRS = $(filter-out %_impl.h,$(wildcard client/lib/*.h proto/*.h server/core/*.h))
+ESG_VERSION  = $(call memo,ESG_VERSION,sed -n 's/^.define ESG_SERVER_VERSION "\(.*\)"/\1/p' server/esg_server.h)
+IDIR = $(DESTDIR)$(PREFIX)
+install: $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(LIBCLIENT) $(LIBPROTO) $(LIBCORE)
+	install -d $(IDIR)/bin $(IDIR)/lib/pkgconfig $(IDIR)/include/esg $(IDIR)/share/man/man1 \
+	    $(IDIR)/share/doc/esg
+	install -m 755 $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(IDIR)/bin/
+	install -m 644 $(LIBCLIENT) $(LIBPROTO) $(LIBCORE) $(IDIR)/lib/
+	install -m 644 $(INSTALL_HDRS) $(IDIR)/include/esg/
+	for m in esgd esg esg-engine; do \
+	    sed 's|@PREFIX@|$(PREFIX)|g' man/$$m.1 > $(IDIR)/share/man/man1/$$m.1 || exit 1; done
+	sed -e 's|@PREFIX@|$(PREFIX)|g' -e 's|@VERSION@|$(ESG_VERSION)|g' packaging/esgclient.pc.in \
+	    > $(IDIR)/lib/pkgconfig/esgclient.pc
+	sed 's|/usr/local|$(PREFIX)|g' packaging/esgd.service > $(IDIR)/share/doc/esg/esgd.service
 
 clean:
 	rm -rf build bin lib out
