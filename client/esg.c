@@ -6,6 +6,7 @@
 #include "esg_writer.h"
 #include "lib/esg_client.h"
 #include "lib/esg_client_case.h"
+#include "lib/esg_plot.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -32,6 +33,7 @@ static void usage(FILE *fp)
             "  get --patch NAME         a solved grid as JSON (needs --session-file)\n"
             "  export --format F --path REL  write grid files into the daemon's --export-dir\n"
             "                           (F: plot3d, plot3d-ascii, vtk; needs --session-file)\n"
+            "  plot OUTDIR --png F.png  draw a run's grid, no daemon needed (esg plot --help)\n"
             "options:\n"
             "  --server EP              daemon endpoint (default " DEFAULT_SERVER ")\n"
             "  --timeout S              longest silence from the daemon, seconds (default 60)\n"
@@ -478,6 +480,9 @@ static int parse_args(int argc, char **argv, args_t *a)
 
 int main(int argc, char **argv)
 {
+    /* Pictures are drawn locally from an output folder. */
+    if (argc >= 2 && strcmp(argv[1], "plot") == 0)
+        return esg_plot_main(argc - 1, argv + 1);
     args_t a = {.server = DEFAULT_SERVER, .timeout = 60, .p3d = ESG_P3D_BINARY};
     int pr = parse_args(argc, argv, &a);
     if (pr)
