@@ -1191,6 +1191,20 @@ static int same_file(const char *a, const char *b)
     return same;
 }
 
+static cJSON *read_json_file(const char *path)
+{
+    FILE *fp = fopen(path, "rb");
+    ck_assert_msg(fp != NULL, "%s: %s", path, strerror(errno));
+    static char buf[1 << 20];
+    size_t n = fread(buf, 1, sizeof buf, fp);
+    fclose(fp);
+    ck_assert_uint_lt(n, sizeof buf);
+    esg_error_t e = {0};
+    cJSON *x = esg_json_parse(buf, n, &e);
+    ck_assert_msg(x != NULL, "%s: %s", path, e.msg);
+    return x;
+}
+
 START_TEST(cli_and_engine_programs)
 {
     const char *help[] = {"--help", NULL};
@@ -1223,6 +1237,19 @@ START_TEST(cli_and_engine_programs)
         if (k > 0)
             ck_assert_msg(same_file(a, b), "%s differs from esgd run's", files[k]);
     }
+    /* The reports agree except for timings: same blocks, grids, control. */
+    char ra[600], rb[600];
+    snprintf(ra, sizeof ra, "%s/report.json", out);
+    snprintf(rb, sizeof rb, "%s/report.json", run);
+    cJSON *rep_a = read_json_file(ra), *rep_b = read_json_file(rb);
+    const char *const same_keys[] = {"name", "converged", "iterations", "residual",
+                                     "residual_history", "blocks"};
+    for (int k = 0; k < 6; k++)
+        ck_assert_msg(cJSON_Compare(cJSON_GetObjectItemCaseSensitive(rep_a, same_keys[k]),
+                                    cJSON_GetObjectItemCaseSensitive(rep_b, same_keys[k]), 1),
+                      "report.json: %s differs from esgd run's", same_keys[k]);
+    cJSON_Delete(rep_a);
+    cJSON_Delete(rep_b);
     /* A bad case file: exit 1, nothing written. */
     const char *bad[] = {"--server", ep_ipc, "solve", "tests/cases/bad/dims-too-small.json",
                          "--out", out, "-q", NULL};
