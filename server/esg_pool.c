@@ -120,9 +120,13 @@ static void *worker_main(void *arg)
     char ep[64];
     snprintf(ep, sizeof ep, "inproc://esg-worker-%d", w->index);
     w->sock = zmq_socket(w->pool->zctx, ZMQ_PAIR);
-    int linger = 0;
-    if (w->sock)
+    /* A send never blocks a worker for long: at shutdown the main thread
+       stops reading, and a worker stuck on a full pipe could not be joined. */
+    int linger = 0, sndtimeo = 5000;
+    if (w->sock) {
         zmq_setsockopt(w->sock, ZMQ_LINGER, &linger, sizeof linger);
+        zmq_setsockopt(w->sock, ZMQ_SNDTIMEO, &sndtimeo, sizeof sndtimeo);
+    }
     if (!w->sock || zmq_connect(w->sock, ep)) {
         esg_log(ESG_LOG_ERROR, "worker %d: cannot connect %s: %s", w->index, ep,
                 zmq_strerror(errno));
