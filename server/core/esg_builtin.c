@@ -38,13 +38,16 @@ static void set3(double *o, double x, double y, double z)
 
 /* ---- evaluators ------------------------------------------------------- */
 
+/* p: ox, oy, oz, ax, ay, az, bx, by, bz: r = o + u a + v b (defaults: the
+   xy plane r = (u, v, 0)). */
 static void ev_plane(const double *p, double u, double v, double *o)
 {
-    (void)p;
     memset(o, 0, ESG_EVAL_STRIDE * sizeof *o);
-    set3(o + ESG_R, u, v, 0);
-    o[ESG_RU] = 1;
-    o[ESG_RV + 1] = 1;
+    for (int k = 0; k < 3; k++) {
+        o[ESG_R + k] = p[k] + u * p[3 + k] + v * p[6 + k];
+        o[ESG_RU + k] = p[3 + k];
+        o[ESG_RV + k] = p[6 + k];
+    }
 }
 
 /* p: amp */
@@ -326,6 +329,24 @@ static esg_status ck_radius(const char *name, const double *p, const double dom[
     return ESG_OK;
 }
 
+static esg_status ck_plane(const char *name, const double *p, const double dom[4],
+                           esg_error_t *err)
+{
+    (void)dom;
+    const double *a = p + 3, *b = p + 6;
+    double c[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                   a[0] * b[1] - a[1] * b[0]};
+    double la = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    double lb = sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
+    if (!(sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) > 1e-12 * la * lb) || !(la > 0) ||
+        !(lb > 0))
+        return esg_error_set(err, ESG_EINVAL,
+                             "builtin '%s': parameters (ax,ay,az) and (bx,by,bz) must be "
+                             "nonzero and not parallel",
+                             name);
+    return ESG_OK;
+}
+
 static esg_status ck_cylinder(const char *name, const double *p, const double dom[4],
                               esg_error_t *err)
 {
@@ -355,7 +376,9 @@ static esg_status ck_torus(const char *name, const double *p, const double dom[4
 /* ---- the table -------------------------------------------------------- */
 
 static const builtin_t table[] = {
-    {{"plane", "r = (u, v, 0)", {0, 1, 0, 1}, 0, {0}, {0}}, ev_plane, NULL},
+    {{"plane", "r = (ox,oy,oz) + u (ax,ay,az) + v (bx,by,bz)", {0, 1, 0, 1}, 9,
+      {"ox", "oy", "oz", "ax", "ay", "az", "bx", "by", "bz"}, {0, 0, 0, 1, 0, 0, 0, 1, 0}},
+     ev_plane, ck_plane},
     {{"distorted_plane", "r = ((u+u^3)/2, v - amp sin(2 pi v), 0)", {0, 1, 0, 1}, 1,
       {"amp"}, {0.15}},
      ev_distorted_plane, ck_distorted_plane},

@@ -131,22 +131,6 @@ static void update_control(esg_system_t *S)
         esg_control_update(S->patch[q]);
 }
 
-/* Keep every node inside its surface's parameter domain. */
-static void clamp_to_domain(const esg_system_t *S, double *x)
-{
-    for (size_t q = 0; q < S->np; q++) {
-        const esg_patch_t *p = S->patch[q];
-        double dom[4];
-        esg_surface_domain(p->surf, dom);
-        double *y = x + S->off[q];
-        size_t n = (size_t)p->I * (size_t)p->J;
-        for (size_t k = 0; k < n; k++) {
-            y[2 * k] = fmin(fmax(y[2 * k], dom[0]), dom[1]);
-            y[2 * k + 1] = fmin(fmax(y[2 * k + 1], dom[2]), dom[3]);
-        }
-    }
-}
-
 /* Largest node displacement between two position sets, over the patches. */
 static double max_move(const esg_system_t *S, const double *xyz_old)
 {
@@ -219,7 +203,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     res->unknowns = n;
     esg_system_get_x(S, x);
 
-    const int autoctl = any_auto(S);
+    const int autoctl = any_auto(S) && !opt->edges_only;
     int frozen = !autoctl;
     if (autoctl)
         update_control(S);
@@ -296,7 +280,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         for (int bt = 0; bt <= maxbt; bt++, lambda *= 0.5) {
             for (size_t r = 0; r < n; r++)
                 xt[r] = x[r] + lambda * dx[r];
-            clamp_to_domain(S, xt);
+            esg_system_clamp(S, xt);
             t0 = now();
             esg_status est = esg_system_set_x(S, xt, err);
             t_eval += now() - t0;
@@ -399,11 +383,17 @@ done:
 
 /* Grid sequencing: can every patch be halved (odd node counts, coarse dims
    >= 9), and is the system big enough to pay for it? */
-static int can_coarsen(esg_patch_t *const *patches, size_t np, const esg_solve_opts_t *opt)
+static int can_coarsen(esg_patch_t *const *patches, size_t np, size_t nshared,
+                       const esg_solve_opts_t *opt)
 {
     size_t nodes = 0;
+    if (nshared > 0 || opt->edges_only)
+        return 0;   /* not yet: sequencing keeps single-surface parameter-line patches */
     for (size_t q = 0; q < np; q++) {
         const esg_patch_t *p = patches[q];
+        for (int s = 0; s < 4; s++)
+            if (p->edge[s].kind == ESG_EDGE_INTERSECT)
+                return 0;
         if ((p->I - 1) % 2 || (p->J - 1) % 2 || (p->I - 1) / 2 + 1 < 9 ||
             (p->J - 1) / 2 + 1 < 9)
             return 0;
@@ -461,7 +451,7 @@ static esg_status solve_level(esg_patch_t *const *patches, size_t np, const esg_
                               esg_progress_fn progress, void *progress_ctx, double t_start,
                               esg_solve_result_t *res, esg_error_t *err)
 {
-    if (can_coarsen(patches, np, opt)) {
+    if (can_coarsen(patches, np, nshared, opt)) {
         esg_patch_t **coarse = calloc(np, sizeof *coarse);
         esg_status st = coarse ? ESG_OK : esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
         for (size_t q = 0; st == ESG_OK && q < np; q++)
@@ -503,8 +493,29 @@ esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t 
         !(opt.chord_tol >= 0) || opt.sequencing < -1 || opt.sequencing > 1)
         return esg_error_set(err, ESG_EINVAL, "solve: bad solver options");
     const double t_start = now();
-    esg_status st =
-        solve_level(patches, np, shared, nshared, &opt, progress, progress_ctx, t_start, res, err);
+    esg_status st = ESG_OK;
+    int elliptic = 0;
+    for (size_t q = 0; q < np; q++)
+        elliptic |= patches[q]->elliptic_edges;
+    if (elliptic) {
+        /* the thesis' robust start: edges by the 1-D elliptic equation in
+           physical space with the interior held, then TFI inside them */
+        esg_solve_opts_t eopt = opt;
+        eopt.edges_only = 1;
+        eopt.sequencing = 0;
+        esg_solve_result_t eres;
+        memset(&eres, 0, sizeof eres);
+        st = newton(patches, np, shared, nshared, &eopt, NULL, NULL, t_start, &eres, err);
+        esg_solve_result_free(&eres);
+        for (size_t q = 0; st == ESG_OK && q < np; q++)
+            if (patches[q]->elliptic_edges)
+                st = esg_patch_fill_interior(patches[q], err);
+        if (st != ESG_OK)
+            esg_error_prefix(err, "elliptic edges: ");
+    }
+    if (st == ESG_OK)
+        st = solve_level(patches, np, shared, nshared, &opt, progress, progress_ctx, t_start,
+                         res, err);
     res->t_total = now() - t_start;
     return st;
 }

@@ -2,6 +2,8 @@
    and node evaluation with the regularity check. */
 #include "esg_patch.h"
 
+#include "esg_intersect.h"
+
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -54,6 +56,8 @@ esg_patch_t *esg_patch_new(const char *name, const esg_surface_t *surf, int I, i
         goto oom;
     for (size_t k = 0; k < n; k++)
         p->fman[k] = p->gman[k] = p->f[k] = p->g[k] = 1.0;
+    for (int c = 0; c < 4; c++)
+        p->corner_guess[c][0] = p->corner_guess[c][1] = NAN;
     return p;
 oom:
     esg_patch_destroy(&p);
@@ -73,6 +77,10 @@ void esg_patch_destroy(esg_patch_t **self_p)
     free(p->uv);
     free(p->xyz);
     free(p->d18);
+    for (int s = 0; s < 4; s++) {
+        free(p->uv2[s]);
+        free(p->d2[s]);
+    }
     free(p);
     *self_p = NULL;
 }
@@ -99,25 +107,186 @@ esg_status esg_patch_set_control_box(esg_patch_t *p, int i0, int i1, int j0, int
     return ESG_OK;
 }
 
-/* The corner where edges a (an imin/imax side) and b (a jmin/jmax side)
-   meet, for parameter-line edges: one fixes u, the other v. */
-static esg_status corner_uv(const esg_patch_t *p, int a, int b, double uv[2], esg_error_t *err)
+int esg_patch_side_nodes(const esg_patch_t *p, int s)
+{
+    return s == ESG_IMIN || s == ESG_IMAX ? p->J : p->I;
+}
+
+size_t esg_patch_side_node(const esg_patch_t *p, int s, int t, int depth)
+{
+    const size_t I = (size_t)p->I, J = (size_t)p->J;
+    switch (s) {
+    case ESG_IMIN: return (size_t)depth + I * (size_t)t;
+    case ESG_IMAX: return I - 1 - (size_t)depth + I * (size_t)t;
+    case ESG_JMIN: return (size_t)t + I * (size_t)depth;
+    default: return (size_t)t + I * (J - 1 - (size_t)depth);
+    }
+}
+
+static const char *edge_desc(const esg_patch_t *p, int s, char *buf, size_t n)
+{
+    const esg_edge_t *e = &p->edge[s];
+    if (e->kind == ESG_EDGE_INTERSECT)
+        snprintf(buf, n, "%s (the intersection with '%s')", esg_edge_side_name(s),
+                 e->other ? esg_surface_name(e->other) : "?");
+    else
+        snprintf(buf, n, "%s (%s = %.10g)", esg_edge_side_name(s),
+                 e->kind == ESG_EDGE_ULINE ? "u" : "v", e->value);
+    return buf;
+}
+
+/* A guess for the parameter-line-meets-intersection corner when none was
+   given: the point of the line nearest to the other surface. */
+static esg_status guess_on_line(const esg_patch_t *p, const esg_edge_t *line,
+                                const esg_surface_t *other, double x[4], esg_error_t *err)
+{
+    enum { NS = 65 };
+    double dom[4], best = INFINITY, bx[4] = {0};
+    esg_surface_domain(p->surf, dom);
+    const int fixu = line->kind == ESG_EDGE_ULINE;
+    const double lo = fixu ? dom[2] : dom[0], hi = fixu ? dom[3] : dom[1];
+    double prev2[2] = {NAN, NAN};
+    for (int k = 0; k < NS; k++) {
+        double uv[2], e[18], uv2[2] = {prev2[0], prev2[1]}, d;
+        uv[fixu ? 0 : 1] = line->value;
+        uv[fixu ? 1 : 0] = lo + (hi - lo) * k / (NS - 1);
+        esg_status st = esg_surface_eval(p->surf, 1, uv, e, err);
+        if (st == ESG_OK)
+            st = esg_surface_project(other, e, uv2, &d, err);
+        if (st != ESG_OK)
+            return st;
+        prev2[0] = uv2[0];
+        prev2[1] = uv2[1];
+        if (d < best) {
+            best = d;
+            bx[0] = uv[0];
+            bx[1] = uv[1];
+            bx[2] = uv2[0];
+            bx[3] = uv2[1];
+        }
+    }
+    memcpy(x, bx, sizeof bx);
+    return ESG_OK;
+}
+
+/* Corner c (0..3) where side a (imin/imax) meets side b (jmin/jmax): its
+   (u,v), and the other surfaces' parameters for intersection sides. */
+static esg_status find_corner(esg_patch_t *p, int c, int a, int b, double uv[2],
+                              double other_a[2], double other_b[2], esg_error_t *err)
 {
     const esg_edge_t *ea = &p->edge[a], *eb = &p->edge[b];
-    if (ea->kind == ESG_EDGE_ULINE && eb->kind == ESG_EDGE_VLINE) {
-        uv[0] = ea->value;
-        uv[1] = eb->value;
-    } else if (ea->kind == ESG_EDGE_VLINE && eb->kind == ESG_EDGE_ULINE) {
-        uv[0] = eb->value;
-        uv[1] = ea->value;
-    } else {
-        return esg_error_set(err, ESG_EINVAL,
-                             "patch '%s': edges %s and %s are both %s-lines, so they "
-                             "do not meet in a corner",
-                             p->name, esg_edge_side_name(a), esg_edge_side_name(b),
-                             ea->kind == ESG_EDGE_ULINE ? "u" : "v");
+    const int ia = ea->kind == ESG_EDGE_INTERSECT, ib = eb->kind == ESG_EDGE_INTERSECT;
+    char da[160], db[160];
+    static const char *const cname[4] = {"(i=1, j=1)", "(i=I, j=1)", "(i=1, j=J)",
+                                         "(i=I, j=J)"};
+    if (!ia && !ib) {
+        if (ea->kind == eb->kind)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "patch '%s': edges %s and %s are both %s-lines, so they "
+                                 "do not meet in a corner",
+                                 p->name, esg_edge_side_name(a), esg_edge_side_name(b),
+                                 ea->kind == ESG_EDGE_ULINE ? "u" : "v");
+        uv[0] = ea->kind == ESG_EDGE_ULINE ? ea->value : eb->value;
+        uv[1] = ea->kind == ESG_EDGE_VLINE ? ea->value : eb->value;
+        return ESG_OK;
     }
+    double x[6];
+    const double *g = p->corner_guess[c];
+    const int have_guess = !isnan(g[0]) && !isnan(g[1]);
+    esg_status st = ESG_OK;
+    if (ia != ib) {
+        const esg_edge_t *line = ia ? eb : ea, *cut = ia ? ea : eb;
+        const int fix = line->kind == ESG_EDGE_ULINE ? 0 : 1;
+        if (have_guess) {
+            double e[18], d;
+            x[0] = g[0];
+            x[1] = g[1];
+            x[fix] = line->value;
+            x[2] = x[3] = NAN;
+            if ((st = esg_surface_eval(p->surf, 1, x, e, err)) == ESG_OK)
+                st = esg_surface_project(cut->other, e, x + 2, &d, err);
+        } else {
+            st = guess_on_line(p, line, cut->other, x, err);
+        }
+        if (st == ESG_OK)
+            st = esg_intersect_corner(p->surf, cut->other, NULL, fix, x, err);
+        if (st == ESG_OK) {
+            double *o = ia ? other_a : other_b;
+            o[0] = x[2];
+            o[1] = x[3];
+        }
+    } else {
+        if (have_guess) {
+            x[0] = g[0];
+            x[1] = g[1];
+        } else {
+            x[0] = x[1] = NAN;
+        }
+        double e[18], d;
+        if (isnan(x[0])) {   /* sample the surface for the point nearest both */
+            double dom[4], best = INFINITY;
+            esg_surface_domain(p->surf, dom);
+            for (int j = 0; j < 17 && st == ESG_OK; j++)
+                for (int i = 0; i < 17 && st == ESG_OK; i++) {
+                    double uvs[2] = {dom[0] + (dom[1] - dom[0]) * i / 16,
+                                     dom[2] + (dom[3] - dom[2]) * j / 16};
+                    double w2[2] = {NAN, NAN}, w3[2] = {NAN, NAN}, d2 = 0, d3 = 0;
+                    if ((st = esg_surface_eval(p->surf, 1, uvs, e, err)) == ESG_OK &&
+                        (st = esg_surface_project(ea->other, e, w2, &d2, err)) == ESG_OK &&
+                        (st = esg_surface_project(eb->other, e, w3, &d3, err)) == ESG_OK &&
+                        d2 + d3 < best) {
+                        best = d2 + d3;
+                        x[0] = uvs[0];
+                        x[1] = uvs[1];
+                    }
+                }
+        }
+        x[2] = x[3] = x[4] = x[5] = NAN;
+        if (st == ESG_OK && (st = esg_surface_eval(p->surf, 1, x, e, err)) == ESG_OK &&
+            (st = esg_surface_project(ea->other, e, x + 2, &d, err)) == ESG_OK)
+            st = esg_surface_project(eb->other, e, x + 4, &d, err);
+        if (st == ESG_OK)
+            st = esg_intersect_corner(p->surf, ea->other, eb->other, -1, x, err);
+        if (st == ESG_OK) {
+            other_a[0] = x[2];
+            other_a[1] = x[3];
+            other_b[0] = x[4];
+            other_b[1] = x[5];
+        }
+    }
+    if (st != ESG_OK) {
+        char why[512];
+        snprintf(why, sizeof why, "%s", err ? err->msg : "");
+        return esg_error_set(err, st == ESG_ENOMEM ? ESG_ENOMEM : ESG_ENOCONV,
+                             "patch '%s': corner %s, where %s meets %s, could not be found%s: "
+                             "%s",
+                             p->name, cname[c], edge_desc(p, a, da, sizeof da),
+                             edge_desc(p, b, db, sizeof db),
+                             have_guess ? " from the given guess" : " (no guess given)", why);
+    }
+    uv[0] = x[0];
+    uv[1] = x[1];
     return ESG_OK;
+}
+
+esg_status esg_patch_fill_interior(esg_patch_t *p, esg_error_t *err)
+{
+    const int I = p->I, J = p->J;
+    double *uv = p->uv;
+#define UV(i, j, q) uv[2 * ((size_t)(i) + (size_t)I * (size_t)(j)) + (q)]
+    for (int j = 1; j < J - 1; j++) {
+        double s = (double)j / (J - 1);
+        for (int i = 1; i < I - 1; i++) {
+            double r = (double)i / (I - 1);
+            for (int q = 0; q < 2; q++)
+                UV(i, j, q) = (1 - r) * UV(0, j, q) + r * UV(I - 1, j, q) +
+                              (1 - s) * UV(i, 0, q) + s * UV(i, J - 1, q) -
+                              (1 - r) * (1 - s) * UV(0, 0, q) - r * (1 - s) * UV(I - 1, 0, q) -
+                              (1 - r) * s * UV(0, J - 1, q) - r * s * UV(I - 1, J - 1, q);
+        }
+    }
+#undef UV
+    return esg_patch_evaluate(p, err);
 }
 
 esg_status esg_patch_init_tfi(esg_patch_t *p, esg_error_t *err)
@@ -126,10 +295,21 @@ esg_status esg_patch_init_tfi(esg_patch_t *p, esg_error_t *err)
     esg_surface_domain(p->surf, dom);
     for (int s = 0; s < 4; s++) {
         const esg_edge_t *e = &p->edge[s];
+        if (e->kind == ESG_EDGE_INTERSECT) {
+            if (!e->other)
+                return esg_error_set(err, ESG_EINVAL,
+                                     "patch '%s': edge %s: an intersection needs the other "
+                                     "surface",
+                                     p->name, esg_edge_side_name(s));
+            const int n = esg_patch_side_nodes(p, s);
+            if (!p->uv2[s] && !(p->uv2[s] = calloc(2 * (size_t)n, sizeof(double))))
+                return esg_error_set(err, ESG_ENOMEM, "patch '%s': out of memory", p->name);
+            if (!p->d2[s] && !(p->d2[s] = calloc(18 * (size_t)n, sizeof(double))))
+                return esg_error_set(err, ESG_ENOMEM, "patch '%s': out of memory", p->name);
+            continue;
+        }
         if (e->kind != ESG_EDGE_ULINE && e->kind != ESG_EDGE_VLINE)
-            return esg_error_set(err, ESG_EINVAL,
-                                 "patch '%s': edge %s: intersection edges are not "
-                                 "supported by this engine yet",
+            return esg_error_set(err, ESG_EINVAL, "patch '%s': edge %s: unknown edge kind",
                                  p->name, esg_edge_side_name(s));
         const double *lim = e->kind == ESG_EDGE_ULINE ? dom : dom + 2;
         if (!isfinite(e->value) || e->value < lim[0] || e->value > lim[1])
@@ -140,52 +320,78 @@ esg_status esg_patch_init_tfi(esg_patch_t *p, esg_error_t *err)
                                  e->kind == ESG_EDGE_ULINE ? "u" : "v", e->value,
                                  esg_surface_name(p->surf), lim[0], lim[1]);
     }
+    for (int a = 0; a < 4; a += 2) {   /* facing parameter lines must differ */
+        const esg_edge_t *e0 = &p->edge[a], *e1 = &p->edge[a + 1];
+        if (e0->kind != ESG_EDGE_INTERSECT && e0->kind == e1->kind && e0->value == e1->value)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "patch '%s': opposite edges %s and %s lie on the same "
+                                 "parameter line",
+                                 p->name, esg_edge_side_name(a), esg_edge_side_name(a + 1));
+    }
     /* corners c[0]=(0,0), c[1]=(I-1,0), c[2]=(0,J-1), c[3]=(I-1,J-1) */
-    double c[4][2];
-    esg_status st;
-    if ((st = corner_uv(p, ESG_IMIN, ESG_JMIN, c[0], err)) ||
-        (st = corner_uv(p, ESG_IMAX, ESG_JMIN, c[1], err)) ||
-        (st = corner_uv(p, ESG_IMIN, ESG_JMAX, c[2], err)) ||
-        (st = corner_uv(p, ESG_IMAX, ESG_JMAX, c[3], err)))
-        return st;
-    if (p->edge[ESG_IMIN].value == p->edge[ESG_IMAX].value ||
-        p->edge[ESG_JMIN].value == p->edge[ESG_JMAX].value)
-        return esg_error_set(err, ESG_EINVAL,
-                             "patch '%s': opposite edges lie on the same parameter line",
-                             p->name);
-
+    static const int cside[4][2] = {{ESG_IMIN, ESG_JMIN},
+                                    {ESG_IMAX, ESG_JMIN},
+                                    {ESG_IMIN, ESG_JMAX},
+                                    {ESG_IMAX, ESG_JMAX}};
+    double c[4][2], oa[4][2], ob[4][2];
+    for (int k = 0; k < 4; k++) {
+        esg_status st = find_corner(p, k, cside[k][0], cside[k][1], c[k], oa[k], ob[k], err);
+        if (st != ESG_OK)
+            return st;
+    }
     const int I = p->I, J = p->J;
-    double *uv = p->uv;
-#define UV(i, j, q) uv[2 * ((size_t)(i) + (size_t)I * (size_t)(j)) + (q)]
-    /* Edges: the free parameter linear between the corners (METHOD §2). */
-    for (int i = 0; i < I; i++) {
-        double r = (double)i / (I - 1);
-        for (int q = 0; q < 2; q++) {
-            UV(i, 0, q) = (1 - r) * c[0][q] + r * c[1][q];
-            UV(i, J - 1, q) = (1 - r) * c[2][q] + r * c[3][q];
+    /* the other surface's parameters at the corners, per side */
+    for (int k = 0; k < 4; k++) {
+        const int a = cside[k][0], b = cside[k][1];
+        if (p->uv2[a]) {
+            int t = (b == ESG_JMIN) ? 0 : J - 1;
+            p->uv2[a][2 * t] = oa[k][0];
+            p->uv2[a][2 * t + 1] = oa[k][1];
+        }
+        if (p->uv2[b]) {
+            int t = (a == ESG_IMIN) ? 0 : I - 1;
+            p->uv2[b][2 * t] = ob[k][0];
+            p->uv2[b][2 * t + 1] = ob[k][1];
         }
     }
-    for (int j = 0; j < J; j++) {
-        double s = (double)j / (J - 1);
-        for (int q = 0; q < 2; q++) {
-            UV(0, j, q) = (1 - s) * c[0][q] + s * c[2][q];
-            UV(I - 1, j, q) = (1 - s) * c[1][q] + s * c[3][q];
+    /* edges */
+    static const int ends[4][2] = {{0, 2}, {1, 3}, {0, 1}, {2, 3}};   /* corners of side s */
+    for (int s = 0; s < 4; s++) {
+        const int n = esg_patch_side_nodes(p, s);
+        const double *c0 = c[ends[s][0]], *c1 = c[ends[s][1]];
+        if (p->edge[s].kind != ESG_EDGE_INTERSECT) {
+            for (int t = 0; t < n; t++) {
+                double r = (double)t / (n - 1);
+                size_t k = esg_patch_side_node(p, s, t, 0);
+                p->uv[2 * k] = (1 - r) * c0[0] + r * c1[0];
+                p->uv[2 * k + 1] = (1 - r) * c0[1] + r * c1[1];
+            }
+            continue;
         }
-    }
-    /* Interior: transfinite interpolation in parameter space. */
-    for (int j = 1; j < J - 1; j++) {
-        double s = (double)j / (J - 1);
-        for (int i = 1; i < I - 1; i++) {
-            double r = (double)i / (I - 1);
-            for (int q = 0; q < 2; q++)
-                UV(i, j, q) = (1 - r) * UV(0, j, q) + r * UV(I - 1, j, q) +
-                              (1 - s) * UV(i, 0, q) + s * UV(i, J - 1, q) -
-                              (1 - r) * (1 - s) * c[0][q] - r * (1 - s) * c[1][q] -
-                              (1 - r) * s * c[2][q] - r * s * c[3][q];
+        double a4[4] = {c0[0], c0[1], p->uv2[s][0], p->uv2[s][1]};
+        double b4[4] = {c1[0], c1[1], p->uv2[s][2 * (n - 1)], p->uv2[s][2 * (n - 1) + 1]};
+        double *tmp = malloc(4 * (size_t)n * sizeof *tmp);
+        if (!tmp)
+            return esg_error_set(err, ESG_ENOMEM, "patch '%s': out of memory", p->name);
+        esg_status st = esg_intersect_trace(p->surf, p->edge[s].other, a4, b4, n, tmp, err);
+        if (st != ESG_OK) {
+            free(tmp);
+            char d[160];
+            char why[512];
+            snprintf(why, sizeof why, "%s", err ? err->msg : "");
+            return esg_error_set(err, st, "patch '%s': edge %s: %s", p->name,
+                                 edge_desc(p, s, d, sizeof d), why);
         }
+        for (int t = 0; t < n; t++) {
+            size_t k = esg_patch_side_node(p, s, t, 0);
+            p->uv[2 * k] = tmp[4 * t];
+            p->uv[2 * k + 1] = tmp[4 * t + 1];
+            p->uv2[s][2 * t] = tmp[4 * t + 2];
+            p->uv2[s][2 * t + 1] = tmp[4 * t + 3];
+        }
+        free(tmp);
     }
-#undef UV
-    return esg_patch_evaluate(p, err);
+    return esg_patch_fill_interior(p, err);
 }
 
 esg_status esg_patch_evaluate(esg_patch_t *p, esg_error_t *err)
@@ -212,6 +418,16 @@ esg_status esg_patch_evaluate(esg_patch_t *p, esg_error_t *err)
                                  p->name, k % (size_t)p->I + 1, k / (size_t)p->I + 1,
                                  p->uv[2 * k], p->uv[2 * k + 1], esg_surface_name(p->surf), c);
         memcpy(p->xyz + 3 * k, d, 3 * sizeof(double));
+    }
+    for (int s = 0; s < 4; s++) {
+        if (!p->uv2[s] || p->edge[s].kind != ESG_EDGE_INTERSECT || !p->edge[s].other)
+            continue;
+        st = esg_surface_eval(p->edge[s].other, (size_t)esg_patch_side_nodes(p, s), p->uv2[s],
+                              p->d2[s], err);
+        if (st != ESG_OK) {
+            esg_error_prefix(err, "patch '%s': edge %s: ", p->name, esg_edge_side_name(s));
+            return st;
+        }
     }
     return ESG_OK;
 }

@@ -43,7 +43,16 @@ typedef struct {
     double *xyz;                 /* [3*I*J] node positions r(u,v)               */
     double *d18;                 /* [18*I*J] last evaluation at uv (r..rvv)     */
     double corner_guess[4][2];   /* (u,v) guesses for intersection corners:     */
-                                 /* (0,0), (I-1,0), (0,J-1), (I-1,J-1)           */
+                                 /* (0,0), (I-1,0), (0,J-1), (I-1,J-1); NAN (the */
+                                 /* default) searches the edge or the surface    */
+    int elliptic_edges;          /* initial grid: edge nodes distributed by the  */
+                                 /* 1-D elliptic equation first (the thesis'     */
+                                 /* robust fallback), then TFI (esg_solve does   */
+                                 /* it); 0: edges straight from the corners      */
+    double *uv2[4];              /* per intersection side s: [2*nodes(s)] the    */
+                                 /* other surface's (u,v) at each edge node;     */
+                                 /* NULL for parameter-line sides. Owned.        */
+    double *d2[4];               /* [18*nodes(s)] the other surface there. Owned. */
 } esg_patch_t;
 
 /* A new patch of I x J nodes on `surf` with all edges unset (ULINE at 0) and
@@ -60,8 +69,14 @@ void esg_patch_destroy(esg_patch_t **self_p);
 esg_status esg_patch_set_control_box(esg_patch_t *self, int i0, int i1, int j0, int j1,
                                      double f, double g, esg_error_t *err);
 
-/* Check that the edges are consistent (two u-lines and two v-lines facing
-   each other, values inside the domain) and fill uv by TFI (METHOD §2).
+/* Check that the edges are consistent (parameter lines: two u-lines and two
+   v-lines facing each other, values inside the domain; intersection sides:
+   the other surface set), find the corners (a parameter line meeting an
+   intersection: 3x3 Newton; two intersections: 6x6; from corner_guess),
+   place the edge nodes (parameter lines: linear in the free parameter;
+   intersections: the traced curve at equal arc length) and fill the
+   interior by TFI (METHOD §2). A corner that cannot be found gives
+   ESG_ENOCONV naming the corner and the edges.
    Then evaluates the surface at every node (fills xyz, d18) and checks that
    no node is degenerate (|ru x rv| tiny): ESG_EDEGENERATE names the node. */
 esg_status esg_patch_init_tfi(esg_patch_t *self, esg_error_t *err);
@@ -72,6 +87,16 @@ esg_status esg_patch_evaluate(esg_patch_t *self, esg_error_t *err);
 /* Interpolate the grid of `from` (same surface, any dims) onto `self`'s
    dims bilinearly in index space; used for warm starts after a dims change. */
 esg_status esg_patch_resample(esg_patch_t *self, const esg_patch_t *from, esg_error_t *err);
+
+/* Nodes along side s (J for imin/imax, I for jmin/jmax), and the node
+   index k of position t along side s (t increasing with j on imin/imax and
+   with i on jmin/jmax), `depth` nodes in from the side. */
+int esg_patch_side_nodes(const esg_patch_t *self, int s);
+size_t esg_patch_side_node(const esg_patch_t *self, int s, int t, int depth);
+
+/* Refill the interior nodes by TFI from the current edge nodes, and
+   re-evaluate. */
+esg_status esg_patch_fill_interior(esg_patch_t *self, esg_error_t *err);
 
 /* Name of edge side s (0..3): "imin", "imax", "jmin", "jmax". */
 const char *esg_edge_side_name(int s);

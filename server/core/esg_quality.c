@@ -195,3 +195,31 @@ double esg_grid_distance(const esg_patch_t *a, const esg_patch_t *b)
     }
     return worst;
 }
+
+double esg_quality_kink(const esg_patch_t *a, int sa, const esg_patch_t *b, int sb,
+                        int reversed)
+{
+    const int n = esg_patch_side_nodes(a, sa);
+    double worst = NAN;
+    for (int t = 1; t < n - 1; t++) {
+        const int tb = reversed ? n - 1 - t : t;
+        const double *r0 = a->xyz + 3 * esg_patch_side_node(a, sa, t, 0);
+        const double *ra = a->xyz + 3 * esg_patch_side_node(a, sa, t, 1);
+        const double *r1 = b->xyz + 3 * esg_patch_side_node(b, sb, tb, 0);
+        const double *rb = b->xyz + 3 * esg_patch_side_node(b, sb, tb, 1);
+        double in[3], out[3];
+        for (int x = 0; x < 3; x++) {
+            in[x] = r0[x] - ra[x];
+            out[x] = rb[x] - r1[x];
+        }
+        double li = sqrt(in[0] * in[0] + in[1] * in[1] + in[2] * in[2]);
+        double lo = sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2]);
+        if (!(li > 0 && lo > 0))
+            continue;
+        double c = (in[0] * out[0] + in[1] * out[1] + in[2] * out[2]) / (li * lo);
+        double ang = acos(fmax(-1.0, fmin(1.0, c))) * 180.0 / M_PI;
+        if (isnan(worst) || ang > worst)
+            worst = ang;
+    }
+    return worst;
+}

@@ -24,4 +24,13 @@ void esg_quality_compute(const esg_patch_t *p, esg_quality_t *q);
    dims differ. */
 double esg_grid_distance(const esg_patch_t *a, const esg_patch_t *b);
 
+/* The largest kink, in degrees, of the grid lines that cross the edge
+   shared by side sa of a and side sb of b (node t of a's side is node
+   n-1-t of b's when reversed): at every shared node but the two ends, the
+   angle between the line arriving from a's first row in and the line
+   leaving into b's (0 = a straight crossing). NAN when the edge has no
+   inner node. */
+double esg_quality_kink(const esg_patch_t *a, int sa, const esg_patch_t *b, int sb,
+                        int reversed);
+
 #endif

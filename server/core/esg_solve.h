@@ -29,6 +29,8 @@ typedef struct {
                          /* system has >= seq_min_nodes nodes)                   */
     size_t seq_min_nodes; /* auto threshold (4096)                               */
     int seq_level;       /* set by the driver: 0 on the finest level             */
+    int edges_only;      /* set by the driver: interior nodes held fixed (the    */
+                         /* elliptic-edges initial grid, esg_patch_t)            */
 } esg_solve_opts_t;
 
 void esg_solve_opts_default(esg_solve_opts_t *opt);
@@ -83,7 +85,11 @@ typedef struct {
 } esg_shared_t;
 
 /* The global system: every node of every patch, one unknown block per node
-   (2 or 4 unknowns), shared nodes counted once. Borrows the patches, which
+   (2 or 4 unknowns), shared nodes counted once. Shared edges are checked
+   here: indices, equal node counts, weights (finite, >= 0, sum 1), no side
+   shared twice, no patch shared with itself, floating only on one surface,
+   patches on different surfaces sharing their intersection curve (each
+   side the intersection with the other's surface), coinciding nodes. Borrows the patches, which
    must have an initial grid (esg_patch_init_tfi) and outlive the system. */
 typedef struct esg_system esg_system_t;
 
@@ -99,6 +105,9 @@ size_t esg_system_size(const esg_system_t *self);
    the patches and re-evaluate their surfaces. */
 void esg_system_get_x(const esg_system_t *self, double *x);
 esg_status esg_system_set_x(esg_system_t *self, const double *x, esg_error_t *err);
+
+/* Clamp x[esg_system_size] into the parameter domains of its unknowns. */
+void esg_system_clamp(const esg_system_t *self, double *x);
 
 /* Residual at the patches' current state (after esg_system_set_x), and,
    when `trip` is non-NULL, the analytic Jacobian as triplets (row, col,

@@ -5,6 +5,8 @@
 #include "esg_system_impl.h"
 
 #include <math.h>
+#include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -36,6 +38,7 @@ void esg_solve_opts_default(esg_solve_opts_t *opt)
     opt->sequencing = -1;
     opt->seq_min_nodes = 4096;
     opt->seq_level = 0;
+    opt->edges_only = 0;
 }
 
 /* Fill the stencil data of patch q: the surface's derivatives (physical
@@ -90,6 +93,332 @@ static double mean_cell_size(const esg_system_t *S)
     return cnt ? sum / (double)cnt : 1.0;
 }
 
+static int is_iside(int s) { return s == ESG_IMIN || s == ESG_IMAX; }
+
+/* Patch of node id. */
+static size_t patch_of(const esg_system_t *S, size_t id)
+{
+    size_t lo = 0, hi = S->np;
+    while (hi - lo > 1) {
+        size_t mid = (lo + hi) / 2;
+        if (S->nbase[mid] <= id)
+            lo = mid;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+/* The node at index (i,j) of patch q, where i may be -1 or I and j -1 or J:
+   beyond a floating side, the partner's node one row in. Returns the id, or
+   -1 when there is none; *swap says whether the partner's xi and eta are
+   exchanged relative to patch q (its f and g trade places). */
+static long nbr(const esg_system_t *S, size_t q, int i, int j, int *swap, int depth)
+{
+    const esg_patch_t *p = S->patch[q];
+    const int I = p->I, J = p->J;
+    const int iout = i < 0 || i >= I, jout = j < 0 || j >= J;
+    *swap = 0;
+    if (!iout && !jout)
+        return (long)(S->nbase[q] + (size_t)i + (size_t)I * (size_t)j);
+    if (depth > 2)
+        return -1;
+    for (int pass = 0; pass < 2; pass++) {
+        /* cross the i-side (pass 0) or the j-side (pass 1) */
+        const int cross_i = pass == 0;
+        if (cross_i ? !iout : !jout)
+            continue;
+        int side, t, dstep;
+        if (cross_i) {
+            side = i < 0 ? ESG_IMIN : ESG_IMAX;
+            int jj = j < 0 ? 0 : j >= J ? J - 1 : j;
+            t = jj;
+            dstep = j - jj;
+        } else {
+            side = j < 0 ? ESG_JMIN : ESG_JMAX;
+            int ii = i < 0 ? 0 : i >= I ? I - 1 : i;
+            t = ii;
+            dstep = i - ii;
+        }
+        const esg_link_t *L = &S->link[q][side];
+        if (L->kind != ESG_SHARE_FLOATING)
+            continue;
+        const esg_patch_t *b = S->patch[L->q];
+        const int nb = esg_patch_side_nodes(b, L->s);
+        int tb = L->rev ? nb - 1 - t : t;
+        tb += L->rev ? -dstep : dstep;
+        int ib, jb;
+        if (is_iside(L->s)) {
+            ib = L->s == ESG_IMIN ? 1 : b->I - 2;
+            jb = tb;
+        } else {
+            ib = tb;
+            jb = L->s == ESG_JMIN ? 1 : b->J - 2;
+        }
+        int sw2 = 0;
+        long id = nbr(S, (size_t)L->q, ib, jb, &sw2, depth + 1);
+        if (id < 0)
+            continue;
+        *swap = (is_iside(side) != is_iside(L->s)) ^ sw2;
+        return id;
+    }
+    return -1;
+}
+
+static size_t uf_find(size_t *uf, size_t x)
+{
+    while (uf[x] != x)
+        x = uf[x] = uf[uf[x]];
+    return x;
+}
+
+/* Build the node layout: aliases across shared edges of one surface,
+   owners, classes, columns, extra columns of intersection edges. */
+static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t nsh,
+                               esg_error_t *err)
+{
+    const size_t nn = S->nnode;
+    size_t *uf = malloc(nn * sizeof *uf);
+    if (!uf)
+        return esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
+    for (size_t id = 0; id < nn; id++)
+        uf[id] = id;
+    for (size_t e = 0; e < nsh; e++) {
+        const esg_shared_t *E = &sh[e];
+        const esg_link_t *L = &S->link[E->pa][E->sa];
+        if (L->cross)
+            continue;
+        const esg_patch_t *a = S->patch[E->pa], *b = S->patch[E->pb];
+        const int n = esg_patch_side_nodes(a, E->sa);
+        for (int t = 0; t < n; t++) {
+            size_t ka = esg_patch_side_node(a, E->sa, t, 0);
+            size_t kb = esg_patch_side_node(b, E->sb, E->reversed ? n - 1 - t : t, 0);
+            size_t ra = uf_find(uf, S->nbase[E->pa] + ka), rb = uf_find(uf, S->nbase[E->pb] + kb);
+            if (ra != rb)
+                uf[ra > rb ? ra : rb] = ra < rb ? ra : rb;   /* root = smallest id */
+        }
+    }
+    /* owners and columns */
+    size_t ncol = 0;
+    for (size_t id = 0; id < nn; id++) {
+        size_t r = uf_find(uf, id);
+        S->owner[id] = r;
+        if (r == id) {
+            S->col[id] = ncol;
+            ncol += 2;
+        } else {
+            S->col[id] = S->col[r];
+        }
+    }
+    free(uf);
+    /* classes */
+    for (size_t q = 0; q < S->np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        for (int j = 0; j < p->J; j++)
+            for (int i = 0; i < p->I; i++) {
+                size_t id = S->nbase[q] + (size_t)i + (size_t)p->I * (size_t)j;
+                S->x2col[id] = SIZE_MAX;
+                if (S->owner[id] != id) {
+                    S->cls[id] = NODE_SLAVE;
+                    continue;
+                }
+                int si = i == 0 ? ESG_IMIN : i == p->I - 1 ? ESG_IMAX : -1;
+                int sj = j == 0 ? ESG_JMIN : j == p->J - 1 ? ESG_JMAX : -1;
+                int oi = si >= 0 && S->link[q][si].kind != ESG_SHARE_FLOATING;
+                int oj = sj >= 0 && S->link[q][sj].kind != ESG_SHARE_FLOATING;
+                if (oi && oj)
+                    S->cls[id] = NODE_CORNER;
+                else if (oi || oj) {
+                    int s = oi ? si : sj;
+                    const esg_link_t *L = &S->link[q][s];
+                    int t = is_iside(s) ? j : i;
+                    int n = esg_patch_side_nodes(p, s);
+                    /* the non-owner side of a shared curve on another surface */
+                    S->cls[id] = (L->kind >= 0 && L->cross && !L->owner && t > 0 && t < n - 1)
+                                     ? NODE_SLAVE
+                                     : (unsigned char)(NODE_EDGE + s);
+                } else
+                    S->cls[id] = S->opt.edges_only ? NODE_FROZEN : NODE_INTERIOR;
+            }
+    }
+    /* the other surface's parameters on intersection edges */
+    for (size_t q = 0; q < S->np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        for (int s = 0; s < 4; s++) {
+            if (p->edge[s].kind != ESG_EDGE_INTERSECT)
+                continue;
+            const esg_link_t *L = &S->link[q][s];
+            const int n = esg_patch_side_nodes(p, s);
+            for (int t = 0; t < n; t++) {
+                size_t id = S->nbase[q] + esg_patch_side_node(p, s, t, 0);
+                if (L->kind >= 0 && L->cross) {
+                    const esg_patch_t *b = S->patch[L->q];
+                    size_t kb = esg_patch_side_node(b, L->s, L->rev ? n - 1 - t : t, 0);
+                    S->x2col[id] = S->col[S->nbase[L->q] + kb];
+                } else if (S->cls[id] == NODE_EDGE + s) {
+                    S->x2col[id] = ncol;
+                    ncol += 2;
+                }
+            }
+        }
+    }
+    /* slaves of one surface take their owner's extra columns */
+    for (size_t q = 0; q < S->np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        for (int s = 0; s < 4; s++) {
+            if (p->edge[s].kind != ESG_EDGE_INTERSECT)
+                continue;
+            const int n = esg_patch_side_nodes(p, s);
+            for (int t = 0; t < n; t++) {
+                size_t id = S->nbase[q] + esg_patch_side_node(p, s, t, 0);
+                if (S->x2col[id] == SIZE_MAX && S->owner[id] != id)
+                    S->x2col[id] = S->x2col[S->owner[id]];
+            }
+        }
+    }
+    S->n = ncol;
+    /* rows must match columns one to one */
+    size_t rows = 0;
+    for (size_t id = 0; id < nn; id++) {
+        unsigned c = S->cls[id];
+        if (c == NODE_SLAVE)
+            continue;
+        rows += 2;
+        if (c >= NODE_EDGE) {
+            size_t q = patch_of(S, id);
+            if (S->patch[q]->edge[c - NODE_EDGE].kind == ESG_EDGE_INTERSECT) {
+                if (S->x2col[id] == SIZE_MAX)
+                    return esg_error_set(err, ESG_EINVAL,
+                                         "solve: patch '%s' edge %s: an intersection node "
+                                         "without the other surface's parameters",
+                                         S->patch[q]->name,
+                                         esg_edge_side_name((int)(c - NODE_EDGE)));
+                rows += 2;
+            }
+        }
+    }
+    if (rows != S->n)
+        return esg_error_set(err, ESG_EINVAL,
+                             "solve: the edge and shared-edge definitions do not give one "
+                             "equation per unknown (%zu equations, %zu unknowns)",
+                             rows, S->n);
+    /* every interior node must find all its neighbours */
+    for (size_t q = 0; q < S->np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        for (int j = 0; j < p->J; j++)
+            for (int i = 0; i < p->I; i++) {
+                size_t id = S->nbase[q] + (size_t)i + (size_t)p->I * (size_t)j;
+                int sw;
+                if (S->cls[id] == NODE_INTERIOR && (i == 0 || j == 0 || i == p->I - 1 ||
+                                                    j == p->J - 1))
+                    for (int dj = -1; dj <= 1; dj++)
+                        for (int di = -1; di <= 1; di++)
+                            if (nbr(S, q, i + di, j + dj, &sw, 0) < 0)
+                                return esg_error_set(
+                                    err, ESG_EINVAL,
+                                    "solve: patch '%s' node (i=%d, j=%d) lies on floating "
+                                    "interfaces but has no neighbour at (i=%d, j=%d)",
+                                    p->name, i + 1, j + 1, i + di + 1, j + dj + 1);
+            }
+    }
+    return ESG_OK;
+}
+
+/* Check the shared edges and fill the side links. */
+static esg_status check_shared(esg_system_t *S, const esg_shared_t *sh, size_t nsh,
+                               esg_error_t *err)
+{
+    for (size_t q = 0; q < S->np; q++)
+        for (int s = 0; s < 4; s++)
+            S->link[q][s].kind = -1;
+    for (size_t e = 0; e < nsh; e++) {
+        const esg_shared_t *E = &sh[e];
+        if (E->pa < 0 || (size_t)E->pa >= S->np || E->pb < 0 || (size_t)E->pb >= S->np)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "solve: shared edge %zu refers to a missing patch", e);
+        if (E->sa < 0 || E->sa > 3 || E->sb < 0 || E->sb > 3)
+            return esg_error_set(err, ESG_EINVAL, "solve: shared edge %zu: bad side", e);
+        const esg_patch_t *a = S->patch[E->pa], *b = S->patch[E->pb];
+        char tag[200];
+        snprintf(tag, sizeof tag, "shared edge %zu (%s.%s - %s.%s)", e, a->name,
+                 esg_edge_side_name(E->sa), b->name, esg_edge_side_name(E->sb));
+        if (E->pa == E->pb)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "solve: %s: a patch cannot share an edge with itself "
+                                 "(periodic seams are not supported)",
+                                 tag);
+        const int na = esg_patch_side_nodes(a, E->sa), nb = esg_patch_side_nodes(b, E->sb);
+        if (na != nb)
+            return esg_error_set(err, ESG_EINVAL, "solve: %s: node counts differ (%d and %d)",
+                                 tag, na, nb);
+        if (!isfinite(E->wa) || !isfinite(E->wb) || E->wa < 0 || E->wb < 0 ||
+            fabs(E->wa + E->wb - 1) > 1e-12)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "solve: %s: weights must be >= 0 and sum to 1, got %g + %g",
+                                 tag, E->wa, E->wb);
+        if (E->kind != ESG_SHARE_FIXED && E->kind != ESG_SHARE_FLOATING)
+            return esg_error_set(err, ESG_EINVAL, "solve: %s: unknown kind", tag);
+        if (S->link[E->pa][E->sa].kind >= 0 || S->link[E->pb][E->sb].kind >= 0)
+            return esg_error_set(err, ESG_EINVAL, "solve: %s: the edge %s.%s is shared twice",
+                                 tag, S->link[E->pa][E->sa].kind >= 0 ? a->name : b->name,
+                                 esg_edge_side_name(S->link[E->pa][E->sa].kind >= 0 ? E->sa
+                                                                                    : E->sb));
+        const int cross = a->surf != b->surf;
+        if (cross && E->kind == ESG_SHARE_FLOATING)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "solve: %s: a floating interface needs both patches on one "
+                                 "surface ('%s' and '%s' differ)",
+                                 tag, esg_surface_name(a->surf), esg_surface_name(b->surf));
+        if (cross && (a->edge[E->sa].kind != ESG_EDGE_INTERSECT ||
+                      a->edge[E->sa].other != b->surf ||
+                      b->edge[E->sb].kind != ESG_EDGE_INTERSECT ||
+                      b->edge[E->sb].other != a->surf))
+            return esg_error_set(err, ESG_EINVAL,
+                                 "solve: %s: patches on different surfaces share their "
+                                 "intersection curve, so %s.%s must be the intersection with "
+                                 "'%s' and %s.%s the intersection with '%s'",
+                                 tag, a->name, esg_edge_side_name(E->sa),
+                                 esg_surface_name(b->surf), b->name, esg_edge_side_name(E->sb),
+                                 esg_surface_name(a->surf));
+        if (E->kind == ESG_SHARE_FIXED && (a->edge[E->sa].orthogonal || b->edge[E->sb].orthogonal))
+            return esg_error_set(err, ESG_EINVAL,
+                                 "solve: %s: orthogonality cannot be asked of a shared edge",
+                                 tag);
+        if (S->opt.space == ESG_SPACE_PARAMETRIC && cross)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "solve: %s: the parametric baseline cannot join surfaces", tag);
+        /* the nodes must start together */
+        const double hsc = 1e-9 * (1 + S->h);
+        for (int t = 0; t < na; t++) {
+            if (cross && t > 0 && t < na - 1)
+                continue;
+            size_t ka = esg_patch_side_node(a, E->sa, t, 0);
+            size_t kb = esg_patch_side_node(b, E->sb, E->reversed ? na - 1 - t : t, 0);
+            double d;
+            if (cross) {
+                const double *x = a->xyz + 3 * ka, *y = b->xyz + 3 * kb;
+                d = sqrt((x[0] - y[0]) * (x[0] - y[0]) + (x[1] - y[1]) * (x[1] - y[1]) +
+                         (x[2] - y[2]) * (x[2] - y[2]));
+            } else {
+                d = fabs(a->uv[2 * ka] - b->uv[2 * kb]) +
+                    fabs(a->uv[2 * ka + 1] - b->uv[2 * kb + 1]);
+            }
+            if (!(d <= hsc))
+                return esg_error_set(err, ESG_EINVAL,
+                                     "solve: %s: node %d of %s.%s and node %d of %s.%s do not "
+                                     "coincide (%s %.3g apart)",
+                                     tag, t + 1, a->name, esg_edge_side_name(E->sa),
+                                     (E->reversed ? na - 1 - t : t) + 1, b->name,
+                                     esg_edge_side_name(E->sb),
+                                     cross ? "corners" : "parameters", d);
+        }
+        esg_link_t *La = &S->link[E->pa][E->sa], *Lb = &S->link[E->pb][E->sb];
+        *La = (esg_link_t){E->kind, E->pb, E->sb, E->reversed, E->wa, E->wb, cross, 1};
+        *Lb = (esg_link_t){E->kind, E->pa, E->sa, E->reversed, E->wb, E->wa, cross, 0};
+    }
+    return ESG_OK;
+}
+
 esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
                              const esg_shared_t *shared, size_t nshared,
                              const esg_solve_opts_t *opt, esg_error_t *err)
@@ -98,12 +427,10 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
         esg_error_set(err, ESG_EINVAL, "solve: no patches");
         return NULL;
     }
-    if (nshared > 0) {
-        esg_error_set(err, ESG_EINVAL,
-                      "solve: shared edges are not supported by this engine yet");
+    if (nshared > 0 && !shared) {
+        esg_error_set(err, ESG_EINVAL, "solve: %zu shared edges but no array", nshared);
         return NULL;
     }
-    (void)shared;
     esg_system_t *S = calloc(1, sizeof *S);
     if (!S)
         goto oom;
@@ -113,13 +440,13 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
         esg_solve_opts_default(&S->opt);
     S->np = np;
     S->patch = calloc(np, sizeof *S->patch);
-    S->off = calloc(np + 1, sizeof *S->off);
+    S->nbase = calloc(np + 1, sizeof *S->nbase);
     S->dat = calloc(np, sizeof *S->dat);
     S->own_dat = calloc(np, sizeof *S->own_dat);
     S->corner = calloc(np, sizeof *S->corner);
-    if (!S->patch || !S->off || !S->dat || !S->own_dat || !S->corner)
+    S->link = calloc(np, sizeof *S->link);
+    if (!S->patch || !S->nbase || !S->dat || !S->own_dat || !S->corner || !S->link)
         goto oom;
-    size_t nz = 0;
     for (size_t q = 0; q < np; q++) {
         esg_patch_t *p = patches[q];
         for (size_t r = 0; r < q; r++)
@@ -129,25 +456,39 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
             }
         S->patch[q] = p;
         size_t n = (size_t)p->I * (size_t)p->J;
+        for (int s = 0; s < 4; s++) {
+            if (p->edge[s].kind != ESG_EDGE_INTERSECT)
+                continue;
+            if (!p->uv2[s] || !p->d2[s]) {
+                esg_error_set(err, ESG_EINVAL, "solve: patch '%s' edge %s has no initial grid",
+                              p->name, esg_edge_side_name(s));
+                goto fail;
+            }
+            if (S->opt.space == ESG_SPACE_PARAMETRIC) {
+                esg_error_set(err, ESG_EINVAL,
+                              "solve: patch '%s' edge %s: the parametric baseline supports "
+                              "parameter-line edges only",
+                              p->name, esg_edge_side_name(s));
+                goto fail;
+            }
+        }
         const size_t ck[4] = {0, (size_t)p->I - 1, n - (size_t)p->I, n - 1};
         for (int c = 0; c < 4; c++) {
             S->corner[q][c][0] = p->uv[2 * ck[c]];
             S->corner[q][c][1] = p->uv[2 * ck[c] + 1];
         }
-        S->off[q + 1] = S->off[q] + 2 * n;
-        /* 36 entries per interior node, at most 7 per edge node, 2 per corner */
-        nz += 36 * n;
+        S->nbase[q + 1] = S->nbase[q] + n;
         if (S->opt.space == ESG_SPACE_PARAMETRIC &&
             !(S->own_dat[q] = malloc(18 * n * sizeof(double))))
             goto oom;
     }
-    S->n = S->off[np];
-    S->cap = nz;
-    S->ti = malloc(nz * sizeof *S->ti);
-    S->tj = malloc(nz * sizeof *S->tj);
-    S->tx = malloc(nz * sizeof *S->tx);
-    S->rscale = malloc(S->n * sizeof *S->rscale);
-    if (!S->ti || !S->tj || !S->tx || !S->rscale)
+    S->nnode = S->nbase[np];
+    const size_t nn = S->nnode;
+    S->col = malloc(nn * sizeof *S->col);
+    S->x2col = malloc(nn * sizeof *S->x2col);
+    S->owner = malloc(nn * sizeof *S->owner);
+    S->cls = malloc(nn * sizeof *S->cls);
+    if (!S->col || !S->x2col || !S->owner || !S->cls)
         goto oom;
     for (size_t q = 0; q < np; q++)
         fill_stencil_data(S, q);
@@ -157,6 +498,50 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
                       S->h);
         goto fail;
     }
+    if (check_shared(S, shared, nshared, err) != ESG_OK ||
+        build_layout(S, shared, nshared, err) != ESG_OK)
+        goto fail;
+    const size_t n = S->n;
+    /* 36 entries per interior node; an intersection node has at most 20 */
+    S->cap = 36 * nn + 8;
+    S->ti = malloc(S->cap * sizeof *S->ti);
+    S->tj = malloc(S->cap * sizeof *S->tj);
+    S->tx = malloc(S->cap * sizeof *S->tx);
+    S->rscale = malloc(n * sizeof *S->rscale);
+    S->lo = malloc(n * sizeof *S->lo);
+    S->hi = malloc(n * sizeof *S->hi);
+    S->x0 = malloc(n * sizeof *S->x0);
+    if (!S->ti || !S->tj || !S->tx || !S->rscale || !S->lo || !S->hi || !S->x0)
+        goto oom;
+    for (size_t q = 0; q < np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        double dom[4];
+        esg_surface_domain(p->surf, dom);
+        for (size_t k = 0; k < (size_t)p->I * (size_t)p->J; k++) {
+            size_t c = S->col[S->nbase[q] + k];
+            S->lo[c] = dom[0];
+            S->hi[c] = dom[1];
+            S->lo[c + 1] = dom[2];
+            S->hi[c + 1] = dom[3];
+        }
+        for (int s = 0; s < 4; s++) {
+            if (p->edge[s].kind != ESG_EDGE_INTERSECT)
+                continue;
+            esg_surface_domain(p->edge[s].other, dom);
+            for (int t = 0; t < esg_patch_side_nodes(p, s); t++) {
+                size_t c = S->x2col[S->nbase[q] + esg_patch_side_node(p, s, t, 0)];
+                if (c == SIZE_MAX)
+                    continue;
+                S->lo[c] = dom[0];
+                S->hi[c] = dom[1];
+                S->lo[c + 1] = dom[2];
+                S->hi[c + 1] = dom[3];
+            }
+        }
+    }
+    esg_system_get_x(S, S->x0);
+    if (esg_system_set_x(S, S->x0, err) != ESG_OK)
+        goto fail;
     return S;
 oom:
     esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
@@ -176,12 +561,20 @@ void esg_system_destroy(esg_system_t **self_p)
     free(S->own_dat);
     free(S->dat);
     free(S->corner);
+    free(S->link);
     free(S->patch);
-    free(S->off);
+    free(S->nbase);
+    free(S->col);
+    free(S->x2col);
+    free(S->owner);
+    free(S->cls);
     free(S->ti);
     free(S->tj);
     free(S->tx);
     free(S->rscale);
+    free(S->lo);
+    free(S->hi);
+    free(S->x0);
     free(S);
     *self_p = NULL;
 }
@@ -190,23 +583,67 @@ size_t esg_system_size(const esg_system_t *S) { return S->n; }
 
 void esg_system_get_x(const esg_system_t *S, double *x)
 {
-    for (size_t q = 0; q < S->np; q++) {
-        const esg_patch_t *p = S->patch[q];
-        memcpy(x + S->off[q], p->uv, 2 * (size_t)p->I * (size_t)p->J * sizeof(double));
-    }
+    /* non-owners first, so that owners' values win */
+    for (int pass = 0; pass < 2; pass++)
+        for (size_t q = 0; q < S->np; q++) {
+            const esg_patch_t *p = S->patch[q];
+            const size_t n = (size_t)p->I * (size_t)p->J;
+            for (size_t k = 0; k < n; k++) {
+                size_t id = S->nbase[q] + k;
+                if ((S->owner[id] == id) != pass)
+                    continue;
+                x[S->col[id]] = p->uv[2 * k];
+                x[S->col[id] + 1] = p->uv[2 * k + 1];
+            }
+            for (int s = 0; s < 4; s++) {
+                if (p->edge[s].kind != ESG_EDGE_INTERSECT || !pass)
+                    continue;
+                for (int t = 0; t < esg_patch_side_nodes(p, s); t++) {
+                    size_t id = S->nbase[q] + esg_patch_side_node(p, s, t, 0);
+                    const esg_link_t *L = &S->link[q][s];
+                    if (S->x2col[id] == SIZE_MAX || (L->kind >= 0 && L->cross) ||
+                        S->owner[id] != id)
+                        continue;
+                    x[S->x2col[id]] = p->uv2[s][2 * t];
+                    x[S->x2col[id] + 1] = p->uv2[s][2 * t + 1];
+                }
+            }
+        }
 }
 
 esg_status esg_system_set_x(esg_system_t *S, const double *x, esg_error_t *err)
 {
     for (size_t q = 0; q < S->np; q++) {
         esg_patch_t *p = S->patch[q];
-        memcpy(p->uv, x + S->off[q], 2 * (size_t)p->I * (size_t)p->J * sizeof(double));
+        const size_t n = (size_t)p->I * (size_t)p->J;
+        for (size_t k = 0; k < n; k++) {
+            size_t c = S->col[S->nbase[q] + k];
+            p->uv[2 * k] = x[c];
+            p->uv[2 * k + 1] = x[c + 1];
+        }
+        for (int s = 0; s < 4; s++) {
+            if (p->edge[s].kind != ESG_EDGE_INTERSECT)
+                continue;
+            for (int t = 0; t < esg_patch_side_nodes(p, s); t++) {
+                size_t c = S->x2col[S->nbase[q] + esg_patch_side_node(p, s, t, 0)];
+                if (c == SIZE_MAX)
+                    continue;
+                p->uv2[s][2 * t] = x[c];
+                p->uv2[s][2 * t + 1] = x[c + 1];
+            }
+        }
         esg_status st = esg_patch_evaluate(p, err);
         if (st != ESG_OK)
             return st;
         fill_stencil_data(S, q);
     }
     return ESG_OK;
+}
+
+void esg_system_clamp(const esg_system_t *S, double *x)
+{
+    for (size_t r = 0; r < S->n; r++)
+        x[r] = fmin(fmax(x[r], S->lo[r]), S->hi[r]);
 }
 
 /* ---- residual kernels ------------------------------------------------ */
@@ -219,27 +656,62 @@ esg_status esg_system_set_x(esg_system_t *S, const double *x, esg_error_t *err)
         S->nz++;                                                              \
     } while (0)
 
-/* Interior node (i,j): Thomas-Middlecoff residual in the tangent frame at
-   the node (METHOD §3). With difference vectors of node positions
+/* The 3x3 stencil of node (i,j) of patch q, in q's index frame: c, e, w,
+   n, s, ne, nw, se, sw. Beyond a floating side the partner's nodes stand
+   in, with their f and g exchanged when their xi and eta are. Positions
+   with no node get D = NULL. */
+typedef struct {
+    const double *D[9];  /* 18-double stencil data                          */
+    size_t col[9];       /* first (u,v) column                               */
+    double f[9], g[9];   /* control in q's frame                             */
+    size_t id[9];        /* node ids                                         */
+} stencil_t;
+
+static void gather(const esg_system_t *S, size_t q, int i, int j, stencil_t *st)
+{
+    static const int di[9] = {0, 1, -1, 0, 0, 1, -1, 1, -1};
+    static const int dj[9] = {0, 0, 0, 1, -1, 1, 1, -1, -1};
+    const esg_patch_t *p = S->patch[q];
+    const int inner = i >= 1 && j >= 1 && i <= p->I - 2 && j <= p->J - 2;
+    for (int m = 0; m < 9; m++) {
+        int sw = 0;
+        size_t qq = q, k;
+        long id;
+        if (inner) {
+            k = (size_t)(i + di[m]) + (size_t)p->I * (size_t)(j + dj[m]);
+            id = (long)(S->nbase[q] + k);
+        } else {
+            id = nbr(S, q, i + di[m], j + dj[m], &sw, 0);
+            if (id < 0) {
+                st->D[m] = NULL;
+                continue;
+            }
+            qq = patch_of(S, (size_t)id);
+            k = (size_t)id - S->nbase[qq];
+        }
+        const esg_patch_t *pp = S->patch[qq];
+        st->D[m] = S->dat[qq] + 18 * k;
+        st->col[m] = S->col[id];
+        st->id[m] = (size_t)id;
+        st->f[m] = sw ? pp->g[k] : pp->f[k];
+        st->g[m] = sw ? pp->f[k] : pp->g[k];
+    }
+}
+
+/* Interior node: Thomas-Middlecoff residual in the tangent frame at the
+   node (METHOD §3). With difference vectors of node positions
      a = r_xi, b = r_eta, A = (f r_xi)_xi, B = g(f r_xi)_eta + f(g r_eta)_xi,
      C = (g r_eta)_eta,  P = I - n n^T,
    alpha = |P b|^2, beta = Pa.Pb, gamma = |P a|^2 and
      W = alpha g A - beta B + gamma f C,   R = (W.ex, W.ey).
    Each of a, b, A, B, C is sum_m c_m r_m over the 3x3 stencil. */
-static void interior(esg_system_t *S, size_t q, int i, int j, double *R, int jac)
+static void interior(esg_system_t *S, const stencil_t *st, double *R, int jac)
 {
-    const esg_patch_t *p = S->patch[q];
-    const double *D = S->dat[q];
-    const size_t I = (size_t)p->I;
-    const size_t k0 = (size_t)i + I * (size_t)j;
-    /* c, e, w, n, s, ne, nw, se, sw */
-    const size_t k[9] = {k0, k0 + 1, k0 - 1, k0 + I, k0 - I, k0 + I + 1, k0 + I - 1, k0 - I + 1,
-                         k0 - I - 1};
-    const double *f = p->f, *g = p->g;
-    const double fc = f[k0], gc = g[k0];
-    const double fp = 0.5 * (fc + f[k[1]]), fm = 0.5 * (fc + f[k[2]]);
-    const double gp = 0.5 * (gc + g[k[3]]), gm = 0.5 * (gc + g[k[4]]);
-    const double fn = f[k[3]], fs = f[k[4]], ge = g[k[1]], gw = g[k[2]];
+    const double *f = st->f, *g = st->g;
+    const double fc = f[0], gc = g[0];
+    const double fp = 0.5 * (fc + f[1]), fm = 0.5 * (fc + f[2]);
+    const double gp = 0.5 * (gc + g[3]), gm = 0.5 * (gc + g[4]);
+    const double fn = f[3], fs = f[4], ge = g[1], gw = g[2];
     const double ca[9] = {0, 0.5, -0.5, 0, 0, 0, 0, 0, 0};
     const double cb[9] = {0, 0, 0, 0.5, -0.5, 0, 0, 0, 0};
     const double cA[9] = {-(fp + fm), fp, fm, 0, 0, 0, 0, 0, 0};
@@ -247,10 +719,11 @@ static void interior(esg_system_t *S, size_t q, int i, int j, double *R, int jac
     const double cB[9] = {0, 0, 0, 0, 0, 0.25 * (gc * fn + fc * ge), -0.25 * (gc * fn + fc * gw),
                           -0.25 * (gc * fs + fc * ge), 0.25 * (gc * fs + fc * gw)};
     double a[3] = {0}, b[3] = {0}, A[3] = {0}, B[3] = {0}, C[3] = {0};
+    const double *rc = st->D[0];
     for (int m = 0; m < 9; m++) {
         /* positions relative to the centre keep round-off independent of
            where the surface sits in space */
-        const double *r = D + 18 * k[m], *rc = D + 18 * k0;
+        const double *r = st->D[m];
         for (int x = 0; x < 3; x++) {
             double d = r[x] - rc[x];
             a[x] += ca[m] * d;
@@ -260,7 +733,7 @@ static void interior(esg_system_t *S, size_t q, int i, int j, double *R, int jac
             C[x] += cC[m] * d;
         }
     }
-    const double *dc = D + 18 * k0;
+    const double *dc = rc;
     const double *ru = dc + ESG_RU, *rv = dc + ESG_RV;
     double N[3], n[3], ex[3], ey[3];
     cross3(ru, rv, N);
@@ -280,7 +753,7 @@ static void interior(esg_system_t *S, size_t q, int i, int j, double *R, int jac
     double W[3];
     for (int x = 0; x < 3; x++)
         W[x] = alpha * gc * A[x] - beta * B[x] + gamma * fc * C[x];
-    const size_t row = S->off[q] + 2 * k0;
+    const size_t row = st->col[0];
     R[row] = dot3(W, ex);
     R[row + 1] = dot3(W, ey);
     if (!jac)
@@ -290,8 +763,8 @@ static void interior(esg_system_t *S, size_t q, int i, int j, double *R, int jac
     const double WB = dot3(B, ex), WBy = dot3(B, ey);
     const double WC = dot3(C, ex) * fc, WCy = dot3(C, ey) * fc;
     for (int m = 0; m < 9; m++) {
-        const double *dm = D + 18 * k[m];
-        const size_t col = S->off[q] + 2 * k[m];
+        const double *dm = st->D[m];
+        const size_t col = st->col[m];
         const double lin = alpha * gc * cA[m] - beta * cB[m] + gamma * fc * cC[m];
         for (int v = 0; v < 2; v++) {
             const double *t = dm + (v ? ESG_RV : ESG_RU);
@@ -334,64 +807,155 @@ static void interior(esg_system_t *S, size_t q, int i, int j, double *R, int jac
     }
 }
 
-/* Sliding edge node k on side s: the edge equation (u - c or v - d) and the
-   1-D spacing equation projected on the surface tangent t along the edge,
+/* Unit normal of an 18-double record and its derivatives along u and v. */
+static void normal_and_derivs(const double *d, double n[3], double dn[2][3])
+{
+    const double *ru = d + ESG_RU, *rv = d + ESG_RV;
+    double N[3];
+    cross3(ru, rv, N);
+    const double Nl = sqrt(dot3(N, N));
+    for (int x = 0; x < 3; x++)
+        n[x] = N[x] / Nl;
+    for (int v = 0; v < 2; v++) {
+        const double *dru = d + (v ? ESG_RUV : ESG_RUU), *drv = d + (v ? ESG_RVV : ESG_RUV);
+        double t1[3], t2[3], dN[3];
+        cross3(dru, rv, t1);
+        cross3(ru, drv, t2);
+        for (int x = 0; x < 3; x++)
+            dN[x] = t1[x] + t2[x];
+        const double ndN = dot3(n, dN);
+        for (int x = 0; x < 3; x++)
+            dn[v][x] = (dN[x] - n[x] * ndN) / Nl;
+    }
+}
+
+/* The along-edge control of the node at position t of side s of patch q:
+   its own (f along xi, g along eta; from the stencil, which has it in q's
+   frame), or on a fixed shared edge w_self own + w_other partner's. */
+static double edge_control(const esg_system_t *S, size_t q, int s, int t, double own)
+{
+    const esg_link_t *L = &S->link[q][s];
+    if (L->kind != ESG_SHARE_FIXED)
+        return own;
+    const esg_patch_t *p = S->patch[q], *b = S->patch[L->q];
+    const int n = esg_patch_side_nodes(p, s);
+    if (t < 0 || t >= n)
+        return own;
+    size_t kb = esg_patch_side_node(b, L->s, L->rev ? n - 1 - t : t, 0);
+    const double wb = is_iside(L->s) ? b->g[kb] : b->f[kb];
+    return L->w_self * own + L->w_other * wb;
+}
+
+/* Sliding edge node at position t of side s of patch q (METHOD §3): the
+   edge equation -- u - c or v - d, or r1 - r2 = 0 on an intersection,
+   whose node then also carries the other surface's (u2,v2) -- and the 1-D
+   spacing equation projected on the surface tangent t along the edge,
      t . [ f+ (r_next - r) - f- (r - r_prev) ] = 0,
-   or, with the orthogonality option, t . (r_inward - r) = 0 (METHOD §3). */
-static void edge_node(esg_system_t *S, size_t q, int s, size_t k, double *R, int jac)
+   or, with the orthogonality option, t . (r_inward - r) = 0. The tangent is
+   rv on u = c, ru on v = d, n1 x n2 on an intersection. */
+static void edge_node(esg_system_t *S, size_t q, int s, int t, const stencil_t *st, double *R,
+                      int jac)
 {
     const esg_patch_t *p = S->patch[q];
     const esg_edge_t *e = &p->edge[s];
-    const double *D = S->dat[q];
-    const size_t I = (size_t)p->I;
-    const int along_i = (s == ESG_JMIN || s == ESG_JMAX);   /* edge runs along xi */
-    const size_t step = along_i ? 1 : I;
-    const size_t prev = k - step, next = k + step;
-    size_t inward;
-    switch (s) {
-    case ESG_IMIN: inward = k + 1; break;
-    case ESG_IMAX: inward = k - 1; break;
-    case ESG_JMIN: inward = k + I; break;
-    default: inward = k - I; break;
+    const int along_i = !is_iside(s);   /* the edge runs along xi */
+    const int mp = along_i ? 2 : 4, mn = along_i ? 1 : 3;
+    const int mi = s == ESG_IMIN ? 1 : s == ESG_IMAX ? 2 : s == ESG_JMIN ? 3 : 4;
+    const double *w = along_i ? st->f : st->g;
+    const double wc = edge_control(S, q, s, t, w[0]);
+    const double wn = edge_control(S, q, s, t + 1, w[mn]);
+    const double wpv = edge_control(S, q, s, t - 1, w[mp]);
+    const double wp = 0.5 * (wc + wn), wm = 0.5 * (wc + wpv);
+    const size_t base = st->col[0];
+    const double *dk = st->D[0];
+    const double *rk = dk, *rn = st->D[mn], *rp = st->D[mp], *ri = st->D[mi];
+
+    double tv[3], Tl = 1, dt[4][3];   /* unit tangent; its derivatives per unknown */
+    size_t cols[4] = {base, base + 1, 0, 0};
+    int nun = 2;
+    size_t srow = 0;
+    const double *d2 = NULL;
+    if (e->kind == ESG_EDGE_INTERSECT) {
+        const size_t c2 = S->x2col[st->id[0]];
+        const esg_link_t *L = &S->link[q][s];
+        if (L->kind >= 0 && L->cross) {
+            const esg_patch_t *b = S->patch[L->q];
+            const int n = esg_patch_side_nodes(p, s);
+            d2 = S->dat[L->q] + 18 * esg_patch_side_node(b, L->s, L->rev ? n - 1 - t : t, 0);
+        } else {
+            d2 = p->d2[s] + 18 * (size_t)t;
+        }
+        cols[2] = c2;
+        cols[3] = c2 + 1;
+        nun = 4;
+        /* coincidence: rows base, base+1, c2 */
+        const size_t crow[3] = {base, base + 1, c2};
+        for (int x = 0; x < 3; x++) {
+            R[crow[x]] = rk[x] - d2[x];
+            if (jac) {
+                TRIP(crow[x], base, dk[ESG_RU + x]);
+                TRIP(crow[x], base + 1, dk[ESG_RV + x]);
+                TRIP(crow[x], c2, -d2[ESG_RU + x]);
+                TRIP(crow[x], c2 + 1, -d2[ESG_RV + x]);
+            }
+        }
+        srow = c2 + 1;
+        double n1[3], n2[3], dn1[2][3], dn2[2][3], T[3];
+        normal_and_derivs(dk, n1, dn1);
+        normal_and_derivs(d2, n2, dn2);
+        cross3(n1, n2, T);
+        Tl = sqrt(dot3(T, T));
+        for (int x = 0; x < 3; x++)
+            tv[x] = T[x] / Tl;
+        for (int v = 0; v < 4; v++) {
+            double dT[3];
+            if (v < 2)
+                cross3(dn1[v], n2, dT);
+            else
+                cross3(n1, dn2[v - 2], dT);
+            const double tdT = dot3(tv, dT);
+            for (int x = 0; x < 3; x++)
+                dt[v][x] = (dT[x] - tv[x] * tdT) / Tl;
+        }
+    } else {
+        const int fixed = e->kind == ESG_EDGE_ULINE ? 0 : 1;   /* which of u,v is fixed */
+        const size_t crow = base + (size_t)fixed;
+        srow = base + (size_t)(1 - fixed);
+        const double *T = dk + (fixed == 0 ? ESG_RV : ESG_RU);
+        Tl = sqrt(dot3(T, T));
+        for (int x = 0; x < 3; x++)
+            tv[x] = T[x] / Tl;
+        for (int v = 0; v < 2; v++) {
+            const double *dT = dk + (fixed == 0 ? (v ? ESG_RVV : ESG_RUV) : (v ? ESG_RUV : ESG_RUU));
+            const double tdT = dot3(tv, dT);
+            for (int x = 0; x < 3; x++)
+                dt[v][x] = (dT[x] - tv[x] * tdT) / Tl;
+        }
+        R[crow] = p->uv[2 * esg_patch_side_node(p, s, t, 0) + (size_t)fixed] - e->value;
+        if (jac)
+            TRIP(crow, base + (size_t)fixed, 1.0);
     }
-    const double *w = along_i ? p->f : p->g;
-    const double wp = 0.5 * (w[k] + w[next]), wm = 0.5 * (w[k] + w[prev]);
-
-    const int fixed = e->kind == ESG_EDGE_ULINE ? 0 : 1;   /* which of u,v is fixed */
-    const size_t base = S->off[q] + 2 * k;
-    const size_t crow = base + (size_t)fixed, srow = base + (size_t)(1 - fixed);
-    R[crow] = p->uv[2 * k + fixed] - e->value;
-    if (jac)
-        TRIP(crow, base + (size_t)fixed, 1.0);
-
-    /* tangent along the edge: rv on u = c, ru on v = d */
-    const double *dk = D + 18 * k;
-    const double *T = dk + (fixed == 0 ? ESG_RV : ESG_RU);
-    const double Tl = sqrt(dot3(T, T));
-    double t[3] = {T[0] / Tl, T[1] / Tl, T[2] / Tl};
-    const double *rk = dk, *rn = D + 18 * next, *rp = D + 18 * prev, *ri = D + 18 * inward;
     double Dv[3];
     for (int x = 0; x < 3; x++)
         Dv[x] = e->orthogonal ? ri[x] - rk[x] : wp * (rn[x] - rk[x]) - wm * (rk[x] - rp[x]);
-    R[srow] = dot3(t, Dv);
+    R[srow] = dot3(tv, Dv);
     if (!jac)
         return;
     for (int v = 0; v < 2; v++) {
         const int d = v ? ESG_RV : ESG_RU;
         if (e->orthogonal) {
-            TRIP(srow, S->off[q] + 2 * inward + v, dot3(t, ri + d));
+            TRIP(srow, st->col[mi] + (size_t)v, dot3(tv, ri + d));
         } else {
-            TRIP(srow, S->off[q] + 2 * next + v, wp * dot3(t, rn + d));
-            TRIP(srow, S->off[q] + 2 * prev + v, wm * dot3(t, rp + d));
+            TRIP(srow, st->col[mn] + (size_t)v, wp * dot3(tv, rn + d));
+            TRIP(srow, st->col[mp] + (size_t)v, wm * dot3(tv, rp + d));
         }
-        /* centre: its own position and the tangent's turn */
-        const double *dT = dk + (fixed == 0 ? (v ? ESG_RVV : ESG_RUV) : (v ? ESG_RUV : ESG_RUU));
-        const double tdT = dot3(t, dT);
-        double dt[3];
-        for (int x = 0; x < 3; x++)
-            dt[x] = (dT[x] - t[x] * tdT) / Tl;
-        const double self = e->orthogonal ? -1.0 : -(wp + wm);
-        TRIP(srow, base + v, self * dot3(t, dk + d) + dot3(Dv, dt));
+    }
+    const double self = e->orthogonal ? -1.0 : -(wp + wm);
+    for (int v = 0; v < nun; v++) {
+        double val = dot3(Dv, dt[v]);
+        if (v < 2)
+            val += self * dot3(tv, dk + (v ? ESG_RV : ESG_RU));
+        TRIP(srow, cols[v], val);
     }
 }
 
@@ -400,17 +964,22 @@ esg_status esg_system_eval(esg_system_t *S, double *R, esg_triplets_t *trip, esg
     const int jac = trip != NULL;
     S->nz = 0;
     const double h = S->h, h3 = h * h * h;
+    stencil_t st;
     for (size_t q = 0; q < S->np; q++) {
         const esg_patch_t *p = S->patch[q];
         const int I = p->I, J = p->J;
         for (int j = 0; j < J; j++)
             for (int i = 0; i < I; i++) {
                 const size_t k = (size_t)i + (size_t)I * (size_t)j;
-                const size_t row = S->off[q] + 2 * k;
-                const int bi = (i == 0) ? ESG_IMIN : (i == I - 1) ? ESG_IMAX : -1;
-                const int bj = (j == 0) ? ESG_JMIN : (j == J - 1) ? ESG_JMAX : -1;
-                if (bi >= 0 && bj >= 0) {           /* corner: fixed */
-                    const double *c = S->corner[q][(bi == ESG_IMAX) + 2 * (bj == ESG_JMAX)];
+                const size_t id = S->nbase[q] + k;
+                const unsigned cls = S->cls[id];
+                const size_t row = S->col[id];
+                if (cls == NODE_SLAVE)
+                    continue;
+                if (cls == NODE_CORNER || cls == NODE_FROZEN) {
+                    const double *c =
+                        cls == NODE_CORNER ? S->corner[q][(i == I - 1) + 2 * (j == J - 1)]
+                                           : S->x0 + row;
                     R[row] = p->uv[2 * k] - c[0];
                     R[row + 1] = p->uv[2 * k + 1] - c[1];
                     S->rscale[row] = S->rscale[row + 1] = 1.0 / h;
@@ -418,12 +987,20 @@ esg_status esg_system_eval(esg_system_t *S, double *R, esg_triplets_t *trip, esg
                         TRIP(row, row, 1.0);
                         TRIP(row + 1, row + 1, 1.0);
                     }
-                } else if (bi >= 0 || bj >= 0) {
-                    edge_node(S, q, bi >= 0 ? bi : bj, k, R, jac);
-                    S->rscale[row] = S->rscale[row + 1] = 1.0 / h;
-                } else {
-                    interior(S, q, i, j, R, jac);
+                    continue;
+                }
+                gather(S, q, i, j, &st);
+                if (cls == NODE_INTERIOR) {
+                    interior(S, &st, R, jac);
                     S->rscale[row] = S->rscale[row + 1] = 1.0 / h3;
+                } else {
+                    const int s = (int)(cls - NODE_EDGE);
+                    edge_node(S, q, s, is_iside(s) ? j : i, &st, R, jac);
+                    S->rscale[row] = S->rscale[row + 1] = 1.0 / h;
+                    if (p->edge[s].kind == ESG_EDGE_INTERSECT) {
+                        size_t c2 = S->x2col[id];
+                        S->rscale[c2] = S->rscale[c2 + 1] = 1.0 / h;
+                    }
                 }
             }
     }

@@ -5,12 +5,42 @@
 
 #include "esg_solve.h"
 
+/* What a node contributes to the system. Every node of every patch has an
+   id (nbase[q] + k); nodes that coincide on a shared edge of one surface
+   share their (u,v) columns, and one copy, the owner, carries the rows. */
+enum {
+    NODE_SLAVE = 0,     /* another copy carries the rows                     */
+    NODE_INTERIOR = 1,  /* Thomas-Middlecoff stencil (maybe across floating   */
+                        /* interfaces)                                        */
+    NODE_CORNER = 2,    /* fixed                                              */
+    NODE_FROZEN = 3,    /* interior node held fixed (edges-only solve)        */
+    NODE_EDGE = 4,      /* NODE_EDGE + s: sliding on side s                   */
+};
+
+/* How one side of a patch is shared. */
+typedef struct {
+    int kind;           /* -1 not shared, else esg_share_kind                 */
+    int q, s, rev;      /* partner patch, side, reversed                      */
+    double w_self, w_other; /* weights of this side's and the partner's control */
+    int cross;          /* the partner lies on another surface                */
+    int owner;          /* this side carries the rows of the shared nodes     */
+} esg_link_t;
+
 struct esg_system {
     esg_solve_opts_t opt;     /* copy of the options                               */
     size_t np;                /* patches                                           */
     esg_patch_t **patch;      /* [np], borrowed                                    */
-    size_t *off;              /* [np+1] first unknown of each patch; off[np] = n   */
+    size_t *nbase;            /* [np+1] first node id of each patch                 */
+    size_t nnode;             /* node ids                                          */
+    size_t *col;              /* [nnode] first of the node's (u,v) columns         */
+    size_t *x2col;            /* [nnode] first column of the other surface's (u,v) */
+                              /* on an intersection edge, or SIZE_MAX             */
+    size_t *owner;            /* [nnode] id of the copy that carries the rows      */
+    unsigned char *cls;       /* [nnode] NODE_*                                    */
+    esg_link_t (*link)[4];    /* [np][4] shared sides                              */
     size_t n;                 /* unknowns (= equations)                            */
+    double *lo, *hi;          /* [n] parameter domain of each unknown              */
+    double *x0;               /* [n] initial unknowns (frozen nodes keep them)     */
     const double **dat;       /* [np] per-node 18-double stencil data in use       */
     double **own_dat;         /* [np] parametric-space substitutes, owned (or NULL) */
     double (*corner)[4][2];   /* [np] fixed corner parameters (0,0),(I-1,0),(0,J-1),(I-1,J-1) */

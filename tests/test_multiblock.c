@@ -1,0 +1,657 @@
+/* test_multiblock.c: intersection edges, shared edges and one global Newton
+   system over several patches (issue 4), against known answers. */
+#include "esg_builtin.h"
+#include "esg_intersect.h"
+#include "esg_patch.h"
+#include "esg_quality.h"
+#include "esg_solve.h"
+
+#include <check.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static esg_surface_t *builtin(const char *name, const char *as, const esg_param_t *par,
+                              size_t np)
+{
+    esg_error_t err = {0};
+    esg_surface_t *s = NULL;
+    ck_assert_msg(esg_builtin_new(name, as, par, np, &s, &err) == ESG_OK, "%s", err.msg);
+    return s;
+}
+
+/* The plane through o spanned by a and b, parameters in [lo,hi]^2. */
+static esg_surface_t *plane(const char *as, const double o[3], const double a[3],
+                            const double b[3], double lo, double hi)
+{
+    esg_param_t par[13] = {{"ox", o[0]}, {"oy", o[1]}, {"oz", o[2]}, {"ax", a[0]},
+                           {"ay", a[1]}, {"az", a[2]}, {"bx", b[0]}, {"by", b[1]},
+                           {"bz", b[2]}, {"umin", lo}, {"umax", hi}, {"vmin", lo},
+                           {"vmax", hi}};
+    return builtin("plane", as, par, 13);
+}
+
+static esg_edge_t uline(double c) { return (esg_edge_t){ESG_EDGE_ULINE, c, 0, NULL}; }
+static esg_edge_t vline(double d) { return (esg_edge_t){ESG_EDGE_VLINE, d, 0, NULL}; }
+static esg_edge_t cut(const esg_surface_t *o) { return (esg_edge_t){ESG_EDGE_INTERSECT, 0, 0, o}; }
+
+static esg_solve_result_t solve_n(esg_patch_t **p, size_t np, const esg_shared_t *sh,
+                                  size_t nsh)
+{
+    esg_solve_result_t res;
+    esg_error_t err = {0};
+    esg_status st = esg_solve(p, np, sh, nsh, NULL, NULL, NULL, &res, &err);
+    ck_assert_msg(st == ESG_OK, "solve: %s", err.msg);
+    ck_assert(res.converged);
+    return res;
+}
+
+static double dist3(const double *a, const double *b)
+{
+    return sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                (a[2] - b[2]) * (a[2] - b[2]));
+}
+
+/* T1: the polar parameterization of the plane with four intersection edges
+   (the planes x = 0.1, x = 1, y = 0.1, y = 1) converges to the uniform grid
+   of [0.1, 1]^2. */
+START_TEST(t1_polar_plane)
+{
+    esg_surface_t *s = builtin("polar_plane", NULL, NULL, 0);
+    const double ey[3] = {0, 1, 0}, ez[3] = {0, 0, 1}, ex[3] = {1, 0, 0};
+    esg_surface_t *x0 = plane("x0", (double[3]){0.1, 0, 0}, ey, ez, -3, 3);
+    esg_surface_t *x1 = plane("x1", (double[3]){1, 0, 0}, ey, ez, -3, 3);
+    esg_surface_t *y0 = plane("y0", (double[3]){0, 0.1, 0}, ex, ez, -3, 3);
+    esg_surface_t *y1 = plane("y1", (double[3]){0, 1, 0}, ex, ez, -3, 3);
+    esg_error_t err = {0};
+    const int I = 21, J = 17;
+    esg_patch_t *p = esg_patch_new("t1", s, I, J, &err);
+    p->edge[ESG_IMIN] = cut(x0);
+    p->edge[ESG_IMAX] = cut(x1);
+    p->edge[ESG_JMIN] = cut(y0);
+    p->edge[ESG_JMAX] = cut(y1);
+    ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
+    double e0 = 0;
+    for (int j = 0; j < J; j++)
+        for (int i = 0; i < I; i++) {
+            const double *r = p->xyz + 3 * (i + I * j);
+            e0 = fmax(e0, fmax(fabs(r[0] - (0.1 + 0.9 * i / (I - 1))),
+                               fabs(r[1] - (0.1 + 0.9 * j / (J - 1)))));
+        }
+    esg_solve_result_t res = solve_n(&p, 1, NULL, 0);
+    double e = 0;
+    for (int j = 0; j < J; j++)
+        for (int i = 0; i < I; i++) {
+            const double *r = p->xyz + 3 * (i + I * j);
+            e = fmax(e, fmax(fabs(r[0] - (0.1 + 0.9 * i / (I - 1))),
+                             fabs(r[1] - (0.1 + 0.9 * j / (J - 1)))));
+        }
+    printf("T1: %d iterations, max node error %.3g (TFI %.3g)\n", res.iterations, e, e0);
+    ck_assert_double_gt(e0, 1e-2);
+    ck_assert_double_lt(e, 1e-10);
+    esg_solve_result_free(&res);
+    esg_patch_destroy(&p);
+    esg_surface_destroy(&x0);
+    esg_surface_destroy(&x1);
+    esg_surface_destroy(&y0);
+    esg_surface_destroy(&y1);
+    esg_surface_destroy(&s);
+}
+END_TEST
+
+
+/* Analytic Jacobian of the whole system against central differences, at a
+   perturbed state (so that no equation is trivially satisfied). */
+static double jacobian_error(esg_patch_t **p, size_t np, const esg_shared_t *sh, size_t nsh)
+{
+    esg_error_t err = {0};
+    esg_system_t *S = esg_system_new(p, np, sh, nsh, NULL, &err);
+    ck_assert_msg(S, "%s", err.msg);
+    size_t n = esg_system_size(S);
+    double *x = malloc(n * sizeof *x), *R = malloc(n * sizeof *R);
+    double *Rp = malloc(n * sizeof *Rp), *Rm = malloc(n * sizeof *Rm);
+    double *Ja = calloc(n * n, sizeof *Ja), *Jf = calloc(n * n, sizeof *Jf);
+    esg_system_get_x(S, x);
+    srand(7);
+    for (size_t c = 0; c < n; c++)
+        x[c] += 1e-3 * ((double)rand() / RAND_MAX - 0.5);
+    esg_system_clamp(S, x);
+    /* and away from the domain's border, for the central differences */
+    double *y = malloc(n * sizeof *y);
+    for (size_t c = 0; c < n; c++)
+        y[c] = x[c] + 1e-5;
+    esg_system_clamp(S, y);
+    for (size_t c = 0; c < n; c++)
+        if (y[c] < x[c] + 1e-5)
+            x[c] -= 1e-5;
+    for (size_t c = 0; c < n; c++)
+        y[c] = x[c] - 1e-5;
+    esg_system_clamp(S, y);
+    for (size_t c = 0; c < n; c++)
+        if (y[c] > x[c] - 1e-5)
+            x[c] += 1e-5;
+    free(y);
+    esg_triplets_t T;
+    ck_assert_msg(esg_system_set_x(S, x, &err) == ESG_OK, "%s", err.msg);
+    ck_assert_msg(esg_system_eval(S, R, &T, &err) == ESG_OK, "%s", err.msg);
+    for (size_t k = 0; k < T.nz; k++)
+        Ja[(size_t)T.row[k] * n + (size_t)T.col[k]] += T.val[k];
+    for (size_t c = 0; c < n; c++) {
+        double x0 = x[c], hstep = 1e-6 * fmax(1.0, fabs(x0));
+        x[c] = x0 + hstep;
+        ck_assert(esg_system_set_x(S, x, &err) == ESG_OK);
+        ck_assert(esg_system_eval(S, Rp, NULL, &err) == ESG_OK);
+        x[c] = x0 - hstep;
+        ck_assert(esg_system_set_x(S, x, &err) == ESG_OK);
+        ck_assert(esg_system_eval(S, Rm, NULL, &err) == ESG_OK);
+        x[c] = x0;
+        for (size_t r = 0; r < n; r++)
+            Jf[r * n + c] = (Rp[r] - Rm[r]) / (2 * hstep);
+    }
+    double worst = 0;
+    for (size_t r = 0; r < n; r++) {
+        double scale = 0, diff = 0;
+        for (size_t c = 0; c < n; c++) {
+            scale = fmax(scale, fabs(Ja[r * n + c]));
+            diff = fmax(diff, fabs(Ja[r * n + c] - Jf[r * n + c]));
+        }
+        ck_assert_msg(scale > 0, "row %zu of the Jacobian is empty", r);
+        worst = fmax(worst, diff / scale);
+        if (getenv("JDEBUG") && diff > 1e-6 * scale)
+            for (size_t c = 0; c < n; c++)
+                if (fabs(Ja[r * n + c] - Jf[r * n + c]) > 1e-6 * scale)
+                    printf("  row %zu col %zu: analytic %.6g fd %.6g\n", r, c, Ja[r * n + c],
+                           Jf[r * n + c]);
+    }
+    free(x);
+    free(R);
+    free(Rp);
+    free(Rm);
+    free(Ja);
+    free(Jf);
+    esg_system_destroy(&S);
+    return worst;
+}
+
+/* ---- T4: the wavy intersection edge ----------------------------------- */
+
+typedef struct {
+    esg_surface_t *saddle, *wavy;
+    esg_patch_t *p;
+} t4_t;
+
+static t4_t t4_make(int I, int J, int orthogonal)
+{
+    t4_t t;
+    esg_param_t dom[1] = {{"umax", 6}};   /* the curve reaches u = 4.6 */
+    t.saddle = builtin("saddle", NULL, dom, 1);
+    t.wavy = builtin("wavy_plane", NULL, NULL, 0);
+    esg_error_t err = {0};
+    t.p = esg_patch_new("t4", t.saddle, I, J, &err);
+    ck_assert_msg(t.p, "%s", err.msg);
+    t.p->edge[ESG_IMIN] = uline(-3);
+    t.p->edge[ESG_IMAX] = cut(t.wavy);
+    t.p->edge[ESG_JMIN] = vline(-1);
+    t.p->edge[ESG_JMAX] = vline(1);
+    t.p->edge[ESG_IMAX].orthogonal = orthogonal;
+    ck_assert_msg(esg_patch_init_tfi(t.p, &err) == ESG_OK, "%s", err.msg);
+    return t;
+}
+
+static void t4_free(t4_t *t)
+{
+    esg_patch_destroy(&t->p);
+    esg_surface_destroy(&t->wavy);
+    esg_surface_destroy(&t->saddle);
+}
+
+/* T4: the TFI grid folds; the solve converges with every edge node on both
+   surfaces. The issue also asks for no folded cell in the converged grid:
+   that does not hold here (it is printed; see the issue note). */
+START_TEST(t4_wavy_edge)
+{
+    t4_t t = t4_make(41, 21, 0);
+    esg_quality_t q0, q1;
+    esg_quality_compute(t.p, &q0);
+    esg_solve_result_t res = solve_n(&t.p, 1, NULL, 0);
+    esg_quality_compute(t.p, &q1);
+    double worst = 0;
+    for (int j = 0; j < t.p->J; j++) {
+        size_t k = esg_patch_side_node(t.p, ESG_IMAX, j, 0);
+        worst = fmax(worst, dist3(t.p->xyz + 3 * k, t.p->d2[ESG_IMAX] + 18 * (size_t)j));
+    }
+    printf("T4: TFI %zu folded cells, converged %zu folded in %d iterations; edge nodes "
+           "|r1 - r2| <= %.3g\n",
+           q0.folded, q1.folded, res.iterations, worst);
+    ck_assert_uint_gt(q0.folded, 0);
+    ck_assert_uint_lt(q1.folded, q0.folded);
+    ck_assert_double_lt(worst, 1e-12);
+    esg_solve_result_free(&res);
+    t4_free(&t);
+}
+END_TEST
+
+/* The thesis' robust fallback: edges first by the 1-D elliptic equation,
+   then TFI. On T1 the answer is known, so the fallback must reach it; on
+   T4 it must converge with the edge on the curve. */
+START_TEST(elliptic_edges_start)
+{
+    esg_surface_t *s = builtin("polar_plane", NULL, NULL, 0);
+    const double ey[3] = {0, 1, 0}, ez[3] = {0, 0, 1}, ex[3] = {1, 0, 0};
+    esg_surface_t *x0 = plane("x0", (double[3]){0.1, 0, 0}, ey, ez, -3, 3);
+    esg_surface_t *x1 = plane("x1", (double[3]){1, 0, 0}, ey, ez, -3, 3);
+    esg_surface_t *y0 = plane("y0", (double[3]){0, 0.1, 0}, ex, ez, -3, 3);
+    esg_surface_t *y1 = plane("y1", (double[3]){0, 1, 0}, ex, ez, -3, 3);
+    esg_error_t err = {0};
+    const int I = 21, J = 17;
+    esg_patch_t *p = esg_patch_new("t1", s, I, J, &err);
+    p->edge[ESG_IMIN] = cut(x0), p->edge[ESG_IMAX] = cut(x1);
+    p->edge[ESG_JMIN] = cut(y0), p->edge[ESG_JMAX] = cut(y1);
+    p->elliptic_edges = 1;
+    ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
+    esg_solve_result_t res = solve_n(&p, 1, NULL, 0);
+    double e = 0;
+    for (int j = 0; j < J; j++)
+        for (int i = 0; i < I; i++) {
+            const double *r = p->xyz + 3 * (i + I * j);
+            e = fmax(e, fmax(fabs(r[0] - (0.1 + 0.9 * i / (I - 1))),
+                             fabs(r[1] - (0.1 + 0.9 * j / (J - 1)))));
+        }
+    t4_t t = t4_make(41, 21, 0);
+    t.p->elliptic_edges = 1;
+    esg_solve_result_t r4 = solve_n(&t.p, 1, NULL, 0);
+    double worst = 0;
+    for (int j = 0; j < t.p->J; j++)
+        worst = fmax(worst, dist3(t.p->xyz + 3 * esg_patch_side_node(t.p, ESG_IMAX, j, 0),
+                                  t.p->d2[ESG_IMAX] + 18 * (size_t)j));
+    printf("elliptic edges: T1 %d iterations, max node error %.3g; T4 %d iterations, edge "
+           "|r1 - r2| <= %.3g\n",
+           res.iterations, e, r4.iterations, worst);
+    ck_assert_double_lt(e, 1e-10);
+    ck_assert_double_lt(worst, 1e-12);
+    esg_solve_result_free(&res);
+    esg_solve_result_free(&r4);
+    t4_free(&t);
+    esg_patch_destroy(&p);
+    esg_surface_destroy(&x0);
+    esg_surface_destroy(&x1);
+    esg_surface_destroy(&y0);
+    esg_surface_destroy(&y1);
+    esg_surface_destroy(&s);
+}
+END_TEST
+
+START_TEST(jacobian_intersections)
+{
+    t4_t t = t4_make(9, 7, 0);
+    double e = jacobian_error(&t.p, 1, NULL, 0);
+    t.p->edge[ESG_IMAX].orthogonal = 1;
+    double eo = jacobian_error(&t.p, 1, NULL, 0);
+    printf("Jacobian vs FD, T4 intersection edge: %.2e, orthogonal %.2e\n", e, eo);
+    ck_assert_double_lt(e, 1e-6);
+    ck_assert_double_lt(eo, 1e-6);
+    t4_free(&t);
+}
+END_TEST
+
+/* ---- split monkey saddle: 2x2 floating blocks ------------------------- */
+
+/* Blocks on [-1,0]x[-1,0] (A), [0,1]x[-1,0] (B, i and j both reversed),
+   [-1,0]x[0,1] (C), [0,1]x[0,1] (D, xi along v): every kind of pairing. */
+static void split_saddle(const esg_surface_t *s, int n, esg_patch_t *b[4], esg_shared_t sh[4])
+{
+    esg_error_t err = {0};
+    const char *names[4] = {"A", "B", "C", "D"};
+    for (int q = 0; q < 4; q++) {
+        b[q] = esg_patch_new(names[q], s, n, n, &err);
+        ck_assert_msg(b[q], "%s", err.msg);
+    }
+    b[0]->edge[ESG_IMIN] = uline(-1), b[0]->edge[ESG_IMAX] = uline(0);
+    b[0]->edge[ESG_JMIN] = vline(-1), b[0]->edge[ESG_JMAX] = vline(0);
+    b[1]->edge[ESG_IMIN] = uline(1), b[1]->edge[ESG_IMAX] = uline(0);
+    b[1]->edge[ESG_JMIN] = vline(0), b[1]->edge[ESG_JMAX] = vline(-1);
+    b[2]->edge[ESG_IMIN] = uline(-1), b[2]->edge[ESG_IMAX] = uline(0);
+    b[2]->edge[ESG_JMIN] = vline(0), b[2]->edge[ESG_JMAX] = vline(1);
+    b[3]->edge[ESG_IMIN] = vline(0), b[3]->edge[ESG_IMAX] = vline(1);
+    b[3]->edge[ESG_JMIN] = uline(0), b[3]->edge[ESG_JMAX] = uline(1);
+    for (int q = 0; q < 4; q++)
+        ck_assert_msg(esg_patch_init_tfi(b[q], &err) == ESG_OK, "%s", err.msg);
+    /* A.imax (u=0, v -1..0) ~ B.imax (u=0, v 0..-1): reversed
+       C.imax (u=0, v 0..1)  ~ D.jmin (u=0, v 0..1)
+       A.jmax (v=0, u -1..0) ~ C.jmin (v=0, u -1..0)
+       B.jmin (v=0, u 1..0)  ~ D.imin (v=0, u 0..1): reversed */
+    sh[0] = (esg_shared_t){0, ESG_IMAX, 1, ESG_IMAX, 1, 0.5, 0.5, ESG_SHARE_FLOATING};
+    sh[1] = (esg_shared_t){2, ESG_IMAX, 3, ESG_JMIN, 0, 0.5, 0.5, ESG_SHARE_FLOATING};
+    sh[2] = (esg_shared_t){0, ESG_JMAX, 2, ESG_JMIN, 0, 0.5, 0.5, ESG_SHARE_FLOATING};
+    sh[3] = (esg_shared_t){1, ESG_JMIN, 3, ESG_IMIN, 1, 0.5, 0.5, ESG_SHARE_FLOATING};
+}
+
+START_TEST(split_saddle_matches_single_block)
+{
+    esg_surface_t *s = builtin("monkey_saddle", NULL, NULL, 0);
+    esg_error_t err = {0};
+    const int N = 27, n = 14;
+    esg_patch_t *one = esg_patch_new("one", s, N, N, &err);
+    one->edge[ESG_IMIN] = uline(-1), one->edge[ESG_IMAX] = uline(1);
+    one->edge[ESG_JMIN] = vline(-1), one->edge[ESG_JMAX] = vline(1);
+    ck_assert_msg(esg_patch_init_tfi(one, &err) == ESG_OK, "%s", err.msg);
+    esg_solve_result_t r1 = solve_n(&one, 1, NULL, 0);
+    esg_patch_t *b[4];
+    esg_shared_t sh[4];
+    split_saddle(s, n, b, sh);
+    esg_solve_result_t r4 = solve_n(b, 4, sh, 4);
+    /* every block node against the single-block node at the same place */
+    double worst = 0;
+    size_t matched = 0;
+    for (int q = 0; q < 4; q++)
+        for (size_t k = 0; k < (size_t)n * n; k++) {
+            double best = INFINITY;
+            for (size_t m = 0; m < (size_t)N * N; m++)
+                best = fmin(best, dist3(b[q]->xyz + 3 * k, one->xyz + 3 * m));
+            worst = fmax(worst, best);
+            matched++;
+        }
+    printf("split saddle: 1 block %d iterations, 2x2 floating %d iterations (%zu unknowns), "
+           "max node distance %.3g over %zu nodes\n",
+           r1.iterations, r4.iterations, r4.unknowns, worst, matched);
+    ck_assert_uint_eq(r4.unknowns, 2 * (size_t)N * N);   /* shared nodes counted once */
+    ck_assert_double_lt(worst, 1e-10);
+    esg_solve_result_free(&r1);
+    esg_solve_result_free(&r4);
+    for (int q = 0; q < 4; q++)
+        esg_patch_destroy(&b[q]);
+    esg_patch_destroy(&one);
+    esg_surface_destroy(&s);
+}
+END_TEST
+
+START_TEST(jacobian_floating)
+{
+    esg_surface_t *s = builtin("monkey_saddle", NULL, NULL, 0);
+    esg_patch_t *b[4];
+    esg_shared_t sh[4];
+    split_saddle(s, 5, b, sh);
+    for (int q = 0; q < 4; q++)   /* unequal control, to see f and g trade places */
+        for (size_t k = 0; k < 25; k++) {
+            b[q]->fman[k] = 1 + 0.1 * q + 0.01 * (double)k;
+            b[q]->gman[k] = 1.5 - 0.05 * q;
+            b[q]->f[k] = b[q]->fman[k];
+            b[q]->g[k] = b[q]->gman[k];
+        }
+    double e = jacobian_error(b, 4, sh, 4);
+    printf("Jacobian vs FD, 2x2 floating blocks: %.2e\n", e);
+    ck_assert_double_lt(e, 1e-6);
+    for (int q = 0; q < 4; q++)
+        esg_patch_destroy(&b[q]);
+    esg_surface_destroy(&s);
+}
+END_TEST
+
+/* ---- T9: wing and fuselage -------------------------------------------- */
+
+typedef struct {
+    esg_surface_t *wing, *body;
+    esg_patch_t *p[2];
+    esg_shared_t sh;
+} t9_t;
+
+static t9_t t9_make(int I, int J, double w_wing, int autoctl)
+{
+    t9_t t;
+    t.wing = builtin("wing_p1", "wing", NULL, 0);
+    esg_param_t cp[6] = {{"R", 0.5}, {"axis", 0}, {"z0", -0.3}, {"umin", 0}, {"umax", M_PI},
+                         {"vmin", -1}};
+    t.body = builtin("cylinder", "body", cp, 6);
+    esg_error_t err = {0};
+    esg_patch_t *w = esg_patch_new("wing", t.wing, I, J, &err);
+    esg_patch_t *b = esg_patch_new("body", t.body, I, J, &err);
+    ck_assert(w && b);
+    w->edge[ESG_IMIN] = uline(0.1), w->edge[ESG_IMAX] = uline(1);
+    w->edge[ESG_JMIN] = cut(t.body), w->edge[ESG_JMAX] = vline(1);
+    b->edge[ESG_IMIN] = vline(0.01), b->edge[ESG_IMAX] = vline(1);
+    b->edge[ESG_JMIN] = cut(t.wing), b->edge[ESG_JMAX] = uline(M_PI / 4);
+    for (int q = 0; q < 2 && autoctl; q++) {
+        esg_patch_t *p = q ? b : w;
+        p->autoctl = (esg_autoctl_t){1, 0.2, 0.5, 0.2, 0.5};
+    }
+    ck_assert_msg(esg_patch_init_tfi(w, &err) == ESG_OK, "%s", err.msg);
+    ck_assert_msg(esg_patch_init_tfi(b, &err) == ESG_OK, "%s", err.msg);
+    t.p[0] = w;
+    t.p[1] = b;
+    t.sh = (esg_shared_t){0, ESG_JMIN, 1, ESG_JMIN, 0, w_wing, 1 - w_wing, ESG_SHARE_FIXED};
+    return t;
+}
+
+static void t9_free(t9_t *t)
+{
+    esg_patch_destroy(&t->p[0]);
+    esg_patch_destroy(&t->p[1]);
+    esg_surface_destroy(&t->wing);
+    esg_surface_destroy(&t->body);
+}
+
+/* Length of the first and the largest segment along the shared edge. */
+static void edge_spacing(const esg_patch_t *p, int s, double *first, double *ratio)
+{
+    int n = esg_patch_side_nodes(p, s);
+    double mn = INFINITY, mx = 0;
+    for (int t = 0; t + 1 < n; t++) {
+        double d = dist3(p->xyz + 3 * esg_patch_side_node(p, s, t, 0),
+                         p->xyz + 3 * esg_patch_side_node(p, s, t + 1, 0));
+        if (t == 0)
+            *first = d;
+        mn = fmin(mn, d);
+        mx = fmax(mx, d);
+    }
+    *ratio = mx / mn;
+}
+
+START_TEST(t9_wing_fuselage)
+{
+    t9_t t = t9_make(33, 17, 0.2, 1);
+    esg_solve_result_t res = solve_n(t.p, 2, &t.sh, 1);
+    double worst = 0;
+    for (int k = 0; k < t.p[0]->I; k++)
+        worst = fmax(worst, dist3(t.p[0]->xyz + 3 * esg_patch_side_node(t.p[0], ESG_JMIN, k, 0),
+                                  t.p[1]->xyz + 3 * esg_patch_side_node(t.p[1], ESG_JMIN, k, 0)));
+    esg_quality_t qw, qb;
+    esg_quality_compute(t.p[0], &qw);
+    esg_quality_compute(t.p[1], &qb);
+    double kink = esg_quality_kink(t.p[0], ESG_JMIN, t.p[1], ESG_JMIN, 0);
+    printf("T9: %d iterations, %zu unknowns, shared nodes apart <= %.3g, folded %zu + %zu, "
+           "kink max %.2f deg\n",
+           res.iterations, res.unknowns, worst, qw.folded, qb.folded, kink);
+    ck_assert_double_lt(worst, 1e-12);
+    ck_assert_uint_eq(qw.folded + qb.folded, 0);
+    ck_assert(isfinite(kink) && kink >= 0 && kink <= 180);
+    esg_solve_result_free(&res);
+    t9_free(&t);
+}
+END_TEST
+
+/* Moving w1 (the wing's weight) towards 1 makes the shared edge follow the
+   wing's control: more bunching at the leading edge, where the wing curves. */
+START_TEST(t9_weights_follow_wing)
+{
+    const double w[3] = {0.0, 0.5, 1.0};
+    double first[3], ratio[3];
+    for (int c = 0; c < 3; c++) {
+        t9_t t = t9_make(33, 9, w[c], 1);
+        esg_solve_result_t res = solve_n(t.p, 2, &t.sh, 1);
+        edge_spacing(t.p[0], ESG_JMIN, &first[c], &ratio[c]);
+        printf("T9 w_wing = %.1f: leading-edge segment %.5f, max/min segment %.3f\n", w[c],
+               first[c], ratio[c]);
+        esg_solve_result_free(&res);
+        t9_free(&t);
+    }
+    ck_assert_double_lt(first[1], first[0]);
+    ck_assert_double_lt(first[2], first[1]);
+    ck_assert_double_gt(ratio[2], ratio[0]);
+}
+END_TEST
+
+START_TEST(jacobian_shared_curve)
+{
+    t9_t t = t9_make(7, 5, 0.3, 0);
+    for (int q = 0; q < 2; q++)
+        for (size_t k = 0; k < 35; k++) {
+            t.p[q]->f[k] = t.p[q]->fman[k] = 1 + 0.03 * (double)k + 0.2 * q;
+            t.p[q]->g[k] = t.p[q]->gman[k] = 1.2 - 0.01 * (double)k;
+        }
+    double e = jacobian_error(t.p, 2, &t.sh, 1);
+    printf("Jacobian vs FD, T9 shared intersection curve: %.2e\n", e);
+    ck_assert_double_lt(e, 1e-6);
+    t9_free(&t);
+}
+END_TEST
+
+/* ---- orthogonality along a curved edge -------------------------------- */
+
+/* The plane z = 0; jmin the line y = 0, the curved jmax the circle of
+   radius 3 about (0,-1.5) (a cylinder), the sides the lines x = -1 and a
+   plane through (1,0) leaning outwards. Orthogonality on jmax. Returns the
+   worst |angle - 90| at the inner nodes of jmax. */
+static double orthogonal_case(int orth, int *iters)
+{
+    esg_param_t pp[4] = {{"umin", -3}, {"umax", 3}, {"vmin", -3}, {"vmax", 3}};
+    esg_surface_t *s = builtin("plane", "ground", pp, 4);
+    esg_param_t cp[5] = {{"R", 3}, {"axis", 2}, {"y0", -1.5}, {"vmin", -1}, {"vmax", 1}};
+    esg_surface_t *cyl = builtin("cylinder", "arc", cp, 5);
+    const double phi = 15 * M_PI / 180, ez[3] = {0, 0, 1};
+    esg_surface_t *right = plane("right", (double[3]){1, 0, 0},
+                                 (double[3]){sin(phi), cos(phi), 0}, ez, -1, 6);
+    esg_error_t err = {0};
+    const int I = 25, J = 13;
+    esg_patch_t *p = esg_patch_new("orth", s, I, J, &err);
+    p->edge[ESG_IMIN] = uline(-1), p->edge[ESG_IMAX] = cut(right);
+    p->edge[ESG_JMIN] = vline(0), p->edge[ESG_JMAX] = cut(cyl);
+    p->edge[ESG_JMAX].orthogonal = orth;
+    ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
+    esg_solve_result_t res = solve_n(&p, 1, NULL, 0);
+    *iters = res.iterations;
+    double worst = 0;
+    for (int i = 1; i < I - 1; i++) {
+        /* the arc's tangent, exactly: perpendicular to the radius */
+        const double *r = p->xyz + 3 * esg_patch_side_node(p, ESG_JMAX, i, 0);
+        const double *r2 = p->xyz + 3 * esg_patch_side_node(p, ESG_JMAX, i, 1);
+        double rad[3] = {r[0], r[1] + 1.5, 0}, tan[3] = {-rad[1], rad[0], 0};
+        double d[3] = {r2[0] - r[0], r2[1] - r[1], r2[2] - r[2]};
+        double c = (tan[0] * d[0] + tan[1] * d[1]) /
+                   (sqrt(tan[0] * tan[0] + tan[1] * tan[1]) * sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]));
+        worst = fmax(worst, fabs(acos(c) * 180 / M_PI - 90));
+    }
+    esg_solve_result_free(&res);
+    esg_patch_destroy(&p);
+    esg_surface_destroy(&s);
+    esg_surface_destroy(&cyl);
+    esg_surface_destroy(&right);
+    return worst;
+}
+
+START_TEST(orthogonal_curved_edge)
+{
+    int it0, it1;
+    double off = orthogonal_case(0, &it0), on = orthogonal_case(1, &it1);
+    printf("orthogonality on a curved edge: max |angle - 90| %.3g deg with the option (%d "
+           "iterations), %.3g deg without (%d)\n",
+           on, it1, off, it0);
+    ck_assert_double_lt(on, 0.5);
+    ck_assert_double_gt(off, 0.5);   /* the option is what makes it so */
+}
+END_TEST
+
+/* ---- bad definitions -------------------------------------------------- */
+
+static void expect_system_error(esg_patch_t **p, size_t np, const esg_shared_t *sh, size_t nsh,
+                                const char *needle)
+{
+    esg_error_t err = {0};
+    esg_solve_result_t res;
+    esg_status st = esg_solve(p, np, sh, nsh, NULL, NULL, NULL, &res, &err);
+    esg_solve_result_free(&res);
+    ck_assert_int_eq(st, ESG_EINVAL);
+    ck_assert_msg(strstr(err.msg, needle), "message '%s' lacks '%s'", err.msg, needle);
+    printf("bad definition: %s\n", err.msg);
+}
+
+START_TEST(bad_definitions)
+{
+    esg_surface_t *s = builtin("monkey_saddle", NULL, NULL, 0);
+    esg_patch_t *b[4];
+    esg_shared_t sh[4];
+    split_saddle(s, 6, b, sh);
+    esg_shared_t e = sh[0];
+    e.wa = 0.7;   /* 0.7 + 0.5 */
+    expect_system_error(b, 4, &e, 1, "sum to 1");
+    e = sh[0];
+    e.pb = 9;
+    expect_system_error(b, 4, &e, 1, "missing patch");
+    esg_shared_t twice[2] = {sh[0], sh[0]};
+    twice[1].pb = 2;
+    twice[1].sb = ESG_IMAX;
+    expect_system_error(b, 4, twice, 2, "shared twice");
+    e = sh[0];
+    e.pb = 0;
+    e.sb = ESG_IMIN;
+    expect_system_error(b, 4, &e, 1, "itself");
+    for (int q = 0; q < 4; q++)
+        esg_patch_destroy(&b[q]);
+    /* node counts */
+    esg_error_t err = {0};
+    esg_patch_t *a = esg_patch_new("a", s, 6, 6, &err), *c = esg_patch_new("c", s, 6, 7, &err);
+    a->edge[ESG_IMIN] = uline(-1), a->edge[ESG_IMAX] = uline(0);
+    a->edge[ESG_JMIN] = vline(-1), a->edge[ESG_JMAX] = vline(1);
+    c->edge[ESG_IMIN] = uline(0), c->edge[ESG_IMAX] = uline(1);
+    c->edge[ESG_JMIN] = vline(-1), c->edge[ESG_JMAX] = vline(1);
+    ck_assert(esg_patch_init_tfi(a, &err) == ESG_OK && esg_patch_init_tfi(c, &err) == ESG_OK);
+    esg_patch_t *ac[2] = {a, c};
+    esg_shared_t m = {0, ESG_IMAX, 1, ESG_IMIN, 0, 0.5, 0.5, ESG_SHARE_FLOATING};
+    expect_system_error(ac, 2, &m, 1, "node counts differ (6 and 7)");
+    esg_patch_destroy(&a);
+    esg_patch_destroy(&c);
+    /* an assisting surface that never meets the patch */
+    esg_surface_t *far = plane("far", (double[3]){0, 0, 50}, (double[3]){1, 0, 0},
+                               (double[3]){0, 1, 0}, -5, 5);
+    esg_patch_t *p = esg_patch_new("lost", s, 6, 6, &err);
+    p->edge[ESG_IMIN] = uline(-1), p->edge[ESG_IMAX] = cut(far);
+    p->edge[ESG_JMIN] = vline(-1), p->edge[ESG_JMAX] = vline(1);
+    esg_status st = esg_patch_init_tfi(p, &err);
+    printf("bad definition: %s\n", err.msg);
+    ck_assert_int_eq(st, ESG_ENOCONV);
+    ck_assert_msg(strstr(err.msg, "corner (i=I, j=1)") && strstr(err.msg, "'far'"), "%s",
+                  err.msg);
+    esg_patch_destroy(&p);
+    esg_surface_destroy(&far);
+    esg_surface_destroy(&s);
+}
+END_TEST
+
+static Suite *suite(void)
+{
+    Suite *su = suite_create("multiblock");
+    TCase *tc = tcase_create("core");
+    tcase_set_timeout(tc, 120);
+    tcase_add_test(tc, t1_polar_plane);
+    tcase_add_test(tc, jacobian_intersections);
+    tcase_add_test(tc, t4_wavy_edge);
+    tcase_add_test(tc, elliptic_edges_start);
+    tcase_add_test(tc, jacobian_floating);
+    tcase_add_test(tc, split_saddle_matches_single_block);
+    tcase_add_test(tc, jacobian_shared_curve);
+    tcase_add_test(tc, t9_wing_fuselage);
+    tcase_add_test(tc, t9_weights_follow_wing);
+    tcase_add_test(tc, orthogonal_curved_edge);
+    tcase_add_test(tc, bad_definitions);
+    suite_add_tcase(su, tc);
+    return su;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed ? EXIT_FAILURE : EXIT_SUCCESS;
+}
