@@ -1,109 +1,20 @@
-/* esg_newton.c: damped Newton on the global system with UMFPACK (symbolic
-   analysis once, numeric factorization per iteration), automatic control
+/* esg_newton.c: damped (inexact) Newton on the global system through the
+   linear-solver interface (esg_linsolve.h), automatic control
    recomputed until the freeze threshold, and the solve driver (METHOD §5). */
 #include "esg_control.h"
+#include "esg_linsolve.h"
 #include "esg_system_impl.h"
 
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
-#include <umfpack.h>
 
 static double now(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-/* The sparse direct solver: CSC pattern built once from the triplets (the
-   triplet sequence is the same every iteration), symbolic analysis once. */
-typedef struct {
-    long n;              /* order                                       */
-    long *Ap, *Ai;       /* [n+1], [nnz] column pointers, row indices    */
-    double *Ax;          /* [nnz] values                                 */
-    long *Map;           /* [nz] triplet -> CSC slot                     */
-    size_t nz;           /* triplets in the pattern                      */
-    void *Symbolic, *Numeric;
-    double Control[UMFPACK_CONTROL], Info[UMFPACK_INFO];
-} lin_t;
-
-static void lin_free(lin_t *L)
-{
-    if (L->Symbolic)
-        umfpack_dl_free_symbolic(&L->Symbolic);
-    if (L->Numeric)
-        umfpack_dl_free_numeric(&L->Numeric);
-    free(L->Ap);
-    free(L->Ai);
-    free(L->Ax);
-    free(L->Map);
-    memset(L, 0, sizeof *L);
-}
-
-/* Factor the Jacobian given as triplets; the first call builds the pattern
-   and runs the symbolic analysis (timed separately). */
-static esg_status lin_factor(lin_t *L, long n, const esg_triplets_t *T, double *t_sym,
-                             double *t_num, esg_error_t *err)
-{
-    double t0 = now();
-    *t_sym = 0;
-    if (!L->Ap) {
-        L->n = n;
-        L->nz = T->nz;
-        L->Ap = malloc((size_t)(n + 1) * sizeof *L->Ap);
-        L->Ai = malloc(T->nz * sizeof *L->Ai);
-        L->Ax = malloc(T->nz * sizeof *L->Ax);
-        L->Map = malloc(T->nz * sizeof *L->Map);
-        if (!L->Ap || !L->Ai || !L->Ax || !L->Map)
-            return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
-        long st = umfpack_dl_triplet_to_col(n, n, (long)T->nz, T->row, T->col, T->val, L->Ap,
-                                            L->Ai, L->Ax, L->Map);
-        if (st != UMFPACK_OK)
-            return esg_error_set(err, ESG_EINVAL, "solve: matrix assembly failed (UMFPACK %ld)",
-                                 st);
-        umfpack_dl_defaults(L->Control);
-        L->Control[UMFPACK_IRSTEP] = 0;   /* Newton needs no iterative refinement */
-        L->Control[UMFPACK_ORDERING] = UMFPACK_ORDERING_AMD;
-        st = umfpack_dl_symbolic(n, n, L->Ap, L->Ai, L->Ax, &L->Symbolic, L->Control, L->Info);
-        if (st != UMFPACK_OK)
-            return esg_error_set(err, st == UMFPACK_ERROR_out_of_memory ? ESG_ENOMEM : ESG_EINVAL,
-                                 "solve: symbolic analysis failed (UMFPACK %ld)", st);
-        *t_sym = now() - t0;
-        t0 = now();
-    } else {
-        if (T->nz != L->nz)
-            return esg_error_set(err, ESG_EINVAL, "solve: matrix pattern changed");
-        long nnz = L->Ap[L->n];
-        memset(L->Ax, 0, (size_t)nnz * sizeof *L->Ax);
-        for (size_t k = 0; k < T->nz; k++)
-            L->Ax[L->Map[k]] += T->val[k];   /* Ax = sum of duplicate triplets */
-    }
-    if (L->Numeric)
-        umfpack_dl_free_numeric(&L->Numeric);
-    long st = umfpack_dl_numeric(L->Ap, L->Ai, L->Ax, L->Symbolic, &L->Numeric, L->Control,
-                                 L->Info);
-    *t_num = now() - t0;
-    if (st == UMFPACK_WARNING_singular_matrix)
-        return esg_error_set(err, ESG_ESINGULAR,
-                             "solve: the Newton matrix is singular (a degenerate or folded "
-                             "grid, or an edge that does not constrain its nodes)");
-    if (st != UMFPACK_OK)
-        return esg_error_set(err, st == UMFPACK_ERROR_out_of_memory ? ESG_ENOMEM : ESG_EINVAL,
-                             "solve: numeric factorization failed (UMFPACK %ld)", st);
-    return ESG_OK;
-}
-
-/* x = A \ b */
-static esg_status lin_solve(lin_t *L, double *x, const double *b, esg_error_t *err)
-{
-    long st = umfpack_dl_solve(UMFPACK_A, L->Ap, L->Ai, L->Ax, x, b, L->Numeric, L->Control,
-                               L->Info);
-    if (st != UMFPACK_OK)
-        return esg_error_set(err, ESG_ESINGULAR, "solve: triangular solve failed (UMFPACK %ld)",
-                             st);
-    return ESG_OK;
 }
 
 /* Sum of squares of the scaled residual: the line-search merit. */
@@ -180,7 +91,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
                          esg_error_t *err)
 {
     esg_status st = ESG_OK;
-    lin_t L = {0};
+    esg_lin_t *L = NULL;
     size_t hcap = res->nhist, nxyz = 0;
     double *x = NULL, *dx = NULL, *xt = NULL, *R = NULL, *Rt = NULL, *rhs = NULL, *xyz0 = NULL;
     esg_system_t *S = esg_system_new(patches, np, shared, nshared, opt, err);
@@ -201,6 +112,17 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         goto done;
     }
     res->unknowns = n;
+    esg_linear kind = opt->linear;
+    if (kind == ESG_LINEAR_AUTO)
+        kind = esg_lin_available(ESG_LINEAR_KRYLOV) && n >= opt->krylov_min_unknowns
+                   ? ESG_LINEAR_KRYLOV
+                   : ESG_LINEAR_DIRECT;
+    if (!(L = esg_lin_new(kind, (long)n, err))) {
+        st = err ? err->status : ESG_EINVAL;
+        goto done;
+    }
+    const int krylov = kind == ESG_LINEAR_KRYLOV;
+    double eta = 0.1, merit_prev = 0;   /* Eisenstat-Walker forcing (choice 2) */
     esg_system_get_x(S, x);
 
     const int autoctl = any_auto(S) && !opt->edges_only;
@@ -241,26 +163,38 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         esg_iter_t info = {.iter = it + 1, .frozen = frozen, .level = opt->seq_level};
         info.t_assemble = t_res;
         info.t_eval = t_eval;
-        info.chord = opt->chord && have_factor && !force_factor && frozen &&
+        info.chord = opt->chord && !krylov && have_factor && !force_factor && frozen &&
                      resid < opt->chord_tol;
         if (!info.chord) {
             t0 = now();
             if ((st = esg_system_eval(S, R, &T, err)) != ESG_OK)
                 break;
             info.t_assemble += now() - t0;
-            if ((st = lin_factor(&L, (long)n, &T, &info.t_symbolic, &info.t_numeric, err)) !=
-                ESG_OK)
+            if ((st = esg_lin_setup(L, &T, &info.t_symbolic, &info.t_numeric, err)) != ESG_OK)
                 break;
             have_factor = 1;
             if (opt->seq_level == 0)
                 res->factorizations++;
-            res->nnz = (size_t)L.Ap[n];
+            res->nnz = esg_lin_nnz(L);
         }
         force_factor = 0;
         t0 = now();
         for (size_t r = 0; r < n; r++)
             rhs[r] = -R[r];
-        if ((st = lin_solve(&L, dx, rhs, err)) != ESG_OK)
+        if (krylov) {
+            /* Eisenstat-Walker choice 2: eta = 0.9 (|F_k| / |F_k-1|)^2, with
+               the safeguard 0.9 eta_prev^2 and bounds [1e-12, 0.5] */
+            const double m = sqrt(merit(S, R));
+            if (merit_prev > 0) {
+                double e = 0.9 * (m / merit_prev) * (m / merit_prev), sg = 0.9 * eta * eta;
+                eta = sg > 0.1 && sg > e ? sg : e;
+            }
+            eta = fmin(0.5, fmax(1e-12, eta));
+            merit_prev = m;
+            info.forcing = eta;
+            memset(dx, 0, n * sizeof *dx);
+        }
+        if ((st = esg_lin_solve(L, dx, rhs, eta, &info.lin_its, err)) != ESG_OK)
             break;
         info.t_solve = now() - t0;
 
@@ -369,7 +303,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         }
     }
 done:
-    lin_free(&L);
+    esg_lin_destroy(&L);
     free(x);
     free(dx);
     free(xt);

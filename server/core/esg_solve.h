@@ -12,6 +12,14 @@ typedef enum {
     ESG_SPACE_PARAMETRIC = 1, /* the classic baseline on (u,v) directly (METHOD §6)  */
 } esg_space;
 
+/* The linear solver inside Newton (esg_linsolve.h). */
+typedef enum {
+    ESG_LINEAR_AUTO = -1,  /* Krylov-AMG when built in and the system has >= */
+                           /* krylov_min_unknowns unknowns, else direct       */
+    ESG_LINEAR_DIRECT = 0, /* UMFPACK                                          */
+    ESG_LINEAR_KRYLOV = 1, /* GMRES + algebraic multigrid (inexact Newton)      */
+} esg_linear;
+
 /* Solver options; esg_solve_opts_default fills the documented defaults. */
 typedef struct {
     esg_space space;     /* physical (default) or parametric                    */
@@ -29,6 +37,8 @@ typedef struct {
                          /* system has >= seq_min_nodes nodes)                   */
     size_t seq_min_nodes; /* auto threshold (4096)                               */
     int seq_level;       /* set by the driver: 0 on the finest level             */
+    esg_linear linear;   /* linear solver (ESG_LINEAR_AUTO)                      */
+    size_t krylov_min_unknowns; /* auto threshold for Krylov (200000)            */
     int edges_only;      /* set by the driver: interior nodes held fixed (the    */
                          /* elliptic-edges initial grid, esg_patch_t)            */
 } esg_solve_opts_t;
@@ -44,6 +54,8 @@ typedef struct {
     int frozen;          /* control functions were frozen for this iteration     */
     int chord;           /* the step reused an earlier factorization             */
     int level;           /* grid-sequencing level (0 = finest)                   */
+    int lin_its;         /* Krylov iterations of the step (0: direct)            */
+    double forcing;      /* Krylov relative tolerance used (0: direct)           */
     double t_eval;       /* seconds: surface evaluation                          */
     double t_assemble;   /* seconds: residual + Jacobian assembly                */
     double t_symbolic;   /* seconds: symbolic analysis (first iteration only)    */

@@ -38,6 +38,8 @@ void esg_solve_opts_default(esg_solve_opts_t *opt)
     opt->sequencing = -1;
     opt->seq_min_nodes = 4096;
     opt->seq_level = 0;
+    opt->linear = ESG_LINEAR_AUTO;
+    opt->krylov_min_unknowns = 200000;
     opt->edges_only = 0;
 }
 

@@ -1,0 +1,38 @@
+/* esg_linsolve.h: the linear solver inside Newton, behind one interface so
+   that backends can be swapped: the sparse direct solver (UMFPACK, symbolic
+   analysis once, numeric factorization per setup) and, when built in,
+   iterative Krylov solvers with an algebraic-multigrid preconditioner. */
+#ifndef ESG_LINSOLVE_H
+#define ESG_LINSOLVE_H
+
+#include "esg_solve.h"
+
+typedef struct esg_lin esg_lin_t;   /* opaque */
+
+/* Is backend `kind` (esg_linear) compiled in? */
+int esg_lin_available(esg_linear kind);
+
+/* A solver of order n for the backend `kind` (not ESG_LINEAR_AUTO). NULL
+   and err filled when the backend is not built in or on OOM. Caller owns
+   it (esg_lin_destroy). */
+esg_lin_t *esg_lin_new(esg_linear kind, long n, esg_error_t *err);
+void esg_lin_destroy(esg_lin_t **self_p);
+
+/* Take the matrix, as triplets (duplicates summed; the triplet sequence must
+   be the same on every call), and prepare it: a factorization, or a
+   preconditioner. *t_sym gets the one-off analysis time of the first call
+   (0 afterwards), *t_num the rest. */
+esg_status esg_lin_setup(esg_lin_t *self, const esg_triplets_t *T, double *t_sym,
+                         double *t_num, esg_error_t *err);
+
+/* Solve A x = b with the last matrix set up. Iterative backends stop at a
+   residual below rtol |b| (Newton's forcing term) and report their
+   iterations in *its (may be NULL); the direct backend ignores rtol and
+   reports 0. */
+esg_status esg_lin_solve(esg_lin_t *self, double *x, const double *b, double rtol, int *its,
+                         esg_error_t *err);
+
+/* Nonzeros of the matrix (after the first setup). */
+size_t esg_lin_nnz(const esg_lin_t *self);
+
+#endif
