@@ -222,23 +222,47 @@ esg_status esg_surface_from_json(const cJSON *obj, const char *path, esg_surface
 
 /* ---- patches ----------------------------------------------------------- */
 
+/* Resolves an intersection's other surface by name. */
+typedef struct {
+    esg_surface_lookup_fn fn;
+    void *ctx;
+} lookup_t;
+
 static esg_status decode_edge(const cJSON *obj, const char *path, const double dom[4],
-                              const char *surf_name, esg_edge_t *e, esg_error_t *err)
+                              const esg_surface_t *own, const lookup_t *lk, esg_edge_t *e,
+                              esg_error_t *err)
 {
     static const char *const keys[] = {"u", "v", "orthogonal", "intersect", NULL};
     esg_status st = esg_json_check_keys(obj, path, keys, err);
     if (st != ESG_OK)
         return st;
-    if (cJSON_GetObjectItemCaseSensitive(obj, "intersect"))
-        return esg_error_set(err, ESG_EINVAL,
-                             "%s.intersect: intersection edges are not supported yet", path);
     int has_u = cJSON_GetObjectItemCaseSensitive(obj, "u") != NULL;
     int has_v = cJSON_GetObjectItemCaseSensitive(obj, "v") != NULL;
-    if (has_u == has_v)
+    int has_x = cJSON_GetObjectItemCaseSensitive(obj, "intersect") != NULL;
+    if (has_u + has_v + has_x != 1)
         return esg_error_set(err, ESG_EINVAL,
-                             "%s: needs exactly one of \"u\" (a u = c line) or \"v\" (a v = d "
-                             "line)%s",
-                             path, has_u ? ", got both" : "");
+                             "%s: needs exactly one of \"u\" (a u = c line), \"v\" (a v = d "
+                             "line) or \"intersect\" (where the surface meets another)%s",
+                             path, has_u + has_v + has_x ? ", got more" : "");
+    int orth = 0;
+    if ((st = esg_json_get_bool(obj, "orthogonal", path, 0, &orth, err)) != ESG_OK)
+        return st;
+    if (has_x) {
+        const char *on = NULL;
+        if ((st = esg_json_get_string(obj, "intersect", path, 1, ESG_NAME_MAX, &on, err)) !=
+            ESG_OK)
+            return st;
+        const esg_surface_t *other = lk->fn(lk->ctx, on);
+        if (!other)
+            return esg_error_set(err, ESG_EINVAL, "%s.intersect: unknown surface '%s'", path, on);
+        if (other == own)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s.intersect: '%s' is the patch's own surface (an edge lies "
+                                 "where it meets another one)",
+                                 path, on);
+        *e = (esg_edge_t){ESG_EDGE_INTERSECT, 0, orth, other};
+        return ESG_OK;
+    }
     const char *key = has_u ? "u" : "v";
     double v = 0;
     if ((st = esg_json_get_double(obj, key, path, 1, &v, err)) != ESG_OK)
@@ -248,19 +272,13 @@ static esg_status decode_edge(const cJSON *obj, const char *path, const double d
         return esg_error_set(err, ESG_EDOMAIN,
                              "%s.%s: %.17g is outside the domain %s in [%.17g, %.17g] of "
                              "surface '%s'",
-                             path, key, v, key, lim[0], lim[1], surf_name);
-    int orth = 0;
-    if ((st = esg_json_get_bool(obj, "orthogonal", path, 0, &orth, err)) != ESG_OK)
-        return st;
-    e->kind = has_u ? ESG_EDGE_ULINE : ESG_EDGE_VLINE;
-    e->value = v;
-    e->orthogonal = orth;
-    e->other = NULL;
+                             path, key, v, key, lim[0], lim[1], esg_surface_name(own));
+    *e = (esg_edge_t){has_u ? ESG_EDGE_ULINE : ESG_EDGE_VLINE, v, orth, NULL};
     return ESG_OK;
 }
 
-static esg_status decode_edges(const cJSON *obj, const char *path, esg_patch_t *p,
-                               esg_error_t *err)
+static esg_status decode_edges(const cJSON *obj, const char *path, const lookup_t *lk,
+                               esg_patch_t *p, esg_error_t *err)
 {
     static const char *const keys[] = {"imin", "imax", "jmin", "jmax", NULL};
     char epath[PATH_MAX_LEN + 16];
@@ -278,32 +296,81 @@ static esg_status decode_edges(const cJSON *obj, const char *path, esg_patch_t *
         const cJSON *ej = cJSON_GetObjectItemCaseSensitive(obj, keys[s]);
         if (!ej)
             return esg_error_set(err, ESG_EINVAL, "%s: missing (required)", spath);
-        if ((st = decode_edge(ej, spath, dom, esg_surface_name(p->surf), &p->edge[s], err)) !=
-            ESG_OK)
+        if ((st = decode_edge(ej, spath, dom, p->surf, lk, &p->edge[s], err)) != ESG_OK)
             return st;
     }
-    /* Opposite edges are parameter lines of the same kind, and the two
-       pairs are of different kinds, so that the four corners exist. */
+    /* Parameter-line sides: opposite ones are lines of the same kind with
+       different values, neighbours lines of different kinds, so that the
+       corners exist. An intersection side meets anything (its corners are
+       found by Newton, METHOD §2). */
     const esg_edge_t *e = p->edge;
     const char *kn[2] = {"u", "v"};
-    if (e[ESG_IMAX].kind != e[ESG_IMIN].kind)
-        return esg_error_set(err, ESG_EINVAL,
-                             "%s.imax: must be a %s-line like imin (opposite edges face each "
-                             "other)",
-                             epath, kn[e[ESG_IMIN].kind]);
-    if (e[ESG_JMIN].kind == e[ESG_IMIN].kind)
-        return esg_error_set(err, ESG_EINVAL,
-                             "%s.jmin: must be a %s-line (imin and imax are %s-lines)", epath,
-                             kn[1 - e[ESG_IMIN].kind], kn[e[ESG_IMIN].kind]);
-    if (e[ESG_JMAX].kind != e[ESG_JMIN].kind)
-        return esg_error_set(err, ESG_EINVAL, "%s.jmax: must be a %s-line like jmin", epath,
-                             kn[e[ESG_JMIN].kind]);
-    if (e[ESG_IMAX].value == e[ESG_IMIN].value)
-        return esg_error_set(err, ESG_EINVAL, "%s.imax.%s: equals imin.%s (an empty patch)",
-                             epath, kn[e[ESG_IMIN].kind], kn[e[ESG_IMIN].kind]);
-    if (e[ESG_JMAX].value == e[ESG_JMIN].value)
-        return esg_error_set(err, ESG_EINVAL, "%s.jmax.%s: equals jmin.%s (an empty patch)",
-                             epath, kn[e[ESG_JMIN].kind], kn[e[ESG_JMIN].kind]);
+#define LINE(s) (e[s].kind != ESG_EDGE_INTERSECT)
+    for (int a = 0; a < 4; a += 2) {
+        if (!LINE(a) || !LINE(a + 1))
+            continue;
+        if (e[a + 1].kind != e[a].kind)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s.%s: must be a %s-line like %s (opposite edges face each "
+                                 "other)",
+                                 epath, keys[a + 1], kn[e[a].kind], keys[a]);
+        if (e[a + 1].value == e[a].value)
+            return esg_error_set(err, ESG_EINVAL, "%s.%s.%s: equals %s.%s (an empty patch)",
+                                 epath, keys[a + 1], kn[e[a].kind], keys[a], kn[e[a].kind]);
+    }
+    for (int a = 0; a < 2; a++)
+        for (int b = 2; b < 4; b++)
+            if (LINE(a) && LINE(b) && e[a].kind == e[b].kind)
+                return esg_error_set(err, ESG_EINVAL,
+                                     "%s.%s: must be a %s-line (%s is a %s-line: neighbouring "
+                                     "edges meet in a corner)",
+                                     epath, keys[b], kn[1 - e[a].kind], keys[a], kn[e[a].kind]);
+#undef LINE
+    return ESG_OK;
+}
+
+/* "corners": {"imin_jmin": [u, v], ...}: guesses for corners on an
+   intersection side (METHOD §2), in the core's corner order. */
+static esg_status decode_corners(const cJSON *obj, const char *path, esg_patch_t *p,
+                                 esg_error_t *err)
+{
+    static const char *const keys[] = {"imin_jmin", "imax_jmin", "imin_jmax", "imax_jmax", NULL};
+    static const int sides[4][2] = {{ESG_IMIN, ESG_JMIN}, {ESG_IMAX, ESG_JMIN},
+                                    {ESG_IMIN, ESG_JMAX}, {ESG_IMAX, ESG_JMAX}};
+    char cpath[PATH_MAX_LEN + 16];
+    snprintf(cpath, sizeof cpath, "%s.corners", path);
+    if (!cJSON_IsObject(obj))
+        return esg_error_set(err, ESG_EINVAL, "%s: expected an object, got %s", cpath,
+                             kind_of(obj));
+    esg_status st = esg_json_check_keys(obj, cpath, keys, err);
+    if (st != ESG_OK)
+        return st;
+    double dom[4];
+    esg_surface_domain(p->surf, dom);
+    for (int c = 0; c < 4; c++) {
+        const cJSON *x = cJSON_GetObjectItemCaseSensitive(obj, keys[c]);
+        if (!x)
+            continue;
+        char sub[PATH_MAX_LEN + 32];
+        snprintf(sub, sizeof sub, "%s.%s", cpath, keys[c]);
+        const int a = sides[c][0], b = sides[c][1];
+        if (p->edge[a].kind != ESG_EDGE_INTERSECT && p->edge[b].kind != ESG_EDGE_INTERSECT)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s: edges %s and %s are parameter lines, so this corner is "
+                                 "known and takes no guess",
+                                 sub, esg_edge_side_name(a), esg_edge_side_name(b));
+        double g[2];
+        if ((st = esg_json_get_doubles(x, sub, g, 2, err)) != ESG_OK)
+            return st;
+        if (g[0] < dom[0] || g[0] > dom[1] || g[1] < dom[2] || g[1] > dom[3])
+            return esg_error_set(err, ESG_EDOMAIN,
+                                 "%s: (%.17g, %.17g) is outside the domain [%.17g, %.17g] x "
+                                 "[%.17g, %.17g] of surface '%s'",
+                                 sub, g[0], g[1], dom[0], dom[1], dom[2], dom[3],
+                                 esg_surface_name(p->surf));
+        p->corner_guess[c][0] = g[0];
+        p->corner_guess[c][1] = g[1];
+    }
     return ESG_OK;
 }
 
@@ -444,7 +511,8 @@ static esg_status decode_control(const cJSON *obj, const char *path, esg_patch_t
 esg_status esg_patch_from_json(const cJSON *obj, const char *path, esg_surface_lookup_fn lookup,
                                void *lookup_ctx, esg_patch_t **out, esg_error_t *err)
 {
-    static const char *const keys[] = {"name", "surface", "dims", "edges", "control", NULL};
+    static const char *const keys[] = {"name",    "surface", "dims", "edges",
+                                       "control", "corners", "init", NULL};
     if (!out || !lookup)
         return esg_error_set(err, ESG_EINVAL, "%s: no output pointer or surface lookup", path);
     *out = NULL;
@@ -469,9 +537,23 @@ esg_status esg_patch_from_json(const cJSON *obj, const char *path, esg_surface_l
         esg_error_prefix(err, "%s: ", path);
         return err ? err->status : ESG_ENOMEM;
     }
-    if ((st = decode_edges(cJSON_GetObjectItemCaseSensitive(obj, "edges"), path, p, err)) !=
+    const lookup_t lk = {lookup, lookup_ctx};
+    if ((st = decode_edges(cJSON_GetObjectItemCaseSensitive(obj, "edges"), path, &lk, p, err)) !=
         ESG_OK)
         goto fail;
+    const cJSON *gj = cJSON_GetObjectItemCaseSensitive(obj, "corners");
+    if (gj && (st = decode_corners(gj, path, p, err)) != ESG_OK)
+        goto fail;
+    const char *init = NULL;
+    if ((st = esg_json_get_string(obj, "init", path, 0, 32, &init, err)) != ESG_OK)
+        goto fail;
+    if (init && strcmp(init, "elliptic_edges") == 0) {
+        p->elliptic_edges = 1;
+    } else if (init && strcmp(init, "tfi") != 0) {
+        st = esg_error_set(err, ESG_EINVAL,
+                           "%s.init: must be \"tfi\" or \"elliptic_edges\", got '%s'", path, init);
+        goto fail;
+    }
     const cJSON *cj = cJSON_GetObjectItemCaseSensitive(obj, "control");
     if (cj && (st = decode_control(cj, path, p, err)) != ESG_OK)
         goto fail;
@@ -598,10 +680,23 @@ static esg_status decode_shared(const cJSON *obj, const char *path, const esg_ca
         return st;
     if (sh->pa == sh->pb && sh->sa == sh->sb)
         return esg_error_set(err, ESG_EINVAL, "%s.b: is the same edge as a", path);
-    int na = edge_nodes(c->patch[sh->pa], sh->sa), nb = edge_nodes(c->patch[sh->pb], sh->sb);
+    const esg_patch_t *pa = c->patch[sh->pa], *pb = c->patch[sh->pb];
+    int na = edge_nodes(pa, sh->sa), nb = edge_nodes(pb, sh->sb);
     if (na != nb)
         return esg_error_set(err, ESG_EINVAL, "%s: edge a has %d nodes but edge b has %d", path, na,
                              nb);
+    for (size_t q = 0; q < c->nshared; q++) {
+        const esg_shared_t *o = &c->shared[q];
+        for (int end = 0; end < 2; end++) {
+            const int p = end ? sh->pb : sh->pa, s = end ? sh->sb : sh->sa;
+            if ((o->pa == p && o->sa == s) || (o->pb == p && o->sb == s))
+                return esg_error_set(err, ESG_EINVAL,
+                                     "%s.%s: edge %s.%s is shared twice (also by "
+                                     "shared_edges[%zu])",
+                                     path, end ? "b" : "a", c->patch[p]->name,
+                                     esg_edge_side_name(s), q);
+        }
+    }
     sh->reversed = 0;
     if ((st = esg_json_get_bool(obj, "reversed", path, 0, &sh->reversed, err)) != ESG_OK)
         return st;
@@ -629,6 +724,33 @@ static esg_status decode_shared(const cJSON *obj, const char *path, const esg_ca
             return esg_error_set(err, ESG_EINVAL,
                                  "%s.kind: must be \"fixed\" or \"floating\", got '%s'", path,
                                  kind);
+    }
+    if (sh->pa == sh->pb)
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s.b: patch '%s' cannot share an edge with itself (periodic seams "
+                             "are not supported)",
+                             path, pa->name);
+    /* Patches on different surfaces share the curve where the surfaces
+       meet (issue 4): each side must be the intersection with the other's
+       surface, and the interface is fixed. */
+    if (pa->surf != pb->surf) {
+        if (sh->kind == ESG_SHARE_FLOATING)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s.kind: a floating interface needs both patches on one "
+                                 "surface ('%s' is on '%s', '%s' on '%s')",
+                                 path, pa->name, esg_surface_name(pa->surf), pb->name,
+                                 esg_surface_name(pb->surf));
+        for (int end = 0; end < 2; end++) {
+            const esg_patch_t *x = end ? pb : pa, *y = end ? pa : pb;
+            const esg_edge_t *e = &x->edge[end ? sh->sb : sh->sa];
+            if (e->kind != ESG_EDGE_INTERSECT || e->other != y->surf)
+                return esg_error_set(err, ESG_EINVAL,
+                                     "%s.%s: patches '%s' and '%s' lie on different surfaces, so "
+                                     "%s.%s must be {\"intersect\": \"%s\"}",
+                                     path, end ? "b" : "a", pa->name, pb->name, x->name,
+                                     esg_edge_side_name(end ? sh->sb : sh->sa),
+                                     esg_surface_name(y->surf));
+        }
     }
     return ESG_OK;
 }
@@ -857,6 +979,25 @@ static int add_arr(cJSON *obj, const char *key, const double *v, size_t n)
     return 1;
 }
 
+/* The ranges of the effective control functions: "control": {f_min,
+   f_max, g_min, g_max, fg_min, fg_max} (fg = f + g, the thesis' shading). */
+static int add_control(cJSON *b, const esg_patch_t *p)
+{
+    size_t n = (size_t)p->I * (size_t)p->J;
+    double lo[3] = {p->f[0], p->g[0], p->f[0] + p->g[0]}, hi[3] = {lo[0], lo[1], lo[2]};
+    for (size_t k = 1; k < n; k++) {
+        const double v[3] = {p->f[k], p->g[k], p->f[k] + p->g[k]};
+        for (int c = 0; c < 3; c++) {
+            lo[c] = fmin(lo[c], v[c]);
+            hi[c] = fmax(hi[c], v[c]);
+        }
+    }
+    cJSON *o = cJSON_AddObjectToObject(b, "control");
+    return o && add_num(o, "f_min", lo[0]) && add_num(o, "f_max", hi[0]) &&
+           add_num(o, "g_min", lo[1]) && add_num(o, "g_max", hi[1]) &&
+           add_num(o, "fg_min", lo[2]) && add_num(o, "fg_max", hi[2]);
+}
+
 static cJSON *block_json(const esg_patch_t *p)
 {
     cJSON *b = cJSON_CreateObject();
@@ -878,6 +1019,7 @@ static cJSON *block_json(const esg_patch_t *p)
          add_num(qj, "orth_max", q.orth_max) && add_num(qj, "orth_rms", q.orth_rms) &&
          add_num(qj, "skew_max", q.skew_max) && add_num(qj, "aspect_max", q.aspect_max) &&
          add_num(qj, "stretch_max", q.stretch_max);
+    ok = ok && add_control(b, p);
     if (!ok) {
         cJSON_Delete(b);
         return NULL;
@@ -885,7 +1027,52 @@ static cJSON *block_json(const esg_patch_t *p)
     return b;
 }
 
+/* One shared edge of the report: both sides by name, orientation,
+   weights, kind, node count, the largest kink of the grid lines crossing
+   it (degrees, esg_quality_kink) and the largest distance between nodes
+   that should coincide. */
+static cJSON *shared_json(esg_patch_t *const *patches, size_t np, const esg_shared_t *sh)
+{
+    if (sh->pa < 0 || (size_t)sh->pa >= np || sh->pb < 0 || (size_t)sh->pb >= np ||
+        sh->sa < 0 || sh->sa > 3 || sh->sb < 0 || sh->sb > 3)
+        return cJSON_CreateNull();
+    const esg_patch_t *a = patches[sh->pa], *b = patches[sh->pb];
+    const int n = esg_patch_side_nodes(a, sh->sa);
+    double kink = NAN, gap = NAN;
+    if (n == esg_patch_side_nodes(b, sh->sb)) {
+        kink = esg_quality_kink(a, sh->sa, b, sh->sb, sh->reversed);
+        gap = 0;
+        for (int t = 0; t < n; t++) {
+            const double *x = a->xyz + 3 * esg_patch_side_node(a, sh->sa, t, 0);
+            const double *y =
+                b->xyz + 3 * esg_patch_side_node(b, sh->sb, sh->reversed ? n - 1 - t : t, 0);
+            gap = fmax(gap, sqrt((x[0] - y[0]) * (x[0] - y[0]) + (x[1] - y[1]) * (x[1] - y[1]) +
+                                 (x[2] - y[2]) * (x[2] - y[2])));
+        }
+    }
+    cJSON *o = cJSON_CreateObject(), *ea = NULL, *eb = NULL;
+    const double w[2] = {sh->wa, sh->wb};
+    int ok = o && (ea = cJSON_AddObjectToObject(o, "a")) &&
+             cJSON_AddStringToObject(ea, "patch", a->name) &&
+             cJSON_AddStringToObject(ea, "edge", esg_edge_side_name(sh->sa)) &&
+             (eb = cJSON_AddObjectToObject(o, "b")) &&
+             cJSON_AddStringToObject(eb, "patch", b->name) &&
+             cJSON_AddStringToObject(eb, "edge", esg_edge_side_name(sh->sb)) &&
+             cJSON_AddBoolToObject(o, "reversed", sh->reversed != 0) &&
+             add_arr(o, "weights", w, 2) &&
+             cJSON_AddStringToObject(o, "kind",
+                                     sh->kind == ESG_SHARE_FLOATING ? "floating" : "fixed") &&
+             cJSON_AddNumberToObject(o, "nodes", n) && add_num(o, "kink_max", kink) &&
+             add_num(o, "gap_max", gap);
+    if (!ok) {
+        cJSON_Delete(o);
+        return NULL;
+    }
+    return o;
+}
+
 cJSON *esg_report_json(const char *case_name, esg_patch_t *const *patches, size_t np,
+                       const esg_shared_t *shared, size_t nshared,
                        const esg_solve_result_t *res)
 {
     static const esg_solve_result_t none = {0};
@@ -894,7 +1081,7 @@ cJSON *esg_report_json(const char *case_name, esg_patch_t *const *patches, size_
     cJSON *r = cJSON_CreateObject();
     if (!r)
         return NULL;
-    cJSON *hist = NULL, *timing = NULL, *blocks = NULL, *iters = NULL;
+    cJSON *hist = NULL, *timing = NULL, *blocks = NULL, *iters = NULL, *sharr = NULL;
     int ok = cJSON_AddStringToObject(r, "name", case_name ? case_name : "") &&
              cJSON_AddBoolToObject(r, "converged", res->converged != 0) &&
              cJSON_AddNumberToObject(r, "iterations", res->iterations) &&
@@ -904,7 +1091,8 @@ cJSON *esg_report_json(const char *case_name, esg_patch_t *const *patches, size_
              (hist = cJSON_AddArrayToObject(r, "residual_history")) &&
              (iters = cJSON_AddArrayToObject(r, "history")) &&
              (timing = cJSON_AddObjectToObject(r, "timing")) &&
-             (blocks = cJSON_AddArrayToObject(r, "blocks"));
+             (blocks = cJSON_AddArrayToObject(r, "blocks")) &&
+             (sharr = cJSON_AddArrayToObject(r, "shared_edges"));
     for (size_t k = 0; ok && k < res->nhist; k++) {
         const esg_iter_t *it = &res->hist[k];
         cJSON *x = num_or_null(it->residual);
@@ -937,6 +1125,12 @@ cJSON *esg_report_json(const char *case_name, esg_patch_t *const *patches, size_
         ok = b && cJSON_AddItemToArray(blocks, b);
         if (!ok)
             cJSON_Delete(b);
+    }
+    for (size_t k = 0; ok && shared && k < nshared; k++) {
+        cJSON *e = shared_json(patches, np, &shared[k]);
+        ok = e && cJSON_AddItemToArray(sharr, e);
+        if (!ok)
+            cJSON_Delete(e);
     }
     if (!ok) {
         cJSON_Delete(r);

@@ -1,8 +1,10 @@
 /* esg_run.c: `esgd run CASE.json --out DIR`: load a case, TFI, solve in
-   process, write report.json, grid.xyz (Plot3D) and grid.vtm/.vts. */
+   process (every patch and shared edge in one system), write report.json,
+   grid.xyz (Plot3D), grid.vtm/.vts and grid.cgns. */
 #include "esg_run.h"
 
 #include "esg_case.h"
+#include "esg_cgns.h"
 #include "esg_json.h"
 #include "esg_writer.h"
 
@@ -20,8 +22,9 @@ static void usage(FILE *fp)
     fprintf(fp,
             "usage: esgd run CASE.json --out DIR [--format ascii|binary] [--quiet]\n"
             "  solves CASE.json in process and writes DIR/report.json, DIR/grid.xyz\n"
-            "  (Plot3D), DIR/grid.vtm and its .vts files. Exit 0 when converged,\n"
-            "  1 on a bad case or a failed solve, 2 on a usage error.\n");
+            "  (Plot3D), DIR/grid.vtm and its .vts files, and DIR/grid.cgns (CGNS).\n"
+            "  Exit 0 when converged, 1 on a bad case or a failed solve, 2 on a\n"
+            "  usage error.\n");
 }
 
 /* mkdir -p: every missing component of `dir`. */
@@ -79,36 +82,6 @@ static esg_status write_text(const char *path, const char *text, esg_error_t *er
     return ESG_OK;
 }
 
-/* Add to every block of the report the ranges of the effective control
-   functions, "control": {"f_min", "f_max", "g_min", "g_max", "fg_min",
-   "fg_max"} (fg = f + g, the thesis' shading); 0 on OOM. */
-static int add_control_ranges(cJSON *rep, esg_patch_t *const *patches, size_t np)
-{
-    cJSON *blocks = cJSON_GetObjectItemCaseSensitive(rep, "blocks");
-    for (size_t q = 0; q < np; q++) {
-        cJSON *b = cJSON_GetArrayItem(blocks, (int)q);
-        const esg_patch_t *p = patches[q];
-        size_t n = (size_t)p->I * (size_t)p->J;
-        double lo[3] = {p->f[0], p->g[0], p->f[0] + p->g[0]}, hi[3] = {lo[0], lo[1], lo[2]};
-        for (size_t k = 1; k < n; k++) {
-            double v[3] = {p->f[k], p->g[k], p->f[k] + p->g[k]};
-            for (int c = 0; c < 3; c++) {
-                lo[c] = v[c] < lo[c] ? v[c] : lo[c];
-                hi[c] = v[c] > hi[c] ? v[c] : hi[c];
-            }
-        }
-        cJSON *o = b ? cJSON_AddObjectToObject(b, "control") : NULL;
-        if (!o || !esg_json_add_number(o, "f_min", lo[0]) ||
-            !esg_json_add_number(o, "f_max", hi[0]) ||
-            !esg_json_add_number(o, "g_min", lo[1]) ||
-            !esg_json_add_number(o, "g_max", hi[1]) ||
-            !esg_json_add_number(o, "fg_min", lo[2]) ||
-            !esg_json_add_number(o, "fg_max", hi[2]))
-            return 0;
-    }
-    return 1;
-}
-
 static esg_status write_outputs(const char *dir, const esg_case_t *c,
                                 const esg_solve_result_t *res, esg_p3d_format fmt,
                                 esg_error_t *err)
@@ -118,10 +91,11 @@ static esg_status write_outputs(const char *dir, const esg_case_t *c,
     if (!path)
         return esg_error_set(err, ESG_ENOMEM, "out of memory");
     esg_status st = ESG_OK;
-    cJSON *rep = esg_report_json(c->name, c->patch, c->npatch, res);
-    char *text = rep && add_control_ranges(rep, c->patch, c->npatch) ? esg_json_print(rep) : NULL;
+    cJSON *rep = esg_report_json(c->name, c->patch, c->npatch, c->shared, c->nshared, res);
+    char *text = rep ? esg_json_print(rep) : NULL;
+    esg_cgns_conn_t *conn = calloc(c->nshared ? c->nshared : 1, sizeof *conn);
     cJSON_Delete(rep);
-    if (!text) {
+    if (!text || !conn) {
         st = esg_error_set(err, ESG_ENOMEM, "out of memory building report.json");
         goto done;
     }
@@ -132,8 +106,20 @@ static esg_status write_outputs(const char *dir, const esg_case_t *c,
     if ((st = esg_write_plot3d(path, (const esg_patch_t *const *)c->patch, c->npatch, fmt,
                                err)) != ESG_OK)
         goto done;
-    st = esg_write_vtk(dir, "grid", (const esg_patch_t *const *)c->patch, c->npatch, err);
+    if ((st = esg_write_vtk(dir, "grid", (const esg_patch_t *const *)c->patch, c->npatch,
+                            err)) != ESG_OK)
+        goto done;
+    /* CGNS: one zone per patch, a 1-to-1 record from each side of every
+       shared edge (esg_cgns.h). */
+    for (size_t k = 0; k < c->nshared; k++) {
+        const esg_shared_t *sh = &c->shared[k];
+        conn[k] = (esg_cgns_conn_t){sh->pa, sh->sa, sh->pb, sh->sb, sh->reversed};
+    }
+    snprintf(path, n, "%s/grid.cgns", dir);
+    st = esg_cgns_write(path, (const esg_patch_t *const *)c->patch, c->npatch, conn, c->nshared,
+                        err);
 done:
+    free(conn);
     free(text);
     free(path);
     return st;

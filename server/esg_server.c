@@ -1138,34 +1138,6 @@ static int h_cancel(call_t *c)
 
 /* ---- grids ---- */
 
-/* The ranges of the effective control functions of each block, as
-   `esgd run` adds them to report.json (PROTOCOL.md, "Reports"): "control":
-   {f_min, f_max, g_min, g_max, fg_min, fg_max}; 0 on OOM. */
-static int add_control_ranges(cJSON *rep, esg_patch_t *const *patches, size_t np)
-{
-    cJSON *blocks = cJSON_GetObjectItemCaseSensitive(rep, "blocks");
-    for (size_t q = 0; q < np; q++) {
-        cJSON *b = cJSON_GetArrayItem(blocks, (int)q);
-        const esg_patch_t *p = patches[q];
-        size_t n = (size_t)p->I * (size_t)p->J;
-        double lo[3] = {p->f[0], p->g[0], p->f[0] + p->g[0]}, hi[3] = {lo[0], lo[1], lo[2]};
-        for (size_t k = 1; k < n; k++) {
-            double v[3] = {p->f[k], p->g[k], p->f[k] + p->g[k]};
-            for (int d = 0; d < 3; d++) {
-                lo[d] = fmin(lo[d], v[d]);
-                hi[d] = fmax(hi[d], v[d]);
-            }
-        }
-        cJSON *o = b ? cJSON_AddObjectToObject(b, "control") : NULL;
-        if (!o || !esg_json_add_number(o, "f_min", lo[0]) ||
-            !esg_json_add_number(o, "f_max", hi[0]) || !esg_json_add_number(o, "g_min", lo[1]) ||
-            !esg_json_add_number(o, "g_max", hi[1]) ||
-            !esg_json_add_number(o, "fg_min", lo[2]) || !esg_json_add_number(o, "fg_max", hi[2]))
-            return 0;
-    }
-    return 1;
-}
-
 static int want_field(const cJSON *fields, const char *name)
 {
     if (!fields)
@@ -1197,10 +1169,26 @@ static int h_grid_get(call_t *c)
             free(ps);
             return c->fault.code;
         }
-        c->result = esg_report_json(cname ? cname : s->id, ps, np, &s->last);
-        int ok = c->result && add_control_ranges(c->result, ps, np);
+        /* The session's shared edges between solved patches, by index in ps. */
+        esg_shared_t *sh = calloc(s->nedge ? s->nedge : 1, sizeof *sh);
+        size_t nsh = 0;
+        for (size_t ei = 0; sh && ei < s->nedge; ei++) {
+            const esg_edge_obj_t *eo = &s->edge[ei];
+            int pa = -1, pb = -1;
+            for (size_t k = 0; k < np; k++) {
+                if (strcmp(ps[k]->name, eo->a) == 0)
+                    pa = (int)k;
+                if (strcmp(ps[k]->name, eo->b) == 0)
+                    pb = (int)k;
+            }
+            if (pa >= 0 && pb >= 0)
+                sh[nsh++] = (esg_shared_t){pa, eo->sa, pb, eo->sb, eo->reversed,
+                                           eo->wa, eo->wb, eo->kind};
+        }
+        c->result = sh ? esg_report_json(cname ? cname : s->id, ps, np, sh, nsh, &s->last) : NULL;
+        free(sh);
         free(ps);
-        return ok ? 0 : oom(c);
+        return c->result ? 0 : oom(c);
     }
     if (format && strcmp(format, "arrays") != 0)
         return fault(c, ESG_RPC_INVALID_PARAMS, "params.format must be \"arrays\" or \"report\"");

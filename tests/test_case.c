@@ -264,7 +264,7 @@ static const bad_case_t bad[] = {
      CASE_P("{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"edges\": "
             "{\"imin\": {\"intersect\": \"s\"}, \"imax\": {\"u\": 1}, \"jmin\": {\"v\": 0}, "
             "\"jmax\": {\"v\": 1}}}"),
-     ESG_EINVAL, "patches[0].edges.imin.intersect: intersection edges are not supported yet"},
+     ESG_EINVAL, "patches[0].edges.imin.intersect: 's' is the patch's own surface"},
     {"orthogonal not a bool",
      CASE_P("{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"edges\": "
             "{\"imin\": {\"u\": 0, \"orthogonal\": 1}, \"imax\": {\"u\": 1}, \"jmin\": {\"v\": 0}, "
@@ -405,7 +405,7 @@ START_TEST(report_object)
     esg_solve_result_t res = {.converged = 1, .iterations = 2, .residual0 = 2.0, .residual = 1e-11,
                               .nhist = 2, .hist = hist, .unknowns = 1458, .nnz = 12345,
                               .t_symbolic = 0.25, .t_numeric = 0.5, .t_total = 1.0};
-    cJSON *rep = esg_report_json(c->name, c->patch, c->npatch, &res);
+    cJSON *rep = esg_report_json(c->name, c->patch, c->npatch, c->shared, c->nshared, &res);
     ck_assert_ptr_nonnull(rep);
     char *text = esg_json_print(rep);
     cJSON_Delete(rep);
@@ -470,7 +470,7 @@ START_TEST(report_object)
     free(g);
     cJSON_Delete(r);
     /* no result at all (a solve that never started) */
-    rep = esg_report_json(c->name, c->patch, c->npatch, NULL);
+    rep = esg_report_json(c->name, c->patch, c->npatch, NULL, 0, NULL);
     ck_assert_ptr_nonnull(rep);
     ck_assert(cJSON_IsFalse(cJSON_GetObjectItemCaseSensitive(rep, "converged")));
     cJSON_Delete(rep);
