@@ -561,6 +561,110 @@ START_TEST(orthogonal_curved_edge)
 }
 END_TEST
 
+/* ---- grid sequencing keeps edges and shared edges --------------------- */
+
+static double max_patch_distance(esg_patch_t **a, esg_patch_t **b, size_t np)
+{
+    double d = 0;
+    for (size_t q = 0; q < np; q++)
+        d = fmax(d, esg_grid_distance(a[q], b[q]));
+    return d;
+}
+
+static esg_solve_result_t solve_seq(esg_patch_t **p, size_t np, const esg_shared_t *sh,
+                                    size_t nsh, int sequencing)
+{
+    esg_solve_opts_t opt;
+    esg_solve_opts_default(&opt);
+    opt.sequencing = sequencing;
+    esg_solve_result_t res;
+    esg_error_t err = {0};
+    ck_assert_msg(esg_solve(p, np, sh, nsh, &opt, NULL, NULL, &res, &err) == ESG_OK, "%s",
+                  err.msg);
+    return res;
+}
+
+START_TEST(sequencing_multiblock)
+{
+    /* T1 (four intersection edges), the split saddle (floating), T9 (a
+       shared curve between surfaces): sequencing on against off */
+    esg_surface_t *pol = builtin("polar_plane", NULL, NULL, 0);
+    const double ey[3] = {0, 1, 0}, ez[3] = {0, 0, 1}, ex[3] = {1, 0, 0};
+    esg_surface_t *cuts[4] = {plane("x0", (double[3]){0.1, 0, 0}, ey, ez, -3, 3),
+                              plane("x1", (double[3]){1, 0, 0}, ey, ez, -3, 3),
+                              plane("y0", (double[3]){0, 0.1, 0}, ex, ez, -3, 3),
+                              plane("y1", (double[3]){0, 1, 0}, ex, ez, -3, 3)};
+    esg_patch_t *t1[2];
+    esg_error_t err = {0};
+    for (int k = 0; k < 2; k++) {
+        t1[k] = esg_patch_new("t1", pol, 33, 33, &err);
+        for (int side = 0; side < 4; side++)
+            t1[k]->edge[side] = cut(cuts[side]);
+        ck_assert_msg(esg_patch_init_tfi(t1[k], &err) == ESG_OK, "%s", err.msg);
+    }
+    esg_solve_result_t ra = solve_seq(&t1[0], 1, NULL, 0, 0), rb = solve_seq(&t1[1], 1, NULL, 0, 1);
+    double d1 = esg_grid_distance(t1[0], t1[1]);
+    printf("sequencing T1 33x33: %d levels, %d+%d iterations; distance to direct %.3g\n",
+           rb.levels, rb.iterations, rb.coarse_iterations, d1);
+    ck_assert_int_ge(rb.levels, 2);
+    ck_assert_double_lt(d1, 1e-9);
+    esg_solve_result_free(&ra);
+    esg_solve_result_free(&rb);
+    for (int k = 0; k < 2; k++)
+        esg_patch_destroy(&t1[k]);
+    for (int k = 0; k < 4; k++)
+        esg_surface_destroy(&cuts[k]);
+    esg_surface_destroy(&pol);
+
+    esg_surface_t *s = builtin("monkey_saddle", NULL, NULL, 0);
+    esg_patch_t *p0[4], *p1[4];
+    esg_shared_t sh[4];
+    split_saddle(s, 17, p0, sh);
+    split_saddle(s, 17, p1, sh);
+    ra = solve_seq(p0, 4, sh, 4, 0);
+    rb = solve_seq(p1, 4, sh, 4, 1);
+    double ds = max_patch_distance(p0, p1, 4);
+    printf("sequencing split saddle 4 x 17x17: %d levels, %d+%d iterations; distance %.3g\n",
+           rb.levels, rb.iterations, rb.coarse_iterations, ds);
+    ck_assert_int_ge(rb.levels, 2);
+    ck_assert_double_lt(ds, 1e-9);
+    esg_solve_result_free(&ra);
+    esg_solve_result_free(&rb);
+    for (int q = 0; q < 4; q++) {
+        esg_patch_destroy(&p0[q]);
+        esg_patch_destroy(&p1[q]);
+    }
+    esg_surface_destroy(&s);
+
+    /* T4's coarse level does not converge: the fine level starts over */
+    t4_t a = t4_make(33, 17, 0), b = t4_make(33, 17, 0);
+    ra = solve_seq(&a.p, 1, NULL, 0, 0);
+    rb = solve_seq(&b.p, 1, NULL, 0, 1);
+    double d4 = esg_grid_distance(a.p, b.p);
+    printf("sequencing T4 33x17: %d abandoned coarse level(s); distance to direct %.3g\n",
+           rb.seq_abandoned, d4);
+    ck_assert_int_ge(rb.seq_abandoned, 1);
+    ck_assert_double_lt(d4, 1e-9);
+    esg_solve_result_free(&ra);
+    esg_solve_result_free(&rb);
+    t4_free(&a);
+    t4_free(&b);
+
+    t9_t c = t9_make(33, 17, 0.2, 1), e = t9_make(33, 17, 0.2, 1);
+    ra = solve_seq(c.p, 2, &c.sh, 1, 0);
+    rb = solve_seq(e.p, 2, &e.sh, 1, 1);
+    double d9 = max_patch_distance(c.p, e.p, 2);
+    printf("sequencing T9 2 x 33x17: %d levels, %d+%d iterations; distance %.3g\n", rb.levels,
+           rb.iterations, rb.coarse_iterations, d9);
+    ck_assert_int_ge(rb.levels, 2);
+    ck_assert_double_lt(d9, 1e-9);
+    esg_solve_result_free(&ra);
+    esg_solve_result_free(&rb);
+    t9_free(&c);
+    t9_free(&e);
+}
+END_TEST
+
 /* ---- bad definitions -------------------------------------------------- */
 
 static void expect_system_error(esg_patch_t **p, size_t np, const esg_shared_t *sh, size_t nsh,
@@ -642,6 +746,7 @@ static Suite *suite(void)
     tcase_add_test(tc, t9_wing_fuselage);
     tcase_add_test(tc, t9_weights_follow_wing);
     tcase_add_test(tc, orthogonal_curved_edge);
+    tcase_add_test(tc, sequencing_multiblock);
     tcase_add_test(tc, bad_definitions);
     suite_add_tcase(su, tc);
     return su;

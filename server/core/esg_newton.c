@@ -321,13 +321,11 @@ static int can_coarsen(esg_patch_t *const *patches, size_t np, size_t nshared,
                        const esg_solve_opts_t *opt)
 {
     size_t nodes = 0;
-    if (nshared > 0 || opt->edges_only)
-        return 0;   /* not yet: sequencing keeps single-surface parameter-line patches */
+    (void)nshared;   /* halving keeps equal node counts on both sides of a shared edge */
+    if (opt->edges_only)
+        return 0;
     for (size_t q = 0; q < np; q++) {
         const esg_patch_t *p = patches[q];
-        for (int s = 0; s < 4; s++)
-            if (p->edge[s].kind == ESG_EDGE_INTERSECT)
-                return 0;
         if ((p->I - 1) % 2 || (p->J - 1) % 2 || (p->I - 1) / 2 + 1 < 9 ||
             (p->J - 1) / 2 + 1 < 9)
             return 0;
@@ -339,7 +337,8 @@ static int can_coarsen(esg_patch_t *const *patches, size_t np, size_t nshared,
 }
 
 /* The coarse copy of patch p: every other node, the same surface, edges and
-   control settings. */
+   control settings, and every other node of the intersection edges' other
+   parameters. */
 static esg_patch_t *coarsen(const esg_patch_t *p, esg_error_t *err)
 {
     const int I = (p->I - 1) / 2 + 1, J = (p->J - 1) / 2 + 1;
@@ -357,6 +356,22 @@ static esg_patch_t *coarsen(const esg_patch_t *p, esg_error_t *err)
             c->uv[2 * kc] = p->uv[2 * kf];
             c->uv[2 * kc + 1] = p->uv[2 * kf + 1];
         }
+    for (int s = 0; s < 4; s++) {
+        if (!p->uv2[s])
+            continue;
+        const int nc = esg_patch_side_nodes(c, s);
+        c->uv2[s] = malloc(2 * (size_t)nc * sizeof(double));
+        c->d2[s] = malloc(18 * (size_t)nc * sizeof(double));
+        if (!c->uv2[s] || !c->d2[s]) {
+            esg_error_set(err, ESG_ENOMEM, "solve: out of memory for a coarse level");
+            esg_patch_destroy(&c);
+            return NULL;
+        }
+        for (int t = 0; t < nc; t++) {
+            c->uv2[s][2 * t] = p->uv2[s][4 * t];
+            c->uv2[s][2 * t + 1] = p->uv2[s][4 * t + 1];
+        }
+    }
     if (esg_patch_evaluate(c, err) != ESG_OK)
         esg_patch_destroy(&c);
     return c;
@@ -377,6 +392,16 @@ static esg_status prolong(esg_patch_t *p, const esg_patch_t *c, esg_error_t *err
 #undef CUV
             }
         }
+    for (int s = 0; s < 4; s++) {
+        if (!p->uv2[s] || !c->uv2[s])
+            continue;
+        const int n = esg_patch_side_nodes(p, s);
+        for (int t = 0; t < n; t++) {
+            const int t0 = t / 2, t1 = t0 + (t & 1);
+            for (int q = 0; q < 2; q++)
+                p->uv2[s][2 * t + q] = 0.5 * (c->uv2[s][2 * t0 + q] + c->uv2[s][2 * t1 + q]);
+        }
+    }
     return esg_patch_evaluate(p, err);
 }
 
@@ -397,8 +422,17 @@ static esg_status solve_level(esg_patch_t *const *patches, size_t np, const esg_
             copt.sequencing = 1;
             st = solve_level(coarse, np, shared, nshared, &copt, progress, progress_ctx, t_start,
                              res, err);
-            for (size_t q = 0; st == ESG_OK && q < np; q++)
-                st = prolong(patches[q], coarse[q], err);
+            if (st == ESG_ENOCONV || st == ESG_ESINGULAR || st == ESG_EDEGENERATE) {
+                /* a coarse level that cannot be solved does not doom the fine one:
+                   start this level from its own initial grid instead */
+                res->seq_abandoned++;
+                st = ESG_OK;
+                if (err)
+                    memset(err, 0, sizeof *err);
+            } else {
+                for (size_t q = 0; st == ESG_OK && q < np; q++)
+                    st = prolong(patches[q], coarse[q], err);
+            }
         }
         for (size_t q = 0; coarse && q < np; q++)
             esg_patch_destroy(&coarse[q]);

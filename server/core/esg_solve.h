@@ -81,6 +81,8 @@ typedef struct {
     int factorizations;  /* numeric factorizations on the finest level          */
     int levels;          /* grid-sequencing levels used (1 = none)              */
     int coarse_iterations; /* Newton iterations on all coarser levels           */
+    int seq_abandoned;   /* coarse levels that did not converge, after which   */
+                         /* the next finer level started from its own grid     */
     double t_eval, t_assemble, t_symbolic, t_numeric, t_solve, t_total; /* sums */
 } esg_solve_result_t;
 
