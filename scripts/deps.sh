@@ -24,6 +24,10 @@ need_pc cairo libcairo2-dev
 need_file /usr/include/cgnslib.h libcgns-dev
 # cgnscheck (tests/test_cgns validates every file it writes) is in cgns-convert.
 need_file /usr/bin/cgnscheck cgns-convert
+# tests/test_python runs client/python/esg_engine.py with Debian's python3
+# (not a python3 on PATH, which may be pyenv's) and its pyzmq.
+need_file /usr/bin/python3 python3
+need_file /usr/lib/python3/dist-packages/zmq/__init__.py python3-zmq
 
 [ -z "$missing" ] && exit 0
 
