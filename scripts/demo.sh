@@ -22,6 +22,7 @@ BIN=${ESG_BIN:-bin}
 OUT=${ESG_DEMO_OUT:-out/demo}
 GALLERY=${ESG_GALLERY:-doc/gallery}
 PYTHON=${ESG_PYTHON:-/usr/bin/python3}
+EXAMPLES=${ESG_EXAMPLES:-examples}   # the cases solved and drawn: $EXAMPLES/*.json
 SIZE=800x600     # gallery pictures; SMALL when that is 200 kB or more
 SMALL=640x480
 RUN=$(mktemp -d "${TMPDIR:-/tmp}/esg-demo.XXXXXX")
@@ -165,7 +166,7 @@ picture() {
     fi
 }
 
-for c in examples/*.json; do
+for c in "$EXAMPLES"/*.json; do
     solve "$c" builtin
     picture "$(basename "$c" .json)" "$OUT/$(basename "$c" .json)-builtin"
 done
