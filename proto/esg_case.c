@@ -708,8 +708,9 @@ static esg_status decode_shared(const cJSON *obj, const char *path, const esg_ca
             return st;
         if (!(w[0] >= 0) || !(w[1] >= 0) || fabs(w[0] + w[1] - 1) > 1e-12)
             return esg_error_set(err, ESG_EINVAL,
-                                 "%s: must be two numbers >= 0 with sum 1, got [%.17g, %.17g]",
-                                 sub, w[0], w[1]);
+                                 "%s: must be two numbers >= 0 with sum 1, got [%.15g, %.15g] "
+                                 "(sum %.15g)",
+                                 sub, w[0], w[1], w[0] + w[1]);
     }
     sh->wa = w[0];
     sh->wb = w[1];

@@ -1,6 +1,8 @@
 /* test_run.c: the real `esgd run` binary ($ESG_BIN/esgd, default ./bin/esgd)
    on every bad case file in tests/cases/bad (exit 1, a message naming the
-   field, no signal), on usage errors (exit 2) and on examples/t0.json. */
+   field, no signal; among them issue 4's bad multi-block definitions), on
+   usage errors (exit 2) and on examples/t0.json. The multi-block examples
+   are in test_examples.c. */
 #include "esg_json.h"
 
 #include <check.h>
@@ -30,6 +32,8 @@ static const struct {
     const char *expect;
 } bad_files[] = {
     {"box-out-of-range.json", "patches[0].control.boxes[0].i[1]"},
+    {"corner-not-needed.json", "patches[0].corners.imin_jmin: edges imin and jmin are parameter"},
+    {"corner-outside-domain.json", "patches[0].corners.imax_jmin: (3, -1) is outside the domain"},
     {"degenerate-pole.json", "node (i=9, j=1)"},
     {"dims-too-small.json", "patches[0].dims[0]: must be >= 3"},
     {"duplicate-patch.json", "patches[1].name"},
@@ -37,12 +41,28 @@ static const struct {
     {"empty.json", "empty"},
     {"huge-dims.json", "patches[0].dims[0]"},
     {"inf-overflow.json", "patches[0].edges.imax.u"},
-    {"intersect-edge.json", "patches[0].edges.imin.intersect"},
+    {"init-unknown.json", "patches[0].init: must be \"tfi\" or \"elliptic_edges\""},
+    {"intersect-edge.json", "patches[0].edges.imin.intersect: 's' is the patch's own surface"},
+    {"intersect-never-meets.json", "patches[0]: patch 'lost': corner (i=I, j=1), where imax (the "
+                                   "intersection with 'far') meets jmin (v = -1), could not be found"},
+    {"intersect-unknown-surface.json", "patches[0].edges.imax.intersect: unknown surface 'nowhere'"},
     {"missing-dims.json", "patches[0].dims: missing"},
     {"nan-literal.json", "line 3, column 28"},
     {"nan-string.json", "patches[0].edges.imin.u"},
     {"negative-f.json", "patches[0].control.boxes[0].f"},
     {"not-converged.json", "solver.max_iter"},
+    {"shared-floating-surfaces.json", "shared_edges[0].kind: a floating interface needs both "
+                                      "patches on one surface"},
+    {"shared-missing-patch.json", "shared_edges[0].b.patch: unknown patch 'Z'"},
+    {"shared-node-counts.json", "shared_edges[0]: edge a has 6 nodes but edge b has 7"},
+    {"shared-nodes-apart.json", "shared edge 0 (A.imax - B.imin): node 1 of A.imax and node 1 of "
+                                "B.imin do not coincide"},
+    {"shared-not-intersection.json", "shared_edges[0].a: patches 'A' and 'B' lie on different "
+                                     "surfaces, so A.imax must be {\"intersect\": \"t\"}"},
+    {"shared-twice.json", "shared_edges[1].b: edge A.imax is shared twice (also by "
+                          "shared_edges[0])"},
+    {"shared-weights.json", "shared_edges[0].weights: must be two numbers >= 0 with sum 1, got "
+                            "[0.7, 0.5] (sum 1.2)"},
     {"trailing-garbage.json", "trailing"},
     {"unknown-builtin.json", "surfaces[0].builtin"},
     {"unknown-key.json", "patches[0].Edges"},
@@ -287,6 +307,7 @@ START_TEST(good_run_t0)
     ck_assert(exists(out, "grid.xyz"));
     ck_assert(exists(out, "grid.vtm"));
     ck_assert(exists(out, "grid_plane.vts"));
+    ck_assert(exists(out, "grid.cgns"));
 
     char path[1024];
     snprintf(path, sizeof path, "%s/report.json", out);

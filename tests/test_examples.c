@@ -1,0 +1,531 @@
+/* test_examples.c: the multi-block examples (issue 4) through the real
+   `esgd run` ($ESG_BIN/esgd, default ./bin/esgd): each converges and shows
+   its property, read back from report.json, and the multi-block outputs
+   (Plot3D, VTK .vtm + .vts with f and g, CGNS with 1-to-1 records from the
+   shared edges) hold every block. */
+#include "esg_cgns.h"
+#include "esg_json.h"
+#include "esg_writer.h"
+
+#include <check.h>
+#include <dirent.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <signal.h>
+#include <spawn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+extern char **environ;
+
+#define RUN_TIMEOUT_S 120.0
+
+static char esgd[4096];
+static char tmpdir[256];
+
+static void setup(void)
+{
+    const char *bin = getenv("ESG_BIN");
+    snprintf(esgd, sizeof esgd, "%s/esgd", bin && bin[0] ? bin : "./bin");
+    snprintf(tmpdir, sizeof tmpdir, "/tmp/esg_test_examples_XXXXXX");
+    ck_assert_ptr_nonnull(mkdtemp(tmpdir));
+}
+
+static void rm_rf(const char *path)
+{
+    struct stat sb;
+    if (lstat(path, &sb) != 0)
+        return;
+    if (S_ISDIR(sb.st_mode)) {
+        DIR *d = opendir(path);
+        if (d) {
+            struct dirent *e;
+            while ((e = readdir(d))) {
+                if (strcmp(e->d_name, ".") == 0 || strcmp(e->d_name, "..") == 0)
+                    continue;
+                char sub[4096];
+                snprintf(sub, sizeof sub, "%s/%s", path, e->d_name);
+                rm_rf(sub);
+            }
+            closedir(d);
+        }
+        rmdir(path);
+    } else {
+        unlink(path);
+    }
+}
+
+static void teardown(void) { rm_rf(tmpdir); }
+
+static char *slurp(const char *path)
+{
+    FILE *fp = fopen(path, "rb");
+    if (!fp)
+        return strdup("");
+    fseek(fp, 0, SEEK_END);
+    long n = ftell(fp);
+    fseek(fp, 0, SEEK_SET);
+    char *b = malloc((size_t)(n > 0 ? n : 0) + 1);
+    size_t got = n > 0 ? fread(b, 1, (size_t)n, fp) : 0;
+    b[got] = '\0';
+    fclose(fp);
+    return b;
+}
+
+/* `esgd run CASE --out DIR --quiet`, with sanitizer exit codes of their
+   own; fails the test unless it exits 0. Returns DIR's report.json. */
+static cJSON *run_case(const char *case_path, const char *dir)
+{
+    const char *argv[] = {esgd, "run", case_path, "--out", dir, "--quiet", NULL};
+    char errpath[600];
+    snprintf(errpath, sizeof errpath, "%s/stderr.txt", tmpdir);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 1, "/dev/null", O_WRONLY, 0);
+    posix_spawn_file_actions_addopen(&fa, 2, errpath, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    size_t n = 0;
+    while (environ[n])
+        n++;
+    char **env = calloc(n + 3, sizeof *env);
+    size_t m = 0;
+    for (size_t k = 0; k < n; k++)
+        if (strncmp(environ[k], "ASAN_OPTIONS=", 13) && strncmp(environ[k], "UBSAN_OPTIONS=", 14))
+            env[m++] = environ[k];
+    env[m++] = "ASAN_OPTIONS=exitcode=86:detect_leaks=1";
+    env[m++] = "UBSAN_OPTIONS=exitcode=87:print_stacktrace=1";
+    pid_t pid;
+    int rc = posix_spawn(&pid, esgd, &fa, NULL, (char *const *)argv, env);
+    posix_spawn_file_actions_destroy(&fa);
+    free(env);
+    ck_assert_msg(rc == 0, "cannot start %s: %s (set ESG_BIN)", esgd, strerror(rc));
+    struct timespec t0, now, nap = {0, 5 * 1000 * 1000};
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    int status = 0;
+    for (;;) {
+        pid_t w = waitpid(pid, &status, WNOHANG);
+        if (w == pid)
+            break;
+        ck_assert_msg(w == 0 || errno == EINTR, "waitpid: %s", strerror(errno));
+        clock_gettime(CLOCK_MONOTONIC, &now);
+        if ((double)(now.tv_sec - t0.tv_sec) + 1e-9 * (double)(now.tv_nsec - t0.tv_nsec) >
+            RUN_TIMEOUT_S) {
+            kill(pid, SIGKILL);
+            waitpid(pid, &status, 0);
+            ck_abort_msg("%s: timed out", case_path);
+        }
+        nanosleep(&nap, NULL);
+    }
+    char *err = slurp(errpath);
+    ck_assert_msg(WIFEXITED(status) && WEXITSTATUS(status) == 0, "%s: status 0x%x; stderr:\n%s",
+                  case_path, status, err);
+    free(err);
+    char path[700];
+    snprintf(path, sizeof path, "%s/report.json", dir);
+    char *text = slurp(path);
+    esg_error_t e = {0};
+    cJSON *rep = esg_json_parse(text, strlen(text), &e);
+    free(text);
+    ck_assert_msg(rep != NULL, "%s: %s", path, e.msg);
+    ck_assert_msg(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(rep, "converged")),
+                  "%s: not converged", case_path);
+    return rep;
+}
+
+/* Runs examples/NAME.json into tmpdir/NAME; *dir receives that folder. */
+static cJSON *run_example(const char *name, char *dir, size_t n)
+{
+    char case_path[256];
+    snprintf(case_path, sizeof case_path, "examples/%s.json", name);
+    snprintf(dir, n, "%s/%s", tmpdir, name);
+    return run_case(case_path, dir);
+}
+
+typedef struct {
+    const char *name;
+    int I, J;
+    double *xyz;   /* [3 I J], owned */
+    const cJSON *quality;
+} block_t;
+
+static block_t get_block(const cJSON *rep, int k)
+{
+    const cJSON *b = cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(rep, "blocks"), k);
+    ck_assert_msg(b != NULL, "report has no block %d", k);
+    block_t r = {0};
+    esg_error_t e = {0};
+    long I = 0, J = 0;
+    ck_assert(esg_json_get_int(b, "I", "block", 1, 3, 4096, &I, &e) == ESG_OK);
+    ck_assert(esg_json_get_int(b, "J", "block", 1, 3, 4096, &J, &e) == ESG_OK);
+    r.name = cJSON_GetObjectItemCaseSensitive(b, "name")->valuestring;
+    r.I = (int)I;
+    r.J = (int)J;
+    r.xyz = malloc(3 * (size_t)(I * J) * sizeof *r.xyz);
+    ck_assert_msg(esg_json_get_doubles(cJSON_GetObjectItemCaseSensitive(b, "xyz"), "xyz", r.xyz,
+                                       3 * (size_t)(I * J), &e) == ESG_OK,
+                  "%s", e.msg);
+    r.quality = cJSON_GetObjectItemCaseSensitive(b, "quality");
+    return r;
+}
+
+static const double *node(const block_t *b, int i, int j)
+{
+    return b->xyz + 3 * ((size_t)i + (size_t)b->I * (size_t)j);
+}
+
+static double dist3(const double *a, const double *b)
+{
+    return sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                (a[2] - b[2]) * (a[2] - b[2]));
+}
+
+static double num(const cJSON *o, const char *key)
+{
+    const cJSON *x = cJSON_GetObjectItemCaseSensitive(o, key);
+    ck_assert_msg(cJSON_IsNumber(x), "report: '%s' is not a number", key);
+    return x->valuedouble;
+}
+
+static int side_of(const char *s)
+{
+    static const char *const names[4] = {"imin", "imax", "jmin", "jmax"};
+    for (int k = 0; k < 4; k++)
+        if (strcmp(s, names[k]) == 0)
+            return k;
+    ck_abort_msg("bad side '%s'", s);
+    return -1;
+}
+
+static int block_index(const cJSON *rep, const char *name)
+{
+    int k = 0;
+    for (const cJSON *b = cJSON_GetObjectItemCaseSensitive(rep, "blocks")->child; b;
+         b = b->next, k++)
+        if (strcmp(cJSON_GetObjectItemCaseSensitive(b, "name")->valuestring, name) == 0)
+            return k;
+    ck_abort_msg("no block '%s'", name);
+    return -1;
+}
+
+/* The multi-block files of DIR hold every block of `rep`: Plot3D block
+   count and dims, a .vtm listing a .vts per block with u, v, f and g, and a
+   CGNS file with one zone per block and, for every shared edge of the
+   report, a 1-to-1 record from each side that decodes back to that edge;
+   cgnscheck reports no error. */
+static void check_outputs(const char *dir, const cJSON *rep)
+{
+    const cJSON *blocks = cJSON_GetObjectItemCaseSensitive(rep, "blocks");
+    const cJSON *shared = cJSON_GetObjectItemCaseSensitive(rep, "shared_edges");
+    const size_t nb = (size_t)cJSON_GetArraySize(blocks), ns = (size_t)cJSON_GetArraySize(shared);
+    char path[900];
+    esg_error_t e = {0};
+    size_t nread = 0;
+    int *dims = NULL;
+    double *xyz = NULL;
+    snprintf(path, sizeof path, "%s/grid.xyz", dir);
+    ck_assert_msg(esg_read_plot3d(path, ESG_P3D_BINARY, &nread, &dims, &xyz, &e) == ESG_OK, "%s",
+                  e.msg);
+    ck_assert_uint_eq(nread, nb);
+    size_t off = 0;
+    for (size_t k = 0; k < nb; k++) {
+        block_t b = get_block(rep, (int)k);
+        ck_assert(dims[2 * k] == b.I && dims[2 * k + 1] == b.J);
+        for (size_t q = 0; q < 3 * (size_t)b.I * (size_t)b.J; q++)
+            ck_assert_msg(fabs(xyz[off + q] - b.xyz[q]) <= 1e-12 * (1 + fabs(b.xyz[q])),
+                          "grid.xyz block %zu differs from the report", k);
+        off += 3 * (size_t)b.I * (size_t)b.J;
+        free(b.xyz);
+    }
+    free(dims);
+    free(xyz);
+
+    snprintf(path, sizeof path, "%s/grid.vtm", dir);
+    char *vtm = slurp(path);
+    for (size_t k = 0; k < nb; k++) {
+        const char *name = cJSON_GetObjectItemCaseSensitive(cJSON_GetArrayItem(blocks, (int)k),
+                                                            "name")->valuestring;
+        char want[200];
+        snprintf(want, sizeof want, "file=\"grid_%s.vts\"", name);
+        ck_assert_msg(strstr(vtm, want), "grid.vtm lacks %s", want);
+        snprintf(path, sizeof path, "%s/grid_%s.vts", dir, name);
+        char *vts = slurp(path);
+        const char *const arrays[4] = {"Name=\"u\"", "Name=\"v\"", "Name=\"f\"", "Name=\"g\""};
+        for (int a = 0; a < 4; a++)
+            ck_assert_msg(strstr(vts, arrays[a]), "%s lacks %s", path, arrays[a]);
+        free(vts);
+    }
+    free(vtm);
+
+    snprintf(path, sizeof path, "%s/grid.cgns", dir);
+    esg_cgns_grid_t g;
+    ck_assert_msg(esg_cgns_read(path, &g, &e) == ESG_OK, "%s", e.msg);
+    ck_assert_uint_eq(g.nzone, nb);
+    ck_assert_uint_eq(g.n1to1, 2 * ns);
+    for (size_t k = 0; k < nb; k++) {
+        block_t b = get_block(rep, (int)k);
+        ck_assert_str_eq(g.zone[k].name, b.name);
+        ck_assert(g.zone[k].I == b.I && g.zone[k].J == b.J);
+        ck_assert(memcmp(g.zone[k].xyz, b.xyz, 3 * (size_t)b.I * (size_t)b.J * sizeof(double)) ==
+                  0);
+        free(b.xyz);
+    }
+    for (size_t s = 0; s < ns; s++) {
+        const cJSON *sh = cJSON_GetArrayItem(shared, (int)s);
+        const cJSON *a = cJSON_GetObjectItemCaseSensitive(sh, "a");
+        const cJSON *b = cJSON_GetObjectItemCaseSensitive(sh, "b");
+        int pa = block_index(rep, cJSON_GetObjectItemCaseSensitive(a, "patch")->valuestring);
+        int pb = block_index(rep, cJSON_GetObjectItemCaseSensitive(b, "patch")->valuestring);
+        int sa = side_of(cJSON_GetObjectItemCaseSensitive(a, "edge")->valuestring);
+        int sb = side_of(cJSON_GetObjectItemCaseSensitive(b, "edge")->valuestring);
+        int rev = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(sh, "reversed"));
+        int found = 0;
+        for (size_t r = 0; r < g.n1to1; r++) {
+            esg_cgns_conn_t c;
+            ck_assert_msg(esg_cgns_1to1_decode(&g.c[r], &g, &c, &e) == ESG_OK, "%s", e.msg);
+            if (c.pa == pa && c.sa == sa && c.pb == pb && c.sb == sb) {
+                ck_assert_int_eq(c.reversed, rev);
+                found |= 1;
+            }
+            if (c.pa == pb && c.sa == sb && c.pb == pa && c.sb == sa) {
+                ck_assert_int_eq(c.reversed, rev);
+                found |= 2;
+            }
+        }
+        ck_assert_msg(found == 3, "grid.cgns lacks a 1-to-1 record of shared edge %zu", s);
+    }
+    esg_cgns_grid_free(&g);
+    if (access("/usr/bin/cgnscheck", X_OK) == 0) {
+        char cmd[2000], out[1000];
+        snprintf(out, sizeof out, "%s/grid.cgns.check", dir);
+        snprintf(cmd, sizeof cmd, "/usr/bin/cgnscheck -w3 '%s/grid.cgns' > '%s' 2>&1", dir, out);
+        int rc = system(cmd);
+        ck_assert_msg(rc != -1 && WIFEXITED(rc), "cgnscheck did not run");
+        char *text = slurp(out);
+        ck_assert_msg(!strstr(text, "ERROR") && !strstr(text, " errors") && !strstr(text, " error\n"),
+                      "cgnscheck %s/grid.cgns:\n%s", dir, text);
+        free(text);
+    }
+}
+
+/* T1: four intersection edges (planes x = 0.1, x = 1, y = 0.1, y = 1) on
+   the polar plane: the uniform grid of [0.1, 1]^2. */
+START_TEST(t1_uniform)
+{
+    char dir[512];
+    cJSON *rep = run_example("t1", dir, sizeof dir);
+    block_t b = get_block(rep, 0);
+    double e = 0;
+    for (int j = 0; j < b.J; j++)
+        for (int i = 0; i < b.I; i++) {
+            const double *r = node(&b, i, j);
+            e = fmax(e, fmax(fabs(r[0] - (0.1 + 0.9 * i / (b.I - 1))),
+                             fabs(r[1] - (0.1 + 0.9 * j / (b.J - 1)))));
+            e = fmax(e, fabs(r[2]));
+        }
+    printf("examples/t1: %d iterations, max node error %.3g\n",
+           (int)num(rep, "iterations"), e);
+    ck_assert_double_lt(e, 1e-10);
+    check_outputs(dir, rep);
+    free(b.xyz);
+    cJSON_Delete(rep);
+}
+END_TEST
+
+/* |x1 - x0 + 3 - 2 h sin(k v)| with v = (x0 - 3 + x1)/2: zero on the wavy
+   plane r = (3,0,2) + u (0,0,1) + v (1,1,0) + h sin(k v) (-1,1,0). */
+static double off_wavy(const double *r)
+{
+    const double h = 0.3, k = 4, v = (r[0] - 3 + r[1]) / 2;
+    return fabs(r[1] - r[0] + 3 - 2 * h * sin(k * v));
+}
+
+/* T4: the wavy intersection edge on the saddle, from TFI and from the
+   elliptic-edges start (the same case with "init": "elliptic_edges"):
+   converged with every imax node on the wavy plane. The converged grid
+   still has folded cells (a known open point of issue 4): printed, not
+   asserted away. */
+START_TEST(t4_wavy_edge)
+{
+    char dir[512];
+    cJSON *rep = run_example("t4", dir, sizeof dir);
+    char *text = slurp("examples/t4.json");
+    char *at = strstr(text, "\"dims\"");
+    ck_assert_ptr_nonnull(at);
+    size_t n = strlen(text);
+    char *alt = malloc(n + 64);
+    memcpy(alt, text, (size_t)(at - text));
+    int w = sprintf(alt + (at - text), "\"init\": \"elliptic_edges\", ");
+    memcpy(alt + (at - text) + w, at, n - (size_t)(at - text) + 1);
+    char alt_path[600], alt_dir[600];
+    snprintf(alt_path, sizeof alt_path, "%s/t4-elliptic.json", tmpdir);
+    snprintf(alt_dir, sizeof alt_dir, "%s/t4-elliptic", tmpdir);
+    FILE *fp = fopen(alt_path, "w");
+    fputs(alt, fp);
+    fclose(fp);
+    free(alt);
+    free(text);
+    cJSON *rep2 = run_case(alt_path, alt_dir);
+    cJSON *reps[2] = {rep, rep2};
+    for (int q = 0; q < 2; q++) {
+        block_t b = get_block(reps[q], 0);
+        double worst = 0;
+        for (int j = 0; j < b.J; j++)
+            worst = fmax(worst, off_wavy(node(&b, b.I - 1, j)));
+        printf("examples/t4%s: %d iterations, imax nodes off the wavy plane <= %.3g, %.0f "
+               "folded cells (known open point)\n",
+               q ? " (elliptic_edges)" : "", (int)num(reps[q], "iterations"), worst,
+               num(b.quality, "folded"));
+        ck_assert_double_lt(worst, 1e-12);
+        free(b.xyz);
+    }
+    check_outputs(dir, rep);
+    cJSON_Delete(rep);
+    cJSON_Delete(rep2);
+}
+END_TEST
+
+/* T9: wing and fuselage in one system: the shared nodes coincide on both
+   surfaces, no folded cells, the kink is reported, and the outputs hold
+   both blocks with the connectivity. */
+START_TEST(t9_wing_fuselage)
+{
+    char dir[512];
+    cJSON *rep = run_example("t9", dir, sizeof dir);
+    block_t w = get_block(rep, 0), b = get_block(rep, 1);
+    ck_assert_str_eq(w.name, "wing");
+    ck_assert_str_eq(b.name, "body");
+    double gap = 0;
+    for (int i = 0; i < w.I; i++)
+        gap = fmax(gap, dist3(node(&w, i, 0), node(&b, i, 0)));
+    const cJSON *sh = cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(rep, "shared_edges"), 0);
+    ck_assert_ptr_nonnull(sh);
+    const double kink = num(sh, "kink_max"), rgap = num(sh, "gap_max");
+    printf("examples/t9: %d iterations, %.0f unknowns, shared nodes apart <= %.3g (report "
+           "%.3g), folded %.0f + %.0f, kink max %.2f deg\n",
+           (int)num(rep, "iterations"), num(rep, "unknowns"), gap, rgap,
+           num(w.quality, "folded"), num(b.quality, "folded"), kink);
+    ck_assert_double_lt(gap, 1e-12);
+    ck_assert_double_lt(rgap, 1e-12);
+    ck_assert(num(w.quality, "folded") == 0 && num(b.quality, "folded") == 0);
+    ck_assert(kink > 0 && kink < 180);
+    ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(sh, "kind")->valuestring, "fixed");
+    ck_assert(num(sh, "nodes") == w.I);
+    const cJSON *wt = cJSON_GetObjectItemCaseSensitive(sh, "weights");
+    ck_assert(cJSON_GetArrayItem(wt, 0)->valuedouble == 0.2 &&
+              cJSON_GetArrayItem(wt, 1)->valuedouble == 0.8);
+    check_outputs(dir, rep);
+    free(w.xyz);
+    free(b.xyz);
+    cJSON_Delete(rep);
+}
+END_TEST
+
+/* The monkey saddle as 2x2 floating blocks equals the single 27x27 patch
+   (the same case as one block, written here) at every node. */
+START_TEST(split_saddle_equals_single_block)
+{
+    char dir[512], one_path[600], one_dir[600];
+    cJSON *rep = run_example("split-saddle", dir, sizeof dir);
+    snprintf(one_path, sizeof one_path, "%s/one.json", tmpdir);
+    snprintf(one_dir, sizeof one_dir, "%s/one", tmpdir);
+    FILE *fp = fopen(one_path, "w");
+    fputs("{\"name\": \"one\", \"surfaces\": [{\"name\": \"saddle\", \"kind\": \"builtin\", "
+          "\"builtin\": \"monkey_saddle\"}], \"patches\": [{\"name\": \"one\", \"surface\": "
+          "\"saddle\", \"dims\": [27, 27], \"edges\": {\"imin\": {\"u\": -1}, \"imax\": {\"u\": 1}, "
+          "\"jmin\": {\"v\": -1}, \"jmax\": {\"v\": 1}}}]}\n",
+          fp);
+    fclose(fp);
+    cJSON *rone = run_case(one_path, one_dir);
+    block_t one = get_block(rone, 0);
+    double worst = 0;
+    size_t nodes = 0;
+    for (int q = 0; q < 4; q++) {
+        block_t b = get_block(rep, q);
+        for (int j = 0; j < b.J; j++)
+            for (int i = 0; i < b.I; i++, nodes++) {
+                double best = INFINITY;
+                for (int m = 0; m < one.I * one.J; m++)
+                    best = fmin(best, dist3(node(&b, i, j), one.xyz + 3 * m));
+                worst = fmax(worst, best);
+            }
+        ck_assert(num(b.quality, "folded") == 0);
+        free(b.xyz);
+    }
+    const cJSON *shared = cJSON_GetObjectItemCaseSensitive(rep, "shared_edges");
+    ck_assert_int_eq(cJSON_GetArraySize(shared), 4);
+    double kmax = 0;
+    for (const cJSON *s = shared->child; s; s = s->next) {
+        ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(s, "kind")->valuestring, "floating");
+        ck_assert(num(s, "gap_max") == 0);
+        kmax = fmax(kmax, num(s, "kink_max"));
+    }
+    printf("examples/split-saddle: %d iterations, %.0f unknowns (single block %.0f), max node "
+           "distance to the 27x27 grid %.3g over %zu nodes, kink max %.2f deg\n",
+           (int)num(rep, "iterations"), num(rep, "unknowns"), num(rone, "unknowns"), worst,
+           nodes, kmax);
+    ck_assert(num(rep, "unknowns") == num(rone, "unknowns"));   /* shared nodes once */
+    ck_assert_double_lt(worst, 1e-10);
+    check_outputs(dir, rep);
+    free(one.xyz);
+    cJSON_Delete(rone);
+    cJSON_Delete(rep);
+}
+END_TEST
+
+/* A plane with a curved edge (the circle of radius 3 about (0,-1.5), from
+   a cylinder) and orthogonality along it: the grid line leaving each inner
+   node of jmax is at 90 +- 0.5 degrees to the circle's exact tangent. */
+START_TEST(orthogonal_curved_edge)
+{
+    char dir[512];
+    cJSON *rep = run_example("orthogonal", dir, sizeof dir);
+    block_t b = get_block(rep, 0);
+    double worst = 0, radius = 0;
+    for (int i = 1; i < b.I - 1; i++) {
+        const double *r = node(&b, i, b.J - 1), *r2 = node(&b, i, b.J - 2);
+        const double rad[2] = {r[0], r[1] + 1.5}, tan[2] = {-rad[1], rad[0]};
+        const double d[3] = {r2[0] - r[0], r2[1] - r[1], r2[2] - r[2]};
+        double c = (tan[0] * d[0] + tan[1] * d[1]) /
+                   (hypot(tan[0], tan[1]) * sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]));
+        worst = fmax(worst, fabs(acos(c) * 180 / M_PI - 90));
+        radius = fmax(radius, fabs(hypot(rad[0], rad[1]) - 3));
+    }
+    printf("examples/orthogonal: %d iterations, max |angle - 90| at jmax %.3g deg, nodes off "
+           "the circle <= %.3g\n",
+           (int)num(rep, "iterations"), worst, radius);
+    ck_assert_double_lt(worst, 0.5);
+    ck_assert_double_lt(radius, 1e-12);
+    check_outputs(dir, rep);
+    free(b.xyz);
+    cJSON_Delete(rep);
+}
+END_TEST
+
+static Suite *suite(void)
+{
+    Suite *s = suite_create("examples");
+    TCase *tc = tcase_create("examples");
+    tcase_add_checked_fixture(tc, setup, teardown);
+    tcase_set_timeout(tc, 4 * RUN_TIMEOUT_S);
+    tcase_add_test(tc, t1_uniform);
+    tcase_add_test(tc, t4_wavy_edge);
+    tcase_add_test(tc, t9_wing_fuselage);
+    tcase_add_test(tc, split_saddle_equals_single_block);
+    tcase_add_test(tc, orthogonal_curved_edge);
+    suite_add_tcase(s, tc);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed ? EXIT_FAILURE : EXIT_SUCCESS;
+}
