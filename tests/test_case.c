@@ -163,6 +163,50 @@ START_TEST(good_variants)
 }
 END_TEST
 
+/* Intersection edges, corner guesses and init, decoded into the core's
+   fields; the multi-block examples decode with their shared edges. */
+#define SURF_W "{\"name\": \"w\", \"kind\": \"builtin\", \"builtin\": \"wavy_plane\"}"
+START_TEST(intersection_fields)
+{
+    const char *text = CASE_(
+        SURF ", " SURF_W,
+        "{\"name\": \"p\", \"surface\": \"s\", \"dims\": [5, 4], \"init\": \"elliptic_edges\", "
+        "\"corners\": {\"imax_jmin\": [0.9, 0], \"imax_jmax\": [0.8, 1]}, \"edges\": "
+        "{\"imin\": {\"u\": 0}, \"imax\": {\"intersect\": \"w\", \"orthogonal\": true}, "
+        "\"jmin\": {\"v\": 0}, \"jmax\": {\"intersect\": \"w\"}}}",
+        "");
+    esg_error_t err = {0};
+    esg_case_t *c = NULL;
+    ck_assert_msg(decode_text(text, &c, &err) == ESG_OK, "%s", err.msg);
+    const esg_patch_t *p = c->patch[0];
+    ck_assert_int_eq(p->edge[ESG_IMAX].kind, ESG_EDGE_INTERSECT);
+    ck_assert_ptr_eq(p->edge[ESG_IMAX].other, c->surf[1]);
+    ck_assert_int_eq(p->edge[ESG_IMAX].orthogonal, 1);
+    ck_assert_int_eq(p->edge[ESG_JMAX].kind, ESG_EDGE_INTERSECT);
+    ck_assert_int_eq(p->edge[ESG_JMAX].orthogonal, 0);
+    ck_assert_int_eq(p->elliptic_edges, 1);
+    ck_assert(isnan(p->corner_guess[0][0]) && isnan(p->corner_guess[2][1]));
+    ck_assert(p->corner_guess[1][0] == 0.9 && p->corner_guess[1][1] == 0);
+    ck_assert(p->corner_guess[3][0] == 0.8 && p->corner_guess[3][1] == 1);
+    esg_case_destroy(&c);
+    const char *files[] = {"examples/t1.json", "examples/t4.json", "examples/t9.json",
+                           "examples/split-saddle.json", "examples/orthogonal.json"};
+    const size_t nsh[] = {0, 0, 1, 4, 0};
+    for (size_t k = 0; k < 5; k++) {
+        ck_assert_msg(esg_case_load(files[k], &c, &err) == ESG_OK, "%s: %s", files[k], err.msg);
+        ck_assert_uint_eq(c->nshared, nsh[k]);
+        esg_case_destroy(&c);
+    }
+    ck_assert_int_eq(esg_case_load("examples/t9.json", &c, &err), ESG_OK);
+    const esg_shared_t *sh = &c->shared[0];
+    ck_assert(sh->pa == 0 && sh->sa == ESG_JMIN && sh->pb == 1 && sh->sb == ESG_JMIN);
+    ck_assert(sh->wa == 0.2 && sh->wb == 0.8 && sh->reversed == 0 && sh->kind == ESG_SHARE_FIXED);
+    ck_assert_ptr_eq(c->patch[0]->edge[ESG_JMIN].other, c->patch[1]->surf);
+    ck_assert_ptr_eq(c->patch[1]->edge[ESG_JMIN].other, c->patch[0]->surf);
+    esg_case_destroy(&c);
+}
+END_TEST
+
 typedef struct {
     const char *what;
     const char *text;
@@ -265,6 +309,50 @@ static const bad_case_t bad[] = {
             "{\"imin\": {\"intersect\": \"s\"}, \"imax\": {\"u\": 1}, \"jmin\": {\"v\": 0}, "
             "\"jmax\": {\"v\": 1}}}"),
      ESG_EINVAL, "patches[0].edges.imin.intersect: 's' is the patch's own surface"},
+    {"intersection with an unknown surface",
+     CASE_P("{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"edges\": "
+            "{\"imin\": {\"u\": 0}, \"imax\": {\"intersect\": \"zz\"}, \"jmin\": {\"v\": 0}, "
+            "\"jmax\": {\"v\": 1}}}"),
+     ESG_EINVAL, "patches[0].edges.imax.intersect: unknown surface 'zz'"},
+    {"intersection not a name",
+     CASE_P("{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"edges\": "
+            "{\"imin\": {\"u\": 0}, \"imax\": {\"intersect\": 3}, \"jmin\": {\"v\": 0}, "
+            "\"jmax\": {\"v\": 1}}}"),
+     ESG_EINVAL, "patches[0].edges.imax.intersect"},
+    {"intersection and u",
+     CASE_P("{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"edges\": "
+            "{\"imin\": {\"u\": 0}, \"imax\": {\"intersect\": \"s\", \"u\": 1}, "
+            "\"jmin\": {\"v\": 0}, \"jmax\": {\"v\": 1}}}"),
+     ESG_EINVAL, "patches[0].edges.imax: needs exactly one of"},
+    {"neighbouring lines of one kind",
+     CASE_(SURF ", " SURF_W,
+           "{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"edges\": "
+           "{\"imin\": {\"u\": 0}, \"imax\": {\"intersect\": \"w\"}, \"jmin\": {\"u\": 1}, "
+           "\"jmax\": {\"intersect\": \"w\"}}}", ""),
+     ESG_EINVAL, "patches[0].edges.jmin: must be a v-line"},
+    {"corner guess unknown key",
+     CASE_(SURF ", " SURF_W,
+           "{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"corners\": "
+           "{\"imax_jmid\": [1, 0]}, \"edges\": {\"imin\": {\"u\": 0}, \"imax\": {\"intersect\": "
+           "\"w\"}, \"jmin\": {\"v\": 0}, \"jmax\": {\"v\": 1}}}", ""),
+     ESG_EINVAL, "patches[0].corners.imax_jmid: unknown key"},
+    {"corner guess of a parameter-line corner",
+     CASE_P(PATCH_(", \"corners\": {\"imax_jmax\": [1, 1]}")),
+     ESG_EINVAL, "patches[0].corners.imax_jmax: edges imax and jmax are parameter lines"},
+    {"corner guess not a pair",
+     CASE_(SURF ", " SURF_W,
+           "{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"corners\": "
+           "{\"imax_jmin\": [1]}, \"edges\": {\"imin\": {\"u\": 0}, \"imax\": {\"intersect\": "
+           "\"w\"}, \"jmin\": {\"v\": 0}, \"jmax\": {\"v\": 1}}}", ""),
+     ESG_EINVAL, "patches[0].corners.imax_jmin: expected 2 numbers, got 1"},
+    {"corner guess outside",
+     CASE_(SURF ", " SURF_W,
+           "{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"corners\": "
+           "{\"imax_jmin\": [1.5, 0]}, \"edges\": {\"imin\": {\"u\": 0}, \"imax\": {\"intersect\": "
+           "\"w\"}, \"jmin\": {\"v\": 0}, \"jmax\": {\"v\": 1}}}", ""),
+     ESG_EDOMAIN, "patches[0].corners.imax_jmin: (1.5, 0) is outside the domain"},
+    {"init unknown", CASE_P(PATCH_(", \"init\": \"TFI\"")), ESG_EINVAL,
+     "patches[0].init: must be \"tfi\" or \"elliptic_edges\", got 'TFI'"},
     {"orthogonal not a bool",
      CASE_P("{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"edges\": "
             "{\"imin\": {\"u\": 0, \"orthogonal\": 1}, \"imax\": {\"u\": 1}, \"jmin\": {\"v\": 0}, "
@@ -333,6 +421,39 @@ static const bad_case_t bad[] = {
      CASE_(SURF, PATCH_(""), ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"imin\"}, "
                              "\"b\": {\"patch\": \"p\", \"edge\": \"imax\"}, \"weights\": [0.5, 0.6]}]"),
      ESG_EINVAL, "shared_edges[0].weights"},
+    {"shared edge twice",
+     CASE_(SURF, PATCH_("") ", {\"name\": \"q\", \"surface\": \"s\", \"dims\": [21, 17], "
+                            "\"edges\": " EDGES "}",
+           ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"imax\"}, "
+           "\"b\": {\"patch\": \"q\", \"edge\": \"imin\"}}, {\"a\": {\"patch\": \"q\", \"edge\": "
+           "\"imax\"}, \"b\": {\"patch\": \"p\", \"edge\": \"imax\"}}]"),
+     ESG_EINVAL, "shared_edges[1].b: edge p.imax is shared twice (also by shared_edges[0])"},
+    {"shared edge with itself",
+     CASE_(SURF, PATCH_(""), ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"imin\"}, "
+                             "\"b\": {\"patch\": \"p\", \"edge\": \"imax\"}}]"),
+     ESG_EINVAL, "shared_edges[0].b: patch 'p' cannot share an edge with itself"},
+    {"shared edge same edge",
+     CASE_(SURF, PATCH_(""), ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"imin\"}, "
+                             "\"b\": {\"patch\": \"p\", \"edge\": \"imin\"}}]"),
+     ESG_EINVAL, "shared_edges[0].b: is the same edge as a"},
+    {"shared edge bad kind",
+     CASE_(SURF, PATCH_("") ", {\"name\": \"q\", \"surface\": \"s\", \"dims\": [21, 17], "
+                            "\"edges\": " EDGES "}",
+           ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"imax\"}, "
+           "\"b\": {\"patch\": \"q\", \"edge\": \"imin\"}, \"kind\": \"glued\"}]"),
+     ESG_EINVAL, "shared_edges[0].kind: must be \"fixed\" or \"floating\""},
+    {"shared edge negative weight",
+     CASE_(SURF, PATCH_("") ", {\"name\": \"q\", \"surface\": \"s\", \"dims\": [21, 17], "
+                            "\"edges\": " EDGES "}",
+           ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"imax\"}, "
+           "\"b\": {\"patch\": \"q\", \"edge\": \"imin\"}, \"weights\": [1.5, -0.5]}]"),
+     ESG_EINVAL, "shared_edges[0].weights: must be two numbers >= 0 with sum 1"},
+    {"shared edge bad side",
+     CASE_(SURF, PATCH_(""), ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"imid\"}, "
+                             "\"b\": {\"patch\": \"p\", \"edge\": \"imin\"}}]"),
+     ESG_EINVAL, "shared_edges[0].a.edge: must be"},
+    {"shared edges not an array", CASE_(SURF, PATCH_(""), ", \"shared_edges\": {}"), ESG_EINVAL,
+     "shared_edges: expected an array"},
     {"trailing garbage", CASE_P(PATCH_("")) " x", ESG_EINVAL, "offset"},
     {"empty text", "", ESG_EINVAL, "empty"},
     {"truncated", "{\"name\": \"c\", \"surfaces\": [", ESG_EINVAL, "syntax error"},
@@ -487,6 +608,7 @@ static Suite *case_suite(void)
     tcase_add_test(tc, example_t2);
     tcase_add_test(tc, example_t5_manual);
     tcase_add_test(tc, good_variants);
+    tcase_add_test(tc, intersection_fields);
     tcase_add_loop_test(tc, bad_inputs, 0, (int)(sizeof bad / sizeof bad[0]));
     tcase_add_test(tc, load_errors);
     tcase_add_test(tc, report_object);
