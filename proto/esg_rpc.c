@@ -41,6 +41,7 @@ const char *esg_rpc_code_name(int code)
     case ESG_RPC_HELLO_FIRST: return "hello first";
     case ESG_RPC_NOT_READY: return "not ready";
     case ESG_RPC_SHUTDOWN: return "shutting down";
+    case ESG_RPC_TIMEOUT: return "timed out";
     default: return "unknown error";
     }
 }
@@ -652,6 +653,13 @@ int esg_in_recv(esg_in_t *self, void *sock, int zflags)
     for (size_t k = 0; k < self->n; k++)
         self->view[k] = (esg_frame_t){zmq_msg_data(&self->msg[k]), zmq_msg_size(&self->msg[k])};
     return over ? -2 : (int)self->n;
+}
+
+int esg_in_srcfd(const esg_in_t *self)
+{
+    if (!self->n)
+        return -1;
+    return zmq_msg_get((zmq_msg_t *)&self->msg[0], ZMQ_SRCFD);
 }
 
 size_t esg_in_count(const esg_in_t *self)

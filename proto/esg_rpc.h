@@ -41,6 +41,7 @@ enum {
     ESG_RPC_HELLO_FIRST = -32014,      /* the connection has not said hello       */
     ESG_RPC_NOT_READY = -32015,        /* lattice not committed, no grid yet      */
     ESG_RPC_SHUTDOWN = -32016,         /* the daemon is shutting down             */
+    ESG_RPC_TIMEOUT = -32017,          /* a solve ran past --solve-timeout        */
 };
 
 /* Short name of a code ("invalid params"); never NULL. */
@@ -171,6 +172,10 @@ void esg_in_destroy(esg_in_t **self_p);
    -2 when the message had more than max_frames frames (all drained; the
    first max_frames are kept). */
 int esg_in_recv(esg_in_t *self, void *sock, int zflags);
+
+/* The file descriptor of the connection the last message came from
+   (ZMQ_SRCFD), or -1 when unknown (inproc). */
+int esg_in_srcfd(const esg_in_t *self);
 
 /* The frames of the last message; valid until the next receive. */
 size_t esg_in_count(const esg_in_t *self);

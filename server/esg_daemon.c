@@ -7,6 +7,7 @@
 #include "esg_pool.h"
 #include "esg_rpc.h"
 #include "esg_server.h"
+#include "esg_zap.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -17,6 +18,10 @@
 #include <string.h>
 #include <unistd.h>
 #include <zmq.h>
+
+#ifndef ZMQ_ZAP_ENFORCE_DOMAIN
+#define ZMQ_ZAP_ENFORCE_DOMAIN 93   /* draft API in Debian's zmq.h; the library has it */
+#endif
 
 #define PROG "esgd"
 #define DEFAULT_BIND "tcp://127.0.0.1:5570"
@@ -40,6 +45,7 @@ static void usage(FILE *fp)
     fprintf(fp,
             "usage: esgd [options]            serve JSON-RPC over ZeroMQ\n"
             "       esgd run CASE.json --out DIR   solve a case in process (esgd run --help)\n"
+            "       esgd keygen PREFIX         write a CURVE key pair PREFIX.key, PREFIX.pub\n"
             "options:\n"
             "  --bind EP               tcp://HOST:PORT or ipc://PATH; repeatable\n"
             "                          (default " DEFAULT_BIND ")\n"
@@ -54,7 +60,17 @@ static void usage(FILE *fp)
             "  --max-lattice-nodes N   nodes of one lattice surface (4194304)\n"
             "  --max-sessions N        open sessions (256)\n"
             "  --max-queue N           solves waiting for a worker (64)\n"
-            "  --heartbeat-ms N        ZMTP heartbeat interval, 0 = off (2000)\n"
+            "  --heartbeat-ms N        ZMTP heartbeat interval, 0 = off (2000); a peer\n"
+            "                          silent for 3 intervals is dropped\n"
+            "  --handshake-ms N        ZMTP handshake deadline, ZMQ_HANDSHAKE_IVL (10000)\n"
+            "  --solve-timeout S       seconds a solve may take, queue included (3600)\n"
+            "  --session-idle S        seconds without a request before an idle session\n"
+            "                          is closed (3600)\n"
+            "  --state-dir DIR         keep sessions, definitions and finished grids in DIR,\n"
+            "                          durably, and restore them at start-up\n"
+            "  --curve-secret FILE     CURVE: encrypt, with this server secret key\n"
+            "  --allow-keys FILE       CURVE: the client public keys let in (required\n"
+            "                          with --curve-secret)\n"
             "  --quiet, -q             log errors and warnings only\n"
             "  --verbose, -v           log debug messages too\n"
             "  --version               print the version and exit\n"
@@ -158,6 +174,19 @@ static int parse_args(int argc, char **argv, esg_server_opts_t *o, esg_log_level
         } else if (!strcmp(a, "--heartbeat-ms")) {
             bad = parse_size(a, v, 0, 3600000, &z);
             o->heartbeat_ms = (int)z;
+        } else if (!strcmp(a, "--handshake-ms")) {
+            bad = parse_size(a, v, 100, 3600000, &z);
+            o->handshake_ms = (int)z;
+        } else if (!strcmp(a, "--solve-timeout")) {
+            bad = parse_seconds(a, v, &o->solve_timeout);
+        } else if (!strcmp(a, "--session-idle")) {
+            bad = parse_seconds(a, v, &o->session_idle);
+        } else if (!strcmp(a, "--state-dir")) {
+            o->state_dir = v;
+        } else if (!strcmp(a, "--curve-secret")) {
+            o->curve_secret = v;
+        } else if (!strcmp(a, "--allow-keys")) {
+            o->allow_keys = v;
         } else {
             fprintf(stderr, PROG ": unknown option '%s' (esgd --help)\n", a);
             return 2;
@@ -167,6 +196,10 @@ static int parse_args(int argc, char **argv, esg_server_opts_t *o, esg_log_level
     }
     if (o->nbind == 0)
         o->bind[o->nbind++] = DEFAULT_BIND;
+    if (!o->curve_secret != !o->allow_keys) {
+        fprintf(stderr, PROG ": --curve-secret and --allow-keys go together\n");
+        return 2;
+    }
     return 0;
 }
 
@@ -175,23 +208,73 @@ static int set_int(void *sock, int opt, int v)
     return zmq_setsockopt(sock, opt, &v, sizeof v);
 }
 
-/* The ROUTER, with every option set before the first bind. */
-static void *make_router(void *ctx, const esg_server_opts_t *o)
+/* The ROUTER, with every option set before the first bind. ROUTER_HANDOVER:
+   a peer that reconnects with the routing id it had (an engine that came
+   back, ZMQ_ROUTING_ID) takes the id over, so the remote surfaces bound to
+   it reach the new connection. */
+static void *make_router(void *ctx, const esg_server_opts_t *o, const char *secret)
 {
     void *r = zmq_socket(ctx, ZMQ_ROUTER);
     if (!r)
         return NULL;
     int64_t maxmsg = (int64_t)o->max_frame_bytes;
     int hb = o->heartbeat_ms;
-    if (set_int(r, ZMQ_ROUTER_MANDATORY, 1) || set_int(r, ZMQ_LINGER, 0) ||
-        zmq_setsockopt(r, ZMQ_MAXMSGSIZE, &maxmsg, sizeof maxmsg) ||
-        set_int(r, ZMQ_HANDSHAKE_IVL, 10000) ||
+    if (set_int(r, ZMQ_ROUTER_MANDATORY, 1) || set_int(r, ZMQ_ROUTER_HANDOVER, 1) ||
+        set_int(r, ZMQ_LINGER, 0) || zmq_setsockopt(r, ZMQ_MAXMSGSIZE, &maxmsg, sizeof maxmsg) ||
+        set_int(r, ZMQ_HANDSHAKE_IVL, o->handshake_ms) ||
         (hb > 0 && (set_int(r, ZMQ_HEARTBEAT_IVL, hb) || set_int(r, ZMQ_HEARTBEAT_TIMEOUT, 3 * hb) ||
                     set_int(r, ZMQ_HEARTBEAT_TTL, 3 * hb)))) {
         zmq_close(r);
         return NULL;
     }
+    /* CURVE with a ZAP domain; ZAP_ENFORCE_DOMAIN (a draft option that the
+       library accepts) makes a missing handler refuse everyone. */
+    if (secret && (set_int(r, ZMQ_CURVE_SERVER, 1) ||
+                   zmq_setsockopt(r, ZMQ_CURVE_SECRETKEY, secret, 40) ||
+                   zmq_setsockopt(r, ZMQ_ZAP_DOMAIN, ESG_ZAP_DOMAIN, strlen(ESG_ZAP_DOMAIN)) ||
+                   set_int(r, ZMQ_ZAP_ENFORCE_DOMAIN, 1))) {
+        zmq_close(r);
+        return NULL;
+    }
     return r;
+}
+
+/* Socket-monitor events: disconnections, by fd. */
+static void serve_monitor(esg_server_t *srv, void *mon)
+{
+    for (int k = 0; k < ROUTER_BATCH; k++) {
+        zmq_msg_t ev, addr;
+        zmq_msg_init(&ev);
+        if (zmq_msg_recv(&ev, mon, ZMQ_DONTWAIT) < 0) {
+            zmq_msg_close(&ev);
+            return;
+        }
+        uint16_t id = 0;
+        int32_t value = -1;
+        if (zmq_msg_size(&ev) >= 6) {
+            memcpy(&id, zmq_msg_data(&ev), 2);
+            memcpy(&value, (char *)zmq_msg_data(&ev) + 2, 4);
+        }
+        int more = zmq_msg_more(&ev);
+        zmq_msg_close(&ev);
+        while (more) {
+            zmq_msg_init(&addr);
+            if (zmq_msg_recv(&addr, mon, 0) < 0) {
+                zmq_msg_close(&addr);
+                break;
+            }
+            more = zmq_msg_more(&addr);
+            zmq_msg_close(&addr);
+        }
+        if (id == ZMQ_EVENT_DISCONNECTED) {
+            esg_log(ESG_LOG_DEBUG, "connection on fd %d closed", (int)value);
+            esg_server_peer_gone(srv, value);
+        } else if (id == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH ||
+                   id == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL ||
+                   id == ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL) {
+            esg_log(ESG_LOG_INFO, "a handshake failed (event 0x%x, %d)", id, (int)value);
+        }
+    }
 }
 
 /* The endpoints actually bound (ports resolved), one a line, written to a
@@ -226,7 +309,8 @@ static void serve_router(esg_server_t *srv, void *router, esg_in_t *in)
             esg_log(ESG_LOG_WARN, "receive failed: %s", zmq_strerror(errno));
             return;
         }
-        esg_server_handle(srv, esg_in_frames(in), esg_in_count(in), n == -2);
+        esg_server_handle_fd(srv, esg_in_frames(in), esg_in_count(in), n == -2,
+                             esg_in_srcfd(in));
     }
 }
 
@@ -254,6 +338,8 @@ static size_t jobs_active(esg_pool_t *pool)
 
 int esg_daemon_main(int argc, char **argv)
 {
+    if (argc >= 2 && strcmp(argv[1], "keygen") == 0)
+        return esg_zap_keygen_main(argc - 1, argv + 1);
     esg_server_opts_t opt;
     esg_server_opts_default(&opt);
     esg_log_level level = ESG_LOG_INFO;
@@ -268,8 +354,10 @@ int esg_daemon_main(int argc, char **argv)
 
     int rc = 1;
     void *ctx = zmq_ctx_new();
-    void *router = NULL;
+    void *router = NULL, *mon = NULL;
+    esg_zap_t *zap = NULL;
     esg_pool_t *pool = NULL;
+    char secret[41];
     esg_in_t *in = NULL, *win = NULL;
     zmq_pollitem_t *items = NULL;
     esg_server_t srv;
@@ -284,8 +372,35 @@ int esg_daemon_main(int argc, char **argv)
     sigaction(SIGTERM, &sa, NULL);
     signal(SIGPIPE, SIG_IGN);
 
-    if (!ctx || !(router = make_router(ctx, &opt))) {
+    esg_error_t err = {0};
+    if (opt.curve_secret) {
+        if (!zmq_has("curve")) {
+            esg_log(ESG_LOG_ERROR, "--curve-secret: this libzmq has no CURVE support");
+            goto done;
+        }
+        if (esg_zap_read_key(opt.curve_secret, secret, &err) != ESG_OK) {
+            esg_log(ESG_LOG_ERROR, "--curve-secret %s", err.msg);
+            goto done;
+        }
+        /* The handler is bound before the ROUTER exists: no handshake can
+           find it missing. */
+        if (!ctx || !(zap = esg_zap_new(ctx, opt.allow_keys, &err))) {
+            esg_log(ESG_LOG_ERROR, "%s", err.msg);
+            goto done;
+        }
+        opt.curve_keys = esg_zap_keys(zap);
+    }
+    if (!ctx || !(router = make_router(ctx, &opt, opt.curve_secret ? secret : NULL))) {
         esg_log(ESG_LOG_ERROR, "cannot make the ROUTER socket: %s", zmq_strerror(errno));
+        goto done;
+    }
+    if (zmq_socket_monitor(router, "inproc://esgd-monitor",
+                           ZMQ_EVENT_DISCONNECTED | ZMQ_EVENT_HANDSHAKE_FAILED_AUTH |
+                               ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL |
+                               ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL) ||
+        !(mon = zmq_socket(ctx, ZMQ_PAIR)) || set_int(mon, ZMQ_LINGER, 0) ||
+        zmq_connect(mon, "inproc://esgd-monitor")) {
+        esg_log(ESG_LOG_ERROR, "cannot monitor the ROUTER: %s", zmq_strerror(errno));
         goto done;
     }
     for (size_t k = 0; k < opt.nbind; k++) {
@@ -297,7 +412,6 @@ int esg_daemon_main(int argc, char **argv)
         if (zmq_getsockopt(router, ZMQ_LAST_ENDPOINT, bound[k], &len) != 0)
             snprintf(bound[k], sizeof bound[k], "%s", opt.bind[k]);
     }
-    esg_error_t err = {0};
     if (!(pool = esg_pool_new(ctx, opt.threads, opt.max_queue, &err))) {
         esg_log(ESG_LOG_ERROR, "%s", err.msg);
         goto done;
@@ -305,10 +419,13 @@ int esg_daemon_main(int argc, char **argv)
     if (esg_server_init(&srv, &opt, router, pool) != 0)
         goto done;
     srv_ok = 1;
+    if (esg_server_restore(&srv) < 0)
+        goto done;
     int nw = esg_pool_size(pool);
+    int nextra = 1 + (zap != NULL);   /* the monitor, the ZAP handler */
     in = esg_in_new(opt.max_frames + 1);   /* + the routing id */
     win = esg_in_new(ESG_POOL_MAX_FRAMES + 3);
-    items = calloc((size_t)nw + 1, sizeof *items);
+    items = calloc((size_t)(nw + 1 + nextra), sizeof *items);
     if (!in || !win || !items) {
         esg_log(ESG_LOG_ERROR, "out of memory");
         goto done;
@@ -316,6 +433,9 @@ int esg_daemon_main(int argc, char **argv)
     items[0] = (zmq_pollitem_t){router, 0, ZMQ_POLLIN, 0};
     for (int k = 0; k < nw; k++)
         items[k + 1] = (zmq_pollitem_t){esg_pool_socket(pool, k), 0, ZMQ_POLLIN, 0};
+    items[nw + 1] = (zmq_pollitem_t){mon, 0, ZMQ_POLLIN, 0};
+    if (zap)
+        items[nw + 2] = (zmq_pollitem_t){esg_zap_socket(zap), 0, ZMQ_POLLIN, 0};
     if (opt.ready_file && write_ready(opt.ready_file, bound, opt.nbind) != 0) {
         esg_log(ESG_LOG_ERROR, "--ready-file %s: %s", opt.ready_file, strerror(errno));
         goto done;
@@ -325,8 +445,10 @@ int esg_daemon_main(int argc, char **argv)
     esg_log(ESG_LOG_INFO, "esgd %s, protocol %s, %d worker threads%s%s", ESG_SERVER_VERSION,
             ESG_PROTO_NAME, nw, opt.export_dir ? ", export into " : "",
             opt.export_dir ? opt.export_dir : "");
+    if (zap)
+        esg_log(ESG_LOG_INFO, "CURVE on: %zu client keys allowed", opt.curve_keys);
 
-    double stop_deadline = 0;
+    double stop_deadline = 0, next_sweep = 0;
     for (;;) {
         if (stop_signal && !srv.stopping) {
             esg_log(ESG_LOG_INFO, "signal %d: shutting down", (int)stop_signal);
@@ -335,7 +457,7 @@ int esg_daemon_main(int argc, char **argv)
         }
         if (srv.stopping && (jobs_active(pool) == 0 || esg_rpc_now() > stop_deadline))
             break;
-        int n = zmq_poll(items, nw + 1, srv.stopping ? 50 : 500);
+        int n = zmq_poll(items, nw + 1 + nextra, srv.stopping ? 50 : 500);
         if (n < 0) {
             if (errno == EINTR)
                 continue;
@@ -346,8 +468,17 @@ int esg_daemon_main(int argc, char **argv)
         for (int k = 0; k < nw; k++)
             if (items[k + 1].revents & ZMQ_POLLIN)
                 serve_worker(&srv, k, items[k + 1].socket, win);
+        if (zap && (items[nw + 2].revents & ZMQ_POLLIN))
+            esg_zap_serve(zap);
         if (items[0].revents & ZMQ_POLLIN)
             serve_router(&srv, router, in);
+        if (items[nw + 1].revents & ZMQ_POLLIN)
+            serve_monitor(&srv, mon);
+        double now = esg_rpc_now();
+        if (now >= next_sweep) {
+            esg_server_sweep(&srv);
+            next_sweep = now + 0.25;
+        }
     }
     /* DONE messages of the jobs that finished in the grace period. */
     for (int k = 0; k < nw; k++)
@@ -367,8 +498,13 @@ done:
     free(items);
     esg_in_destroy(&in);
     esg_in_destroy(&win);
-    if (router)
+    if (router) {
+        zmq_socket_monitor(router, NULL, 0);
         zmq_close(router);
+    }
+    if (mon)
+        zmq_close(mon);
+    esg_zap_destroy(&zap);
     if (ctx)
         zmq_ctx_term(ctx);
     if (opt.ready_file && rc == 0)

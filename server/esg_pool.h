@@ -41,6 +41,8 @@ typedef struct esg_job {
     cJSON *req_id;                   /* owned copy of the request id; NULL: notif. */
     atomic_int cancel;               /* main sets it; the solve stops soon after    */
     double eval_timeout;             /* seconds per engine call                    */
+    int timed_out;                   /* main: cancelled by --solve-timeout          */
+    int orphaned;                    /* main: the requesting connection has gone    */
     /* outcome, written by the worker */
     esg_status status;               /* of the whole job                           */
     esg_error_t err;                 /* details                                    */

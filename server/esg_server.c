@@ -9,9 +9,11 @@
 #include "esg_log.h"
 #include "esg_quality.h"
 #include "esg_remote.h"
+#include "esg_state.h"
 #include "esg_writer.h"
 
 #include <errno.h>
+#include <malloc.h>
 #include <stdarg.h>
 #include <math.h>
 #include <stdio.h>
@@ -36,6 +38,9 @@ void esg_server_opts_default(esg_server_opts_t *opt)
     opt->max_queue = 64;
     opt->max_peers = 4096;
     opt->heartbeat_ms = 2000;
+    opt->handshake_ms = 10000;
+    opt->solve_timeout = 3600.0;
+    opt->session_idle = 3600.0;
 }
 
 /* Static tag of a core status, for error.data.reason. */
@@ -60,6 +65,14 @@ static int core_fault(esg_rpc_fault_t *f, int code, const esg_error_t *e, esg_st
 
 /* ------------------------------------------------------------------ */
 /* Peers and sessions                                                  */
+
+/* Give freed memory back to the system once a session's objects are gone,
+   so that the daemon's RSS returns to its baseline (glibc keeps freed
+   arena memory otherwise). */
+static void trim_heap(void)
+{
+    malloc_trim(0);
+}
 
 static esg_peer_t *peer_get(esg_server_t *srv, const esg_frame_t *route)
 {
@@ -88,6 +101,7 @@ static esg_peer_t *peer_get(esg_server_t *srv, const esg_frame_t *route)
     memset(p, 0, sizeof *p);
     memcpy(p->id, route->data, route->size);
     p->len = route->size;
+    p->fd = -1;
     return p;
 }
 
@@ -176,6 +190,8 @@ enum {
     M_NOHELLO = 1,   /* allowed before hello                                  */
     M_SESSION = 2,   /* needs a bound session                                 */
     M_IDLE = 4,      /* refused while the session has a solve                 */
+    M_SAVE = 8,      /* changes the session: written to --state-dir before    */
+                     /* the reply                                             */
 };
 
 static int fault(call_t *c, int code, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
@@ -288,6 +304,15 @@ static int h_hello(call_t *c)
     cJSON_AddNumberToObject(lim, "eval_timeout", o->eval_timeout);
     cJSON_AddNumberToObject(lim, "eval_batch_max", (double)ESG_REMOTE_MAX_BATCH);
     cJSON_AddNumberToObject(lim, "max_name_bytes", ESG_NAME_MAX);
+    cJSON_AddNumberToObject(lim, "max_concurrent_solves", o->threads);
+    cJSON_AddNumberToObject(lim, "max_connections", (double)o->max_peers);
+    cJSON_AddNumberToObject(lim, "solve_timeout", o->solve_timeout);
+    cJSON_AddNumberToObject(lim, "session_idle", o->session_idle);
+    cJSON_AddNumberToObject(lim, "handshake_ms", o->handshake_ms);
+    cJSON_AddNumberToObject(lim, "heartbeat_ms", o->heartbeat_ms);
+    cJSON_AddNumberToObject(lim, "heartbeat_timeout_ms", 3.0 * o->heartbeat_ms);
+    cJSON_AddStringToObject(r, "security", o->curve_secret ? "curve" : "none");
+    cJSON_AddBoolToObject(r, "durable", o->state_dir != NULL);
     cJSON_AddStringToObject(r, "protocol", ESG_PROTO_NAME);
     cJSON_AddStringToObject(r, "server", "esgd");
     cJSON_AddStringToObject(r, "version", ESG_SERVER_VERSION);
@@ -302,6 +327,7 @@ static int h_hello(call_t *c)
 static int bind_session(call_t *c, esg_session_t *s)
 {
     snprintf(c->peer->session, sizeof c->peer->session, "%s", s->id);
+    c->sess = s;
     cJSON *r = new_result(c);
     if (!r || !cJSON_AddStringToObject(r, "session", s->id) ||
         !cJSON_AddStringToObject(r, "token", s->token))
@@ -356,11 +382,15 @@ static int h_session_close(call_t *c)
             break;
         }
     c->peer->session[0] = '\0';
+    c->sess = NULL;
     cJSON *r = new_result(c);
     if (r)
         cJSON_AddStringToObject(r, "closed", s->id);
     esg_log(ESG_LOG_INFO, "session %s closed", s->id);
+    if (srv->opt.state_dir)
+        esg_state_remove_session(srv->opt.state_dir, s->id);
     esg_session_destroy(&s);
+    trim_heap();
     return r ? 0 : oom(c);
 }
 
@@ -402,6 +432,13 @@ static int define_remote(call_t *c, const cJSON *obj, const char *name, long exi
                          "surface '%s' exists (only a remote surface with the same domain "
                          "can be re-registered)", name);
         esg_remote_rebind(o->surf, c->route->data, c->route->size, binary);
+        memcpy(o->route, c->route->data, c->route->size);
+        o->route_len = c->route->size;
+        cJSON *nd = cJSON_Duplicate(obj, 1);
+        if (nd) {
+            cJSON_Delete(o->def);
+            o->def = nd;
+        }
         esg_log(ESG_LOG_INFO, "session %s: remote surface '%s' re-registered", c->sess->id,
                 name);
         cJSON *r = new_result(c);
@@ -415,10 +452,13 @@ static int define_remote(call_t *c, const cJSON *obj, const char *name, long exi
                                       binary, &e);
     if (!s)
         return fault(c, ESG_RPC_INVALID_PARAMS, "params.surface: %s", e.msg);
-    esg_surf_obj_t o = {.kind = ESG_KIND_REMOTE, .surf = s};
+    esg_surf_obj_t o = {.kind = ESG_KIND_REMOTE, .surf = s, .def = cJSON_Duplicate(obj, 1)};
     snprintf(o.name, sizeof o.name, "%s", name);
-    if (esg_session_add_surface(c->sess, &o)) {
+    memcpy(o.route, c->route->data, c->route->size);
+    o.route_len = c->route->size;
+    if (!o.def || esg_session_add_surface(c->sess, &o)) {
         esg_surface_destroy(&s);
+        cJSON_Delete(o.def);
         return oom(c);
     }
     return 0;
@@ -448,14 +488,23 @@ static int define_lattice(call_t *c, const cJSON *obj, const char *name)
     if (!rc && !(lat = esg_lattice_new(nu, nv, u, v, &e)))
         rc = fault(c, e.status == ESG_ENOMEM ? ESG_RPC_LIMIT : ESG_RPC_INVALID_PARAMS,
                    "params.surface: %s", e.msg);
+    const char *sdir = c->srv->opt.state_dir;
+    if (!rc && sdir && esg_state_save_lattice(sdir, c->sess, name, nu, nv, u, v, &e) != ESG_OK)
+        rc = core_fault(&c->fault, ESG_RPC_IO, &e, e.status);
     free(u);
     free(v);
-    if (rc)
+    if (rc) {
+        esg_lattice_destroy(&lat);
         return rc;
+    }
     esg_surf_obj_t o = {.kind = ESG_KIND_LATTICE, .lat = lat, .nu = nu, .nv = nv};
     snprintf(o.name, sizeof o.name, "%s", name);
-    if (esg_session_add_surface(c->sess, &o)) {
+    o.def = cJSON_CreateObject();
+    if (!o.def || !cJSON_AddStringToObject(o.def, "name", name) ||
+        !cJSON_AddStringToObject(o.def, "kind", "lattice") ||
+        esg_session_add_surface(c->sess, &o)) {
         esg_lattice_destroy(&lat);
+        cJSON_Delete(o.def);
         return oom(c);
     }
     return 0;
@@ -494,11 +543,13 @@ static int h_surface_define(call_t *c)
                 return fault(c, e.status == ESG_ENOMEM ? ESG_RPC_INTERNAL_ERROR
                                                        : ESG_RPC_INVALID_PARAMS,
                              "%s", e.msg);
-            esg_surf_obj_t o = {.kind = ESG_KIND_BUILTIN, .surf = s};
+            esg_surf_obj_t o = {.kind = ESG_KIND_BUILTIN, .surf = s,
+                                .def = cJSON_Duplicate(obj, 1)};
             snprintf(o.name, sizeof o.name, "%s", name);
-            rc = esg_session_add_surface(c->sess, &o);
+            rc = !o.def || esg_session_add_surface(c->sess, &o);
             if (rc) {
                 esg_surface_destroy(&s);
+                cJSON_Delete(o.def);
                 return oom(c);
             }
         } else {
@@ -564,6 +615,10 @@ static int h_surface_stream(call_t *c)
                    j0, (size_t)j0 + n / o->nu - 1, o->nv);
     else if (esg_lattice_put_rows(o->lat, (size_t)j0, n / o->nu, rows, &e) != ESG_OK)
         rc = fault(c, ESG_RPC_INVALID_PARAMS, "params.rows: %s", e.msg);
+    else if (c->srv->opt.state_dir &&
+             esg_state_append_rows(c->srv->opt.state_dir, c->sess, name, (size_t)j0,
+                                   n / o->nu, o->nu, rows, &e) != ESG_OK)
+        rc = core_fault(&c->fault, ESG_RPC_IO, &e, e.status);
     free(rows);
     if (rc)
         return rc;
@@ -610,6 +665,8 @@ static int h_surface_delete(call_t *c)
                            : NULL;
     if (user)
         return fault(c, ESG_RPC_IN_USE, "surface '%s' is used by patch '%s'", name, user);
+    if (c->srv->opt.state_dir)
+        esg_state_remove_object(c->srv->opt.state_dir, c->sess->id, "lat", name);
     esg_session_remove_surface(c->sess, (size_t)k);
     cJSON *r = new_result(c);
     if (!r || !cJSON_AddStringToObject(r, "deleted", name))
@@ -766,6 +823,8 @@ static int h_patch_delete(call_t *c)
     long k = esg_session_find_patch(c->sess, name);
     if (k < 0)
         return fault(c, ESG_RPC_NOT_FOUND, "no patch '%s' in this session", name);
+    if (c->srv->opt.state_dir)
+        esg_state_remove_object(c->srv->opt.state_dir, c->sess->id, "grid", name);
     esg_session_remove_patch(c->sess, (size_t)k);
     cJSON *r = new_result(c);
     if (!r || !cJSON_AddStringToObject(r, "deleted", name))
@@ -998,9 +1057,8 @@ static cJSON *quality_json(const esg_patch_t *p)
     return o;
 }
 
-static cJSON *solve_result_json(const esg_job_t *job)
+static cJSON *solve_result_json(const esg_job_t *job, const esg_solve_result_t *res)
 {
-    const esg_solve_result_t *res = &job->res;
     cJSON *r = cJSON_CreateObject();
     cJSON *hist = cJSON_CreateArray(), *t = cJSON_CreateObject(), *blocks = cJSON_CreateArray();
     if (!r || !hist || !t || !blocks) {
@@ -1058,6 +1116,7 @@ static void finish_job(esg_server_t *srv, esg_job_t *job)
     s->t_used = esg_rpc_now();
     s->solves++;
     int ok = job->status == ESG_OK && job->has_res && job->res.converged;
+    int had_res = job->has_res;
     for (size_t k = 0; k < job->np; k++) {
         long pk = esg_session_find_patch(s, job->patches[k]->name);
         if (pk < 0)
@@ -1077,29 +1136,58 @@ static void finish_job(esg_server_t *srv, esg_job_t *job)
         esg_log(ESG_LOG_INFO, "session %s: %s failed: %s: %s", s->id, job->id,
                 status_tag(job->status), job->err.msg);
     }
-    if (job->req_id) {
-        esg_out_reset(srv->out);
-        if (job->status == ESG_OK && job->has_res) {
-            cJSON *r = solve_result_json(job);
-            if (r && esg_out_result(srv->out, job->req_id, r) == 0) {
-                srv->n.replies++;
-                send_out(srv, job->route, job->route_len);
-            }
-        } else {
-            esg_rpc_fault_t f = {0};
-            int code = job->status == ESG_ECANCEL                             ? ESG_RPC_CANCELLED
-                       : job->engine_failed || job->status == ESG_EEVAL ? ESG_RPC_ENGINE
-                                                                              : ESG_RPC_SOLVE_FAILED;
-            core_fault(&f, code, &job->err, job->status);
-            send_error(srv, job->route, job->route_len, job->req_id, &f);
-        }
-    }
     if (job->has_res) {
         if (s->has_last)
             esg_solve_result_free(&s->last);
         s->last = job->res;
         s->has_last = 1;
         job->has_res = 0;
+    }
+    /* Durable before acknowledged: the finished grids, then the session. */
+    esg_error_t se = {0};
+    esg_status sst = ESG_OK;
+    if (srv->opt.state_dir) {
+        for (size_t k = 0; sst == ESG_OK && k < job->np; k++) {
+            long pk = esg_session_find_patch(s, job->patches[k]->name);
+            if (pk >= 0 && s->patch[pk].solved)
+                sst = esg_state_save_grid(srv->opt.state_dir, s, &s->patch[pk], &se);
+        }
+        if (sst == ESG_OK)
+            sst = esg_state_save_session(srv->opt.state_dir, s, &se);
+        if (sst == ESG_OK)
+            srv->n.state_writes++;
+        else {
+            srv->n.state_errors++;
+            esg_log(ESG_LOG_ERROR, "session %s: %s", s->id, se.msg);
+        }
+    }
+    if (job->orphaned) {
+        /* Nobody to answer: the requesting connection has gone. */
+    } else if (job->req_id && sst != ESG_OK) {
+        esg_rpc_fault_t f = {0};
+        core_fault(&f, ESG_RPC_IO, &se, sst);
+        send_error(srv, job->route, job->route_len, job->req_id, &f);
+    } else if (job->req_id) {
+        esg_out_reset(srv->out);
+        if (job->status == ESG_OK && had_res) {
+            cJSON *r = solve_result_json(job, &s->last);
+            if (r && esg_out_result(srv->out, job->req_id, r) == 0) {
+                srv->n.replies++;
+                send_out(srv, job->route, job->route_len);
+            }
+        } else {
+            esg_rpc_fault_t f = {0};
+            int code = job->timed_out && job->status == ESG_ECANCEL ? ESG_RPC_TIMEOUT
+                       : job->status == ESG_ECANCEL                 ? ESG_RPC_CANCELLED
+                       : job->engine_failed || job->status == ESG_EEVAL ? ESG_RPC_ENGINE
+                                                                        : ESG_RPC_SOLVE_FAILED;
+            if (code == ESG_RPC_TIMEOUT)
+                esg_error_set(&job->err, ESG_ECANCEL,
+                              "%s ran past --solve-timeout (%g s) and was cancelled", job->id,
+                              srv->opt.solve_timeout);
+            core_fault(&f, code, &job->err, job->status);
+            send_error(srv, job->route, job->route_len, job->req_id, &f);
+        }
     }
     esg_job_free(job);
 }
@@ -1430,6 +1518,13 @@ static int h_stats(call_t *c)
     CNT(eval_replies);
     CNT(engine_unreachable);
     CNT(dropped_replies);
+    CNT(disconnects);
+    CNT(orphan_cancels);
+    CNT(timeouts);
+    CNT(sessions_expired);
+    CNT(state_writes);
+    CNT(state_errors);
+    CNT(sessions_restored);
     CNT(bytes_in);
     CNT(bytes_out);
 #undef CNT
@@ -1450,17 +1545,17 @@ typedef struct {
 
 static const method_t methods[] = {
     {"hello", h_hello, M_NOHELLO, KEYS("protocol", "client")},
-    {"session.open", h_session_open, 0, KEYS(NULL)},
+    {"session.open", h_session_open, M_SAVE, KEYS(NULL)},
     {"session.resume", h_session_resume, 0, KEYS("session", "token")},
     {"session.close", h_session_close, M_SESSION | M_IDLE, KEYS(NULL)},
-    {"surface.define", h_surface_define, M_SESSION | M_IDLE, KEYS("surface")},
+    {"surface.define", h_surface_define, M_SESSION | M_IDLE | M_SAVE, KEYS("surface")},
     {"surface.stream", h_surface_stream, M_SESSION | M_IDLE, KEYS("name", "j0", "rows")},
-    {"surface.commit", h_surface_commit, M_SESSION | M_IDLE, KEYS("name")},
-    {"surface.delete", h_surface_delete, M_SESSION | M_IDLE, KEYS("name")},
-    {"patch.define", h_patch_define, M_SESSION | M_IDLE, KEYS("patch")},
-    {"patch.update", h_patch_update, M_SESSION | M_IDLE, KEYS("name", "patch")},
-    {"patch.delete", h_patch_delete, M_SESSION | M_IDLE, KEYS("name")},
-    {"edge.share", h_edge_share, M_SESSION | M_IDLE, KEYS("a", "b", "reversed", "weights", "kind")},
+    {"surface.commit", h_surface_commit, M_SESSION | M_IDLE | M_SAVE, KEYS("name")},
+    {"surface.delete", h_surface_delete, M_SESSION | M_IDLE | M_SAVE, KEYS("name")},
+    {"patch.define", h_patch_define, M_SESSION | M_IDLE | M_SAVE, KEYS("patch")},
+    {"patch.update", h_patch_update, M_SESSION | M_IDLE | M_SAVE, KEYS("name", "patch")},
+    {"patch.delete", h_patch_delete, M_SESSION | M_IDLE | M_SAVE, KEYS("name")},
+    {"edge.share", h_edge_share, M_SESSION | M_IDLE | M_SAVE, KEYS("a", "b", "reversed", "weights", "kind")},
     {"solve", h_solve, M_SESSION | M_IDLE, KEYS("patches", "solver", "progress")},
     {"cancel", h_cancel, M_SESSION, KEYS("job")},
     {"grid.get", h_grid_get, M_SESSION | M_IDLE,
@@ -1505,6 +1600,12 @@ static void route_reply(esg_server_t *srv, const esg_frame_t *frames, size_t nfr
 void esg_server_handle(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
                        int too_many)
 {
+    esg_server_handle_fd(srv, frames, nframes, too_many, -1);
+}
+
+void esg_server_handle_fd(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
+                          int too_many, int fd)
+{
     if (nframes < 2)
         return;   /* a bare routing id: nothing to answer */
     const esg_frame_t *route = &frames[0];
@@ -1514,6 +1615,14 @@ void esg_server_handle(esg_server_t *srv, const esg_frame_t *frames, size_t nfra
     if (!peer)
         return;
     peer->last = esg_rpc_now();
+    if (fd >= 0 && peer->fd != fd) {
+        /* A new connection on this fd: any other peer recorded on it has
+           closed (fds are unique among open connections). */
+        for (size_t k = 0; k < srv->npeer; k++)
+            if (&srv->peer[k] != peer && srv->peer[k].fd == fd)
+                srv->peer[k].fd = -1;
+        peer->fd = fd;
+    }
     call_t c = {.srv = srv, .route = route, .peer = peer, .out = srv->out};
     esg_msg_t m;
     esg_out_reset(srv->out);
@@ -1570,6 +1679,18 @@ void esg_server_handle(esg_server_t *srv, const esg_frame_t *frames, size_t nfra
             if (c.sess)
                 c.sess->t_used = peer->last;
             rc = mt->fn(&c);
+            if (rc == 0 && (mt->flags & M_SAVE) && c.sess && srv->opt.state_dir) {
+                esg_error_t e = {0};
+                if (esg_state_save_session(srv->opt.state_dir, c.sess, &e) == ESG_OK) {
+                    srv->n.state_writes++;
+                } else {
+                    srv->n.state_errors++;
+                    esg_log(ESG_LOG_ERROR, "session %s: %s", c.sess->id, e.msg);
+                    cJSON_Delete(c.result);
+                    c.result = NULL;
+                    rc = core_fault(&c.fault, ESG_RPC_IO, &e, e.status);
+                }
+            }
         }
     }
     if (rc == DEFERRED) {
@@ -1591,6 +1712,123 @@ void esg_server_handle(esg_server_t *srv, const esg_frame_t *frames, size_t nfra
     esg_out_reset(srv->out);
     cJSON_Delete(empty);
     esg_msg_clear(&m);
+}
+
+/* Cancel the solves asked for over the connection `route`: nobody is left
+   to read their replies. A queued job is finished (freed) now; a running
+   one when its worker reports. */
+static void cancel_route(esg_server_t *srv, const void *route, size_t len)
+{
+    for (size_t k = 0; k < srv->nsess; k++) {
+        esg_job_t *job = srv->sess[k]->job;
+        if (!job || job->orphaned || job->route_len != len || memcmp(job->route, route, len))
+            continue;
+        job->orphaned = 1;
+        srv->n.orphan_cancels++;
+        esg_log(ESG_LOG_INFO, "session %s: %s cancelled: its client has gone",
+                srv->sess[k]->id, job->id);
+        if (esg_pool_unqueue(srv->pool, job)) {
+            job->status = ESG_ECANCEL;
+            esg_error_set(&job->err, ESG_ECANCEL, "its client has gone");
+            job->t_start = job->t_end = esg_rpc_now();
+            finish_job(srv, job);
+        } else {
+            atomic_store(&job->cancel, 1);
+        }
+    }
+}
+
+void esg_server_peer_gone(esg_server_t *srv, int fd)
+{
+    if (fd < 0)
+        return;
+    srv->n.disconnects++;
+    for (size_t k = 0; k < srv->npeer;) {
+        esg_peer_t *p = &srv->peer[k];
+        if (p->fd != fd) {
+            k++;
+            continue;
+        }
+        cancel_route(srv, p->id, p->len);
+        srv->peer[k] = srv->peer[--srv->npeer];
+    }
+}
+
+static void close_session(esg_server_t *srv, size_t k, const char *why)
+{
+    esg_session_t *s = srv->sess[k];
+    srv->sess[k] = srv->sess[--srv->nsess];
+    esg_log(ESG_LOG_INFO, "session %s closed: %s", s->id, why);
+    if (srv->opt.state_dir)
+        esg_state_remove_session(srv->opt.state_dir, s->id);
+    esg_session_destroy(&s);
+}
+
+void esg_server_sweep(esg_server_t *srv)
+{
+    double now = esg_rpc_now();
+    int closed = 0;
+    for (size_t k = 0; k < srv->nsess;) {
+        esg_session_t *s = srv->sess[k];
+        esg_job_t *job = s->job;
+        if (job && !job->timed_out && now - job->t_submit > srv->opt.solve_timeout) {
+            job->timed_out = 1;
+            srv->n.timeouts++;
+            if (esg_pool_unqueue(srv->pool, job)) {
+                job->status = ESG_ECANCEL;
+                esg_error_set(&job->err, ESG_ECANCEL, "timed out in the queue");
+                job->t_start = job->t_end = now;
+                finish_job(srv, job);
+            } else {
+                atomic_store(&job->cancel, 1);
+            }
+        }
+        if (!s->job && now - s->t_used > srv->opt.session_idle) {
+            srv->n.sessions_expired++;
+            close_session(srv, k, "idle");
+            closed = 1;
+            continue;
+        }
+        k++;
+    }
+    if (closed)
+        trim_heap();
+}
+
+static int restore_add(void *ctx, esg_session_t *s)
+{
+    esg_server_t *srv = ctx;
+    if (session_find(srv, s->id) || srv->nsess >= srv->opt.max_sessions)
+        return -1;
+    if (srv->nsess == srv->capsess) {
+        size_t n = srv->capsess ? 2 * srv->capsess : 16;
+        esg_session_t **p = realloc(srv->sess, n * sizeof *p);
+        if (!p)
+            return -1;
+        srv->sess = p;
+        srv->capsess = n;
+    }
+    srv->sess[srv->nsess++] = s;
+    if (s->serial > srv->sess_serial)
+        srv->sess_serial = s->serial;
+    return 0;
+}
+
+long esg_server_restore(esg_server_t *srv)
+{
+    if (!srv->opt.state_dir)
+        return 0;
+    esg_error_t e = {0};
+    if (esg_state_init(srv->opt.state_dir, &e) != ESG_OK) {
+        esg_log(ESG_LOG_ERROR, "--state-dir: %s", e.msg);
+        return -1;
+    }
+    size_t bad = 0;
+    size_t n = esg_state_load(srv->opt.state_dir, restore_add, srv, &bad);
+    srv->n.sessions_restored = n;
+    esg_log(ESG_LOG_INFO, "state: %zu sessions restored from %s%s", n, srv->opt.state_dir,
+            bad ? " (some could not be read: see the warnings)" : "");
+    return (long)n;
 }
 
 void esg_server_worker_msg(esg_server_t *srv, int k, const esg_frame_t *fr, size_t n)
@@ -1630,8 +1868,12 @@ void esg_server_worker_msg(esg_server_t *srv, int k, const esg_frame_t *fr, size
         if (zmq_send(sock, &g, 1, ZMQ_SNDMORE | ZMQ_DONTWAIT) >= 0)
             zmq_send(sock, fr[2].data, fr[2].size, ZMQ_DONTWAIT);
     } else {
+        int gone = errno == EHOSTUNREACH;
         srv->n.dropped_replies++;
         esg_log(ESG_LOG_DEBUG, "progress dropped: %s", zmq_strerror(errno));
+        /* ROUTER_MANDATORY: the client that asked for this solve has gone. */
+        if (gone)
+            cancel_route(srv, fr[1].data, fr[1].size);
     }
 }
 

@@ -33,6 +33,14 @@ typedef struct {
     size_t max_queue;                /* solves waiting for a worker                */
     size_t max_peers;                /* connections remembered                     */
     int heartbeat_ms;                /* ZMTP heartbeat interval (0: off)           */
+    int handshake_ms;                /* ZMQ_HANDSHAKE_IVL                          */
+    double solve_timeout;            /* seconds a solve may take, queue included   */
+    double session_idle;             /* seconds without a request before a session */
+                                     /* without a running solve is closed          */
+    const char *state_dir;           /* NULL: no durable state                     */
+    const char *curve_secret;        /* NULL: plain text; else the key file        */
+    const char *allow_keys;          /* CURVE client allow-list file               */
+    size_t curve_keys;               /* keys in the allow-list (set by the daemon) */
 } esg_server_opts_t;
 
 void esg_server_opts_default(esg_server_opts_t *opt);
@@ -44,6 +52,7 @@ typedef struct {
     int hello;                       /* said hello                                 */
     char session[24];                /* bound session id, "" when none             */
     double last;                     /* last message, esg_rpc_now()                */
+    int fd;                          /* connection fd (ZMQ_SRCFD), -1 when unknown */
 } esg_peer_t;
 
 typedef struct {
@@ -51,6 +60,8 @@ typedef struct {
     unsigned long solves, solves_ok, solves_failed, cancels;
     unsigned long evals_forwarded, eval_replies, engine_unreachable;
     unsigned long dropped_replies;
+    unsigned long disconnects, orphan_cancels, timeouts, sessions_expired;
+    unsigned long state_writes, state_errors, sessions_restored;
     unsigned long long bytes_in, bytes_out;
 } esg_counters_t;
 
@@ -79,6 +90,24 @@ void esg_server_fini(esg_server_t *srv);
    `too_many` says the message had more frames than the limit. */
 void esg_server_handle(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
                        int too_many);
+
+/* The same, with the fd of the connection the message came from (for
+   esg_server_peer_gone), or -1. */
+void esg_server_handle_fd(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
+                          int too_many, int fd);
+
+/* The connection on fd closed (socket monitor): the solves it asked for
+   are cancelled (their resources freed when the worker reports) and the
+   peer is forgotten. Its session stays, for a resume. */
+void esg_server_peer_gone(esg_server_t *srv, int fd);
+
+/* Periodic duties, called about every poll wake-up: cancel solves past
+   --solve-timeout, close sessions idle longer than --session-idle. */
+void esg_server_sweep(esg_server_t *srv);
+
+/* Read the sessions of opt.state_dir back (at start-up). Returns the number
+   restored, or -1 when the directory cannot be used. */
+long esg_server_restore(esg_server_t *srv);
 
 /* Handle one message from worker k's PAIR (progress, eval, done). */
 void esg_server_worker_msg(esg_server_t *srv, int k, const esg_frame_t *frames,

@@ -32,6 +32,7 @@ esg_session_t *esg_session_new(unsigned long serial)
     if (!self)
         return NULL;
     snprintf(self->id, sizeof self->id, "s%lu", serial);
+    self->serial = serial;
     if (random_hex(self->token, 16)) {
         free(self);
         return NULL;
@@ -40,10 +41,27 @@ esg_session_t *esg_session_new(unsigned long serial)
     return self;
 }
 
+esg_session_t *esg_session_restore(unsigned long serial, const char *token)
+{
+    size_t n = strlen(token);
+    if (n != 32 || strspn(token, "0123456789abcdef") != n)
+        return NULL;
+    esg_session_t *self = calloc(1, sizeof *self);
+    if (!self)
+        return NULL;
+    snprintf(self->id, sizeof self->id, "s%lu", serial);
+    self->serial = serial;
+    memcpy(self->token, token, n + 1);
+    self->t_created = self->t_used = esg_rpc_now();
+    return self;
+}
+
 static void surf_free(esg_surf_obj_t *o)
 {
     esg_surface_destroy(&o->surf);
     esg_lattice_destroy(&o->lat);
+    cJSON_Delete(o->def);
+    o->def = NULL;
 }
 
 static void patch_free(esg_patch_obj_t *o)

@@ -21,6 +21,10 @@ typedef struct {
     esg_surface_t *surf;        /* owned; NULL while a lattice is uncommitted   */
     esg_lattice_t *lat;         /* owned lattice builder until commit            */
     size_t nu, nv;              /* lattice nodes along u and v                   */
+    cJSON *def;                 /* owned: the definition as accepted (builtin,   */
+                                /* remote; lattice: name, kind), for --state-dir */
+    unsigned char route[255];   /* remote: the engine connection's routing id    */
+    size_t route_len;
 } esg_surf_obj_t;
 
 /* A named patch. */
@@ -57,7 +61,12 @@ typedef struct esg_session {
     int has_last;               /* `last` is set                                 */
     double t_created, t_used;   /* esg_rpc_now() stamps                          */
     unsigned long solves;       /* solves finished                               */
+    unsigned long serial;       /* the number in id                              */
 } esg_session_t;
+
+/* A session with a given id serial and token (restored from --state-dir);
+   NULL on OOM or a token that is not 32 hex digits. Caller owns it. */
+esg_session_t *esg_session_restore(unsigned long serial, const char *token);
 
 /* A new empty session with id "s<serial>" and a fresh random token. NULL
    on OOM or when no randomness is available. Caller owns it. */

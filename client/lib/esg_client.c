@@ -266,8 +266,74 @@ int esg_client_serve(esg_client_t *self, double timeout, esg_rpc_fault_t *f)
     }
 }
 
+/* A Z85 key: `spec` itself when it is one, else the first non-comment line
+   of the file it names. 0, or -1 with f filled. */
+static int read_key(const char *spec, const char *what, char out[41], esg_rpc_fault_t *f)
+{
+    unsigned char bin[32];
+    if (strlen(spec) == 40 && zmq_z85_decode(bin, spec)) {
+        memcpy(out, spec, 41);
+        return 0;
+    }
+    FILE *fp = fopen(spec, "r");
+    if (!fp)
+        return esg_rpc_fault(f, ESG_CLIENT_ETRANSPORT, "%s %s: %s", what, spec, strerror(errno)),
+               -1;
+    char line[512];
+    int rc = -1;
+    while (fgets(line, sizeof line, fp)) {
+        char *k = line + strspn(line, " \t");
+        k[strcspn(k, " \t\r\n")] = '\0';
+        if (!k[0] || k[0] == '#')
+            continue;
+        if (strlen(k) == 40 && zmq_z85_decode(bin, k)) {
+            memcpy(out, k, 41);
+            rc = 0;
+        }
+        break;
+    }
+    fclose(fp);
+    if (rc)
+        esg_rpc_fault(f, ESG_CLIENT_ETRANSPORT, "%s %s: no 40-character Z85 key", what, spec);
+    return rc;
+}
+
+/* CURVE client options on the DEALER, from opts or the environment. */
+static int set_curve(void *sock, const esg_client_opts_t *o, esg_rpc_fault_t *f)
+{
+    char server[41], pub[41], sec[41];
+    const char *sk = o && o->curve_server_key ? o->curve_server_key : getenv("ESG_CURVE_SERVER_KEY");
+    if (!sk || !sk[0])
+        return 0;
+    if (read_key(sk, "the daemon's public key", server, f))
+        return -1;
+    if (o && o->curve_public && o->curve_secret) {
+        if (read_key(o->curve_public, "client public key", pub, f) ||
+            read_key(o->curve_secret, "client secret key", sec, f))
+            return -1;
+    } else if (getenv("ESG_CURVE_KEY") && getenv("ESG_CURVE_KEY")[0]) {
+        if (read_key(getenv("ESG_CURVE_KEY"), "ESG_CURVE_KEY", sec, f))
+            return -1;
+        if (zmq_curve_public(pub, sec))
+            return transport(f, "CURVE public key"), -1;
+    } else if (zmq_curve_keypair(pub, sec)) {
+        return transport(f, "CURVE key pair"), -1;
+    }
+    if (zmq_setsockopt(sock, ZMQ_CURVE_SERVERKEY, server, 40) ||
+        zmq_setsockopt(sock, ZMQ_CURVE_PUBLICKEY, pub, 40) ||
+        zmq_setsockopt(sock, ZMQ_CURVE_SECRETKEY, sec, 40))
+        return transport(f, "CURVE options"), -1;
+    return 0;
+}
+
 esg_client_t *esg_client_connect(const char *endpoint, const char *name, double timeout,
                                  esg_rpc_fault_t *f)
+{
+    return esg_client_connect_opts(endpoint, name, timeout, NULL, f);
+}
+
+esg_client_t *esg_client_connect_opts(const char *endpoint, const char *name, double timeout,
+                                      const esg_client_opts_t *opts, esg_rpc_fault_t *f)
 {
     esg_client_t *self = calloc(1, sizeof *self);
     if (!self) {
@@ -287,6 +353,14 @@ esg_client_t *esg_client_connect(const char *endpoint, const char *name, double 
     if (!self->sock || zmq_setsockopt(self->sock, ZMQ_LINGER, &linger, sizeof linger) ||
         zmq_setsockopt(self->sock, ZMQ_SNDTIMEO, &sndtimeo, sizeof sndtimeo)) {
         transport(f, "socket");
+        goto fail;
+    }
+    if (set_curve(self->sock, opts, f))
+        goto fail;
+    if (opts && opts->routing_id &&
+        (opts->routing_id_len < 1 || opts->routing_id_len > 255 ||
+         zmq_setsockopt(self->sock, ZMQ_ROUTING_ID, opts->routing_id, opts->routing_id_len))) {
+        esg_rpc_fault(f, ESG_CLIENT_ETRANSPORT, "routing id: %s", zmq_strerror(errno));
         goto fail;
     }
     if (zmq_connect(self->sock, endpoint)) {

@@ -43,9 +43,34 @@ typedef struct esg_client esg_client_t;
    protocol ESG_PROTO_NAME and `name` (may be NULL). `timeout` bounds the
    hello round trip in seconds. Returns the client (caller owns it:
    esg_client_destroy), or NULL with f filled: the daemon's error (e.g.
-   ESG_RPC_VERSION) or an ESG_CLIENT_* code. */
+   ESG_RPC_VERSION) or an ESG_CLIENT_* code. Honours the CURVE environment
+   variables of esg_client_connect_opts. */
 esg_client_t *esg_client_connect(const char *endpoint, const char *name, double timeout,
                                  esg_rpc_fault_t *f);
+
+/* Connection options; zero-initialize and set what you need. */
+typedef struct {
+    /* CURVE: the daemon's public key (Z85, 40 characters). NULL: plain text,
+       unless the environment names one (see esg_client_connect). */
+    const char *curve_server_key;
+    /* The client's key pair (Z85). NULL: taken from the environment, or else
+       a fresh ephemeral pair (which an --allow-keys daemon refuses). */
+    const char *curve_public, *curve_secret;
+    /* ZMQ_ROUTING_ID of the connection (1..255 bytes), so that a process
+       that reconnects keeps its identity and the daemon's ROUTER_HANDOVER
+       gives it the old one's place (an engine that comes back). NULL: a
+       random id chosen by ZeroMQ. */
+    const void *routing_id;
+    size_t routing_id_len;
+} esg_client_opts_t;
+
+/* esg_client_connect with options (opts may be NULL). The environment, when
+   opts leaves them NULL: ESG_CURVE_SERVER_KEY (the daemon's public key, or
+   the path of a file holding it, as `esgd keygen` writes PREFIX.pub) and
+   ESG_CURVE_KEY (the path of the client's secret key file, PREFIX.key; its
+   public key is derived). */
+esg_client_t *esg_client_connect_opts(const char *endpoint, const char *name, double timeout,
+                                      const esg_client_opts_t *opts, esg_rpc_fault_t *f);
 
 /* Close the socket (pending output is dropped after 200 ms) and free
    everything; sets *self_p to NULL; safe on NULL and twice. */
