@@ -43,14 +43,17 @@ static void usage(FILE *fp)
             "  --json                   solve: fetch the grids as JSON arrays, not binary frames\n"
             "  --fields a,b,...         get: among xyz, uv, f, g, quality (default all)\n"
             "  --summary                solve: print one summary line on stdout\n"
-            "  --quiet, -q              no progress lines\n"
+            "  --progress auto|live|lines|none  solve: one line per Newton iteration on\n"
+            "                           stderr, rewritten in place (live) or not (lines);\n"
+            "                           auto (default): live when stderr is a terminal\n"
+            "  --quiet, -q              no progress lines (--progress none)\n"
             "  --help, -h               this text\n"
             "Exit status: 0 success; 1 failure (message on stderr); 2 usage error.\n");
 }
 
 typedef struct {
     const char *server, *command, *case_path, *out, *session_file, *keep_session;
-    const char *patch, *fields, *format, *path;
+    const char *patch, *fields, *format, *path, *progress;
     double timeout;
     int quiet, json, summary;
     esg_p3d_format p3d;
@@ -166,24 +169,76 @@ static int write_session_file(const char *path, const char *id, const char *toke
 
 /* ---- progress ---- */
 
+/* The daemon's progress notifications (one per Newton iteration), shown
+   as esgd run shows its iterations: as lines, or as one line rewritten in
+   place with a carriage return (live, for a terminal). */
+typedef enum { PROGRESS_NONE, PROGRESS_LINES, PROGRESS_LIVE } progress_mode;
+
 typedef struct {
-    int tty;
-    int lines;
+    progress_mode mode;
+    int any_auto;   /* some patch has automatic control: "frozen" is news */
+    int lines;      /* notifications shown                                */
+    size_t width;   /* length of the live line last written               */
 } progress_t;
+
+/* The mode for --progress (NULL: auto), or -1 for a bad value. */
+static int progress_mode_of(const char *v, int quiet)
+{
+    if (quiet || (v && !strcmp(v, "none")))
+        return PROGRESS_NONE;
+    if (!v || !strcmp(v, "auto"))
+        return isatty(STDERR_FILENO) ? PROGRESS_LIVE : PROGRESS_LINES;
+    if (!strcmp(v, "live"))
+        return PROGRESS_LIVE;
+    if (!strcmp(v, "lines"))
+        return PROGRESS_LINES;
+    return -1;
+}
+
+static int case_has_auto(const cJSON *root)
+{
+    const cJSON *ps = cJSON_GetObjectItemCaseSensitive(root, "patches");
+    for (const cJSON *p = ps ? ps->child : NULL; p; p = p->next)
+        if (cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(p, "control"),
+                                             "auto"))
+            return 1;
+    return 0;
+}
 
 static void on_progress(void *ctx, const esg_msg_t *m)
 {
     progress_t *p = ctx;
-    if (strcmp(m->method, "progress") != 0)
+    if (strcmp(m->method, "progress") != 0 || p->mode == PROGRESS_NONE)
         return;
-    double it = esg_client_num(m->params, "iteration");
-    double res = esg_client_num(m->params, "residual");
-    double el = esg_client_num(m->params, "elapsed");
-    if (p->tty)
-        fprintf(stderr, "\r  iteration %3.0f  residual %.3e  elapsed %.3fs   ", it, res, el);
-    else
-        fprintf(stderr, "iteration %.0f  residual %.3e  elapsed %.3fs\n", it, res, el);
+    char line[160];
+    int n = snprintf(line, sizeof line, "iter %.0f  residual %.3e  step %.3e  lambda %.3g%s  "
+                                        "elapsed %.3fs",
+                     esg_client_num(m->params, "iteration"),
+                     esg_client_num(m->params, "residual"), esg_client_num(m->params, "step"),
+                     esg_client_num(m->params, "lambda"),
+                     p->any_auto && cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(m->params,
+                                                                                  "frozen"))
+                         ? "  frozen"
+                         : "",
+                     esg_client_num(m->params, "elapsed"));
+    size_t len = n < 0 ? 0 : (size_t)n < sizeof line ? (size_t)n : sizeof line - 1;
+    if (p->mode == PROGRESS_LIVE) {
+        /* blanks over the rest of a longer previous line */
+        fprintf(stderr, "\r%s%*s", line, p->width > len ? (int)(p->width - len) : 0, "");
+        p->width = len;
+    } else {
+        fprintf(stderr, "%s\n", line);
+    }
+    fflush(stderr);
     p->lines++;
+}
+
+/* End the live line, so that what follows starts on its own line. */
+static void progress_end(progress_t *p)
+{
+    if (p->mode == PROGRESS_LIVE && p->lines)
+        fputc('\n', stderr);
+    p->lines = 0;
 }
 
 /* ---- solve ---- */
@@ -277,16 +332,16 @@ static int cmd_solve(esg_client_t *cl, const args_t *a)
         fail(a->case_path, &f, crc);
         goto done;
     }
-    progress_t prog = {.tty = isatty(STDERR_FILENO)};
+    progress_t prog = {.mode = (progress_mode)progress_mode_of(a->progress, a->quiet),
+                       .any_auto = case_has_auto(root)};
     esg_client_on_notify(cl, on_progress, &prog);
     cJSON *sp = cJSON_CreateObject();
     const cJSON *solver = cJSON_GetObjectItemCaseSensitive(root, "solver");
     if (solver)
         cJSON_AddItemToObject(sp, "solver", cJSON_Duplicate(solver, 1));
-    cJSON_AddBoolToObject(sp, "progress", !a->quiet);
+    cJSON_AddBoolToObject(sp, "progress", prog.mode != PROGRESS_NONE);
     int src = esg_client_call(cl, "solve", sp, a->timeout, &rep, &f);
-    if (prog.tty && prog.lines)
-        fputc('\n', stderr);
+    progress_end(&prog);
     esg_client_on_notify(cl, NULL, NULL);
     int iterations = -1;
     double t_solve = NAN;
@@ -465,6 +520,12 @@ static int parse_args(int argc, char **argv, args_t *a)
             a->path = v;
         } else if (!strcmp(s, "--format")) {
             a->format = v;
+        } else if (!strcmp(s, "--progress")) {
+            a->progress = v;
+            if (progress_mode_of(v, 0) < 0) {
+                fprintf(stderr, PROG ": --progress must be auto, live, lines or none\n");
+                return 2;
+            }
         } else {
             fprintf(stderr, PROG ": unknown option '%s' (esg --help)\n", s);
             return 2;

@@ -487,7 +487,33 @@ START_TEST(engine_solves_on_its_connection)
 END_TEST
 
 /* bin/esg solve --session-file with the Python engine's session writes the
-   same grid files as esgd run, byte for byte. */
+   same grid files as esgd run, byte for byte; its progress lines (plain to
+   a file, one live line with --progress live). */
+/* tmpdir/log holds `iterations` progress lines of esg solve, each ended by
+   a newline (lines) or each started by a carriage return (live). */
+static void check_progress(const char *log, int iterations, int live)
+{
+    char path[512];
+    size_t n;
+    tmp_path(path, sizeof path, log);
+    char *text = slurp(path, &n);
+    int iter = 0, cr = 0, nl = 0;
+    for (const char *s = text; (s = strstr(s, "iter ")); s++)
+        iter++;
+    for (size_t k = 0; k < n; k++) {
+        cr += text[k] == '\r';
+        nl += text[k] == '\n';
+    }
+    ck_assert_msg(iter == iterations, "%s: %d progress lines for %d iterations:\n%s", log, iter,
+                  iterations, text);
+    /* live: the iterations share one line, then the final message's line */
+    ck_assert_msg(live ? cr == iterations && nl == 2 : cr == 0 && nl == iterations + 1,
+                  "%s: %d CR, %d LF for %d iterations (%s)", log, cr, nl, iterations,
+                  live ? "live" : "lines");
+    ck_assert_msg(strstr(text, "converged in"), "%s", text);
+    free(text);
+}
+
 START_TEST(cli_with_python_session)
 {
     char sfile[512], out[512], run[512];
@@ -497,8 +523,16 @@ START_TEST(cli_with_python_session)
     tmp_path(out, sizeof out, "cli");
     tmp_path(run, sizeof run, "run");
     const char *solve[] = {"--server", ep, "solve", "examples/t2-p2.json", "--out", out,
-                           "--session-file", sfile, "-q", NULL};
+                           "--session-file", sfile, NULL};
     ck_assert_int_eq(exit_code(spawn_bin("esg", solve, "esg.log"), 60), 0);
+    /* Not a terminal: one plain progress line per Newton iteration. */
+    char rpath[600];
+    snprintf(rpath, sizeof rpath, "%s/report.json", out);
+    cJSON *report = read_json(rpath);
+    int iters = (int)esg_client_num(report, "iterations");
+    cJSON_Delete(report);
+    ck_assert_int_ge(iters, 1);
+    check_progress("esg.log", iters, 0);
     const char *rr[] = {"run", "examples/t2-p2.json", "--out", run, "--quiet", NULL};
     ck_assert_int_eq(exit_code(spawn_bin("esgd", rr, "run.log"), 60), 0);
     const char *const files[] = {"grid.xyz", "grid.vtm", "grid_wing.vts"};
@@ -513,6 +547,17 @@ START_TEST(cli_with_python_session)
         free(tb);
     }
     stop_engine(eng, "python-cli.log");
+    /* --progress live (a terminal's default): one line rewritten with CR. */
+    tmp_path(out, sizeof out, "cli-live");
+    const char *live[] = {"--server", ep, "solve", "examples/t5.json", "--out", out,
+                          "--progress", "live", NULL};
+    ck_assert_int_eq(exit_code(spawn_bin("esg", live, "esg-live.log"), 60), 0);
+    grid_t t5 = solve_builtin("examples/t5.json");
+    check_progress("esg-live.log", t5.iterations, 1);
+    free(t5.xyz);
+    const char *badp[] = {"--server", ep, "solve", "examples/t5.json", "--out", out,
+                          "--progress", "sometimes", NULL};
+    ck_assert_int_eq(exit_code(spawn_bin("esg", badp, "esg-bad.log"), 30), 2);
 }
 END_TEST
 
