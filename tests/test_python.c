@@ -406,7 +406,7 @@ START_TEST(remote_matches_builtin)
         for (int t = 0; t < 2; t++) {
             if (c > 0 && t > 0)
                 continue;   /* JSON transport once is enough */
-            char sfile[512], sname[32], log[64];
+            char sfile[512], sname[64], log[64];
             snprintf(sname, sizeof sname, "remote-%d-%d.session", c, t);
             snprintf(log, sizeof log, "python-remote-%d-%d.log", c, t);
             const char *extra[] = {"--as", "remote", "--transport", transports[t], NULL};
