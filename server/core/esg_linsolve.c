@@ -4,10 +4,24 @@
    once, AMD ordering, no iterative refinement (Newton does not need it). */
 #include "esg_linsolve.h"
 
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
 #include <umfpack.h>
+
+/* OpenBLAS (linked explicitly, see the Makefile). */
+void openblas_set_num_threads(int num_threads);
+
+/* One BLAS thread unless OPENBLAS_NUM_THREADS says otherwise: the daemon
+   runs solves side by side in its workers, and on T2 129x65 two BLAS threads
+   gained nothing measurable on this 2-core machine (bench_t2, side by side). */
+static pthread_once_t blas_once = PTHREAD_ONCE_INIT;
+static void blas_threads(void)
+{
+    if (!getenv("OPENBLAS_NUM_THREADS"))
+        openblas_set_num_threads(1);
+}
 
 static double now(void)
 {
@@ -141,6 +155,7 @@ esg_lin_t *esg_lin_new(esg_linear kind, long n, esg_error_t *err)
                       "solve: linear solver %d is not built into this program", (int)kind);
         return NULL;
     }
+    pthread_once(&blas_once, blas_threads);
     esg_lin_t *L = calloc(1, sizeof *L);
     if (!L) {
         esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
