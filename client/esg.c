@@ -2,6 +2,7 @@
    solve (a case file through the daemon, writing what `esgd run` writes),
    get (a solved grid as JSON) and export (grid files into the daemon's
    --export-dir). */
+#include "esg_cgns.h"
 #include "esg_json.h"
 #include "esg_writer.h"
 #include "lib/esg_client.h"
@@ -29,10 +30,11 @@ static void usage(FILE *fp)
             "  status                   the daemon's state, and the session's with --session-file\n"
             "  stats                    the daemon's counters\n"
             "  solve CASE.json --out DIR  solve through the daemon; writes DIR/report.json,\n"
-            "                           DIR/grid.xyz, DIR/grid.vtm and .vts as `esgd run` does\n"
+            "                           DIR/grid.xyz, DIR/grid.vtm and .vts, DIR/grid.cgns as\n"
+            "                           `esgd run` does\n"
             "  get --patch NAME         a solved grid as JSON (needs --session-file)\n"
             "  export --format F --path REL  write grid files into the daemon's --export-dir\n"
-            "                           (F: plot3d, plot3d-ascii, vtk; needs --session-file)\n"
+            "                           (F: plot3d, plot3d-ascii, vtk, cgns; needs --session-file)\n"
             "  plot OUTDIR --png F.png  draw a run's grid, no daemon needed (esg plot --help)\n"
             "options:\n"
             "  --server EP              daemon endpoint (default " DEFAULT_SERVER ")\n"
@@ -379,6 +381,21 @@ static int cmd_solve(esg_client_t *cl, const args_t *a)
     snprintf(path, sizeof path, "%s/grid.xyz", a->out);
     if (esg_write_plot3d(path, (const esg_patch_t *const *)c->patch, c->npatch, a->p3d, &e) ||
         esg_write_vtk(a->out, "grid", (const esg_patch_t *const *)c->patch, c->npatch, &e)) {
+        fprintf(stderr, PROG ": writing the grids: %s\n", e.msg);
+        goto done;
+    }
+    /* grid.cgns, connectivity from the case's shared edges (as esgd run) */
+    esg_cgns_conn_t *conn = calloc(c->nshared ? c->nshared : 1, sizeof *conn);
+    for (size_t k = 0; conn && k < c->nshared; k++)
+        conn[k] = (esg_cgns_conn_t){c->shared[k].pa, c->shared[k].sa, c->shared[k].pb,
+                                    c->shared[k].sb, c->shared[k].reversed};
+    snprintf(path, sizeof path, "%s/grid.cgns", a->out);
+    if (!conn)
+        snprintf(e.msg, sizeof e.msg, "out of memory");
+    int cgns_bad = !conn || esg_cgns_write(path, (const esg_patch_t *const *)c->patch, c->npatch,
+                                           conn, c->nshared, &e) != ESG_OK;
+    free(conn);
+    if (cgns_bad) {
         fprintf(stderr, PROG ": writing the grids: %s\n", e.msg);
         goto done;
     }

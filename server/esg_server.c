@@ -4,6 +4,7 @@
 
 #include "esg_builtin.h"
 #include "esg_case.h"
+#include "esg_cgns.h"
 #include "esg_json.h"
 #include "esg_lattice.h"
 #include "esg_log.h"
@@ -794,10 +795,26 @@ static int h_patch_update(call_t *c)
         return rc;
     }
     int warm = 0;
+    int cuts = 0;   /* intersection sides: their nodes carry the other surface's (u,v) too */
+    for (int e = 0; e < 4; e++)
+        cuts |= p->edge[e].kind == ESG_EDGE_INTERSECT;
     if (o->warm && same_edges(p, o->patch)) {
         if (p->I == o->patch->I && p->J == o->patch->J) {
             memcpy(p->uv, o->patch->uv, 2 * old_nodes * sizeof *p->uv);
             warm = 1;
+            for (int e = 0; e < 4 && warm; e++) {
+                if (!o->patch->uv2[e])
+                    continue;
+                size_t m = (size_t)esg_patch_side_nodes(p, e);
+                p->uv2[e] = malloc(2 * m * sizeof *p->uv2[e]);
+                p->d2[e] = calloc(18 * m, sizeof *p->d2[e]);
+                warm = p->uv2[e] && p->d2[e];
+                if (warm)
+                    memcpy(p->uv2[e], o->patch->uv2[e], 2 * m * sizeof *p->uv2[e]);
+            }
+        } else if (cuts) {
+            esg_log(ESG_LOG_INFO, "patch '%s': no warm start: new dims on intersection edges",
+                    name);
         } else {
             esg_error_t e = {0};
             warm = esg_patch_resample(p, o->patch, &e) == ESG_OK;
@@ -1226,6 +1243,29 @@ static int h_cancel(call_t *c)
 
 /* ---- grids ---- */
 
+/* The session's shared edges between the patches ps[0..np), by index in
+   ps; caller frees; NULL on OOM. */
+static esg_shared_t *session_shared(const esg_session_t *s, esg_patch_t *const *ps, size_t np,
+                                    size_t *n)
+{
+    esg_shared_t *sh = calloc(s->nedge ? s->nedge : 1, sizeof *sh);
+    *n = 0;
+    for (size_t ei = 0; sh && ei < s->nedge; ei++) {
+        const esg_edge_obj_t *eo = &s->edge[ei];
+        int pa = -1, pb = -1;
+        for (size_t k = 0; k < np; k++) {
+            if (strcmp(ps[k]->name, eo->a) == 0)
+                pa = (int)k;
+            if (strcmp(ps[k]->name, eo->b) == 0)
+                pb = (int)k;
+        }
+        if (pa >= 0 && pb >= 0)
+            sh[(*n)++] = (esg_shared_t){pa, eo->sa, pb, eo->sb, eo->reversed,
+                                        eo->wa, eo->wb, eo->kind};
+    }
+    return sh;
+}
+
 static int want_field(const cJSON *fields, const char *name)
 {
     if (!fields)
@@ -1257,22 +1297,8 @@ static int h_grid_get(call_t *c)
             free(ps);
             return c->fault.code;
         }
-        /* The session's shared edges between solved patches, by index in ps. */
-        esg_shared_t *sh = calloc(s->nedge ? s->nedge : 1, sizeof *sh);
         size_t nsh = 0;
-        for (size_t ei = 0; sh && ei < s->nedge; ei++) {
-            const esg_edge_obj_t *eo = &s->edge[ei];
-            int pa = -1, pb = -1;
-            for (size_t k = 0; k < np; k++) {
-                if (strcmp(ps[k]->name, eo->a) == 0)
-                    pa = (int)k;
-                if (strcmp(ps[k]->name, eo->b) == 0)
-                    pb = (int)k;
-            }
-            if (pa >= 0 && pb >= 0)
-                sh[nsh++] = (esg_shared_t){pa, eo->sa, pb, eo->sb, eo->reversed,
-                                           eo->wa, eo->wb, eo->kind};
-        }
+        esg_shared_t *sh = session_shared(s, ps, np, &nsh);
         c->result = sh ? esg_report_json(cname ? cname : s->id, ps, np, sh, nsh, &s->last) : NULL;
         free(sh);
         free(ps);
@@ -1385,10 +1411,11 @@ static int h_export(call_t *c)
     int fmt = strcmp(format, "plot3d") == 0         ? 0
               : strcmp(format, "plot3d-ascii") == 0 ? 1
               : strcmp(format, "vtk") == 0          ? 2
+              : strcmp(format, "cgns") == 0         ? 3
                                                     : -1;
     if (fmt < 0)
         return fault(c, ESG_RPC_INVALID_PARAMS,
-                     "params.format must be \"plot3d\", \"plot3d-ascii\" or \"vtk\"");
+                     "params.format must be \"plot3d\", \"plot3d-ascii\", \"vtk\" or \"cgns\"");
     char full[PATH_MAX + 256];
     int rc = export_path(c, rel, full, sizeof full);
     if (rc)
@@ -1411,6 +1438,21 @@ static int h_export(call_t *c)
         *slash = '\0';
         st = esg_write_vtk(full, slash + 1, (const esg_patch_t *const *)ps, np, &e);
         *slash = '/';
+    } else if (fmt == 3) {
+        /* 1-to-1 records from the session's shared edges among these patches */
+        size_t nsh = 0;
+        esg_shared_t *sh = session_shared(s, ps, np, &nsh);
+        esg_cgns_conn_t *conn = sh ? calloc(nsh ? nsh : 1, sizeof *conn) : NULL;
+        if (!conn) {
+            free(sh);
+            free(ps);
+            return oom(c);
+        }
+        for (size_t k = 0; k < nsh; k++)
+            conn[k] = (esg_cgns_conn_t){sh[k].pa, sh[k].sa, sh[k].pb, sh[k].sb, sh[k].reversed};
+        st = esg_cgns_write(full, (const esg_patch_t *const *)ps, np, conn, nsh, &e);
+        free(conn);
+        free(sh);
     } else {
         st = esg_write_plot3d(full, (const esg_patch_t *const *)ps, np,
                               fmt == 0 ? ESG_P3D_BINARY : ESG_P3D_ASCII, &e);

@@ -78,17 +78,8 @@ static char *slurp(const char *path)
     return b;
 }
 
-/* `esgd run CASE --out DIR --quiet`, with sanitizer exit codes of their
-   own; fails the test unless it exits 0. Returns DIR's report.json. */
-static cJSON *run_case(const char *case_path, const char *dir)
+static char **child_env(void)
 {
-    const char *argv[] = {esgd, "run", case_path, "--out", dir, "--quiet", NULL};
-    char errpath[600];
-    snprintf(errpath, sizeof errpath, "%s/stderr.txt", tmpdir);
-    posix_spawn_file_actions_t fa;
-    posix_spawn_file_actions_init(&fa);
-    posix_spawn_file_actions_addopen(&fa, 1, "/dev/null", O_WRONLY, 0);
-    posix_spawn_file_actions_addopen(&fa, 2, errpath, O_WRONLY | O_CREAT | O_TRUNC, 0644);
     size_t n = 0;
     while (environ[n])
         n++;
@@ -99,32 +90,73 @@ static cJSON *run_case(const char *case_path, const char *dir)
             env[m++] = environ[k];
     env[m++] = "ASAN_OPTIONS=exitcode=86:detect_leaks=1";
     env[m++] = "UBSAN_OPTIONS=exitcode=87:print_stacktrace=1";
+    return env;
+}
+
+/* Start $ESG_BIN/PROG with args (NULL-terminated), stdout and stderr to
+   tmpdir/LOG; sanitizers get exit codes of their own. */
+static pid_t spawn(const char *prog, const char *const *args, const char *log)
+{
+    char path[4200], logpath[600];
+    snprintf(path, sizeof path, "%.4090s", esgd);
+    char *slash = strrchr(path, '/');
+    snprintf(slash + 1, sizeof path - (size_t)(slash + 1 - path), "%s", prog);
+    const char *argv[32];
+    int n = 0;
+    argv[n++] = path;
+    for (int k = 0; args[k] && n < 31; k++)
+        argv[n++] = args[k];
+    argv[n] = NULL;
+    snprintf(logpath, sizeof logpath, "%s/%s", tmpdir, log);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 1, logpath, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_addopen(&fa, 2, logpath, O_WRONLY | O_CREAT | O_APPEND, 0644);
+    char **env = child_env();
     pid_t pid;
-    int rc = posix_spawn(&pid, esgd, &fa, NULL, (char *const *)argv, env);
+    int rc = posix_spawn(&pid, path, &fa, NULL, (char *const *)argv, env);
     posix_spawn_file_actions_destroy(&fa);
     free(env);
-    ck_assert_msg(rc == 0, "cannot start %s: %s (set ESG_BIN)", esgd, strerror(rc));
+    ck_assert_msg(rc == 0, "cannot start %s: %s (set ESG_BIN)", path, strerror(rc));
+    return pid;
+}
+
+/* Wait for pid at most `timeout` s (then kill it and fail); its status. */
+static int wait_for(pid_t pid, double timeout, const char *what)
+{
     struct timespec t0, now, nap = {0, 5 * 1000 * 1000};
     clock_gettime(CLOCK_MONOTONIC, &t0);
     int status = 0;
     for (;;) {
         pid_t w = waitpid(pid, &status, WNOHANG);
         if (w == pid)
-            break;
+            return status;
         ck_assert_msg(w == 0 || errno == EINTR, "waitpid: %s", strerror(errno));
         clock_gettime(CLOCK_MONOTONIC, &now);
         if ((double)(now.tv_sec - t0.tv_sec) + 1e-9 * (double)(now.tv_nsec - t0.tv_nsec) >
-            RUN_TIMEOUT_S) {
+            timeout) {
             kill(pid, SIGKILL);
             waitpid(pid, &status, 0);
-            ck_abort_msg("%s: timed out", case_path);
+            ck_abort_msg("%s: timed out", what);
         }
         nanosleep(&nap, NULL);
     }
-    char *err = slurp(errpath);
-    ck_assert_msg(WIFEXITED(status) && WEXITSTATUS(status) == 0, "%s: status 0x%x; stderr:\n%s",
-                  case_path, status, err);
-    free(err);
+}
+
+/* Run PROG to the end; fails the test unless it exits 0. */
+static void run_ok(const char *prog, const char *const *args, const char *what)
+{
+    int status = wait_for(spawn(prog, args, "prog.log"), RUN_TIMEOUT_S, what);
+    char logpath[600];
+    snprintf(logpath, sizeof logpath, "%s/prog.log", tmpdir);
+    char *log = slurp(logpath);
+    ck_assert_msg(WIFEXITED(status) && WEXITSTATUS(status) == 0, "%s: status 0x%x; output:\n%s",
+                  what, status, log);
+    free(log);
+}
+
+static cJSON *read_report(const char *dir)
+{
     char path[700];
     snprintf(path, sizeof path, "%s/report.json", dir);
     char *text = slurp(path);
@@ -133,8 +165,17 @@ static cJSON *run_case(const char *case_path, const char *dir)
     free(text);
     ck_assert_msg(rep != NULL, "%s: %s", path, e.msg);
     ck_assert_msg(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(rep, "converged")),
-                  "%s: not converged", case_path);
+                  "%s: not converged", path);
     return rep;
+}
+
+/* `esgd run CASE --out DIR --quiet`; fails the test unless it exits 0.
+   Returns DIR's report.json. */
+static cJSON *run_case(const char *case_path, const char *dir)
+{
+    const char *args[] = {"run", case_path, "--out", dir, "--quiet", NULL};
+    run_ok("esgd", args, case_path);
+    return read_report(dir);
 }
 
 /* Runs examples/NAME.json into tmpdir/NAME; *dir receives that folder. */
@@ -235,14 +276,15 @@ static void check_outputs(const char *dir, const cJSON *rep)
     for (size_t k = 0; k < nb; k++) {
         block_t b = get_block(rep, (int)k);
         ck_assert(dims[2 * k] == b.I && dims[2 * k + 1] == b.J);
+        /* a report re-printed by `esg solve` may be 1 ulp off: cJSON prints
+           a parsed number with 15 digits when that matches to DBL_EPSILON */
         for (size_t q = 0; q < 3 * (size_t)b.I * (size_t)b.J; q++)
-            ck_assert_msg(fabs(xyz[off + q] - b.xyz[q]) <= 1e-12 * (1 + fabs(b.xyz[q])),
+            ck_assert_msg(fabs(xyz[off + q] - b.xyz[q]) <= 1e-15 * (1 + fabs(b.xyz[q])),
                           "grid.xyz block %zu differs from the report", k);
         off += 3 * (size_t)b.I * (size_t)b.J;
         free(b.xyz);
     }
     free(dims);
-    free(xyz);
 
     snprintf(path, sizeof path, "%s/grid.vtm", dir);
     char *vtm = slurp(path);
@@ -266,14 +308,18 @@ static void check_outputs(const char *dir, const cJSON *rep)
     ck_assert_msg(esg_cgns_read(path, &g, &e) == ESG_OK, "%s", e.msg);
     ck_assert_uint_eq(g.nzone, nb);
     ck_assert_uint_eq(g.n1to1, 2 * ns);
-    for (size_t k = 0; k < nb; k++) {
+    off = 0;
+    for (size_t k = 0; k < nb; k++) {   /* the same doubles as grid.xyz */
         block_t b = get_block(rep, (int)k);
         ck_assert_str_eq(g.zone[k].name, b.name);
         ck_assert(g.zone[k].I == b.I && g.zone[k].J == b.J);
-        ck_assert(memcmp(g.zone[k].xyz, b.xyz, 3 * (size_t)b.I * (size_t)b.J * sizeof(double)) ==
-                  0);
+        ck_assert_msg(memcmp(g.zone[k].xyz, xyz + off,
+                             3 * (size_t)b.I * (size_t)b.J * sizeof(double)) == 0,
+                      "grid.cgns zone %zu differs from grid.xyz", k);
+        off += 3 * (size_t)b.I * (size_t)b.J;
         free(b.xyz);
     }
+    free(xyz);
     for (size_t s = 0; s < ns; s++) {
         const cJSON *sh = cJSON_GetArrayItem(shared, (int)s);
         const cJSON *a = cJSON_GetObjectItemCaseSensitive(sh, "a");
@@ -506,6 +552,97 @@ START_TEST(orthogonal_curved_edge)
 }
 END_TEST
 
+/* T9 through the daemon: patch definitions with intersection edges,
+   edge.share, one solve; `esg solve` writes what `esgd run` writes (the
+   same blocks and shared edges in report.json, grid.cgns included); `esg
+   export --format cgns` writes the connectivity; a second `esg solve` in
+   the same session re-sends the patches (patch.update: a warm start that
+   keeps the other surface's parameters on the intersection edges). */
+START_TEST(t9_through_the_daemon)
+{
+    char run_dir[512], cli_dir[512], cli2_dir[512], ready[512], bind[600], export_dir[512];
+    char sess[512], exported[600];
+    cJSON *rep = run_example("t9", run_dir, sizeof run_dir);
+    snprintf(cli_dir, sizeof cli_dir, "%s/cli-t9", tmpdir);
+    snprintf(cli2_dir, sizeof cli2_dir, "%s/cli-t9-again", tmpdir);
+    snprintf(ready, sizeof ready, "%s/ready", tmpdir);
+    snprintf(export_dir, sizeof export_dir, "%s/export", tmpdir);
+    snprintf(sess, sizeof sess, "%s/session.json", tmpdir);
+    snprintf(bind, sizeof bind, "ipc://%s/esgd.sock", tmpdir);
+    snprintf(exported, sizeof exported, "%s/t9.cgns", export_dir);
+    mkdir(export_dir, 0755);
+    const char *dargs[] = {"--bind", bind, "--ready-file", ready, "--export-dir", export_dir,
+                           "--threads", "1", "--quiet", NULL};
+    pid_t daemon = spawn("esgd", dargs, "esgd.log");
+    for (int k = 0; k < 2000 && access(ready, R_OK) != 0; k++)
+        usleep(10000);
+    ck_assert_msg(access(ready, R_OK) == 0, "esgd did not write its ready file");
+    const char *solve[] = {"--server", bind, "solve", "examples/t9.json", "--out", cli_dir,
+                           "--keep-session", sess, "-q", NULL};
+    run_ok("esg", solve, "esg solve examples/t9.json");
+    cJSON *cli = read_report(cli_dir);
+    /* cJSON_Compare compares numbers to a relative DBL_EPSILON */
+    const char *const same[] = {"iterations", "residual", "blocks", "shared_edges"};
+    for (int k = 0; k < 4; k++)
+        ck_assert_msg(cJSON_Compare(cJSON_GetObjectItemCaseSensitive(rep, same[k]),
+                                    cJSON_GetObjectItemCaseSensitive(cli, same[k]), 1),
+                      "esg solve's report.json: %s differs from esgd run's", same[k]);
+    check_outputs(cli_dir, cli);
+    const char *exp[] = {"--server", bind, "--session-file", sess, "export", "--format", "cgns",
+                         "--path", "t9.cgns", NULL};
+    run_ok("esg", exp, "esg export --format cgns");
+    esg_cgns_grid_t g;
+    esg_error_t e = {0};
+    ck_assert_msg(esg_cgns_read(exported, &g, &e) == ESG_OK, "%s", e.msg);
+    ck_assert_uint_eq(g.nzone, 2);
+    ck_assert_uint_eq(g.n1to1, 2);
+    char p3d[600];
+    snprintf(p3d, sizeof p3d, "%s/grid.xyz", run_dir);
+    size_t nb = 0;
+    int *dims = NULL;
+    double *xyz = NULL;
+    ck_assert(esg_read_plot3d(p3d, ESG_P3D_BINARY, &nb, &dims, &xyz, &e) == ESG_OK);
+    for (size_t z = 0, off = 0; z < 2; z++) {   /* bitwise esgd run's grid */
+        ck_assert(g.zone[z].I == dims[2 * z] && g.zone[z].J == dims[2 * z + 1]);
+        size_t m = 3 * (size_t)dims[2 * z] * (size_t)dims[2 * z + 1];
+        ck_assert(memcmp(g.zone[z].xyz, xyz + off, m * sizeof(double)) == 0);
+        off += m;
+    }
+    ck_assert_str_eq(g.zone[0].name, "wing");
+    free(dims);
+    free(xyz);
+    esg_cgns_conn_t c;
+    ck_assert(esg_cgns_1to1_decode(&g.c[0], &g, &c, &e) == ESG_OK);
+    ck_assert(c.sa == 2 && c.sb == 2 && c.reversed == 0 && c.pa != c.pb);
+    esg_cgns_grid_free(&g);
+    const char *again[] = {"--server", bind, "--session-file", sess, "solve", "examples/t9.json",
+                           "--out", cli2_dir, "-q", NULL};
+    run_ok("esg", again, "esg solve examples/t9.json again, warm");
+    cJSON *cli2 = read_report(cli2_dir);
+    block_t w = get_block(cli2, 0), b = get_block(cli2, 1), w0 = get_block(rep, 0);
+    double gap = 0, moved = 0;
+    for (int i = 0; i < w.I; i++)
+        gap = fmax(gap, dist3(node(&w, i, 0), node(&b, i, 0)));
+    for (int k = 0; k < w.I * w.J; k++)
+        moved = fmax(moved, dist3(w.xyz + 3 * k, w0.xyz + 3 * k));
+    printf("examples/t9 through esgd: report = esgd run's; warm re-solve %d iterations, shared "
+           "nodes apart <= %.3g, moved <= %.3g\n",
+           (int)num(cli2, "iterations"), gap, moved);
+    ck_assert_double_lt(gap, 1e-12);
+    ck_assert_double_lt(moved, 1e-9);
+    ck_assert_int_le((int)num(cli2, "iterations"), 2);
+    free(w.xyz);
+    free(b.xyz);
+    free(w0.xyz);
+    kill(daemon, SIGTERM);
+    int st = wait_for(daemon, 20, "esgd shutdown");
+    ck_assert_msg(WIFEXITED(st) && WEXITSTATUS(st) == 0, "esgd exit status 0x%x", st);
+    cJSON_Delete(cli2);
+    cJSON_Delete(cli);
+    cJSON_Delete(rep);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *s = suite_create("examples");
@@ -517,6 +654,7 @@ static Suite *suite(void)
     tcase_add_test(tc, t9_wing_fuselage);
     tcase_add_test(tc, split_saddle_equals_single_block);
     tcase_add_test(tc, orthogonal_curved_edge);
+    tcase_add_test(tc, t9_through_the_daemon);
     suite_add_tcase(s, tc);
     return s;
 }
