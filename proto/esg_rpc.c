@@ -657,9 +657,11 @@ int esg_in_recv(esg_in_t *self, void *sock, int zflags)
 
 int esg_in_srcfd(const esg_in_t *self)
 {
+    /* On a ROUTER, frame 0 is the routing id the socket made up; the
+       frames after it came from the connection. */
     if (!self->n)
         return -1;
-    return zmq_msg_get((zmq_msg_t *)&self->msg[0], ZMQ_SRCFD);
+    return zmq_msg_get((zmq_msg_t *)&self->msg[self->n - 1], ZMQ_SRCFD);
 }
 
 size_t esg_in_count(const esg_in_t *self)

@@ -314,7 +314,8 @@ esg_status esg_state_save_grid(const char *dir, const esg_session_t *s,
     int32_t dims[2] = {p->I, p->J};
     chunk_t c[] = {{GRID_MAGIC, 8},          {dims, sizeof dims},
                    {p->uv, 2 * n * 8},       {p->xyz, 3 * n * 8},
-                   {p->f, n * 8},            {p->g, n * 8}};
+                   {p->f, n * 8},            {p->g, n * 8},
+                   {p->d18, 18 * n * 8}};
     snprintf(name, sizeof name, "grid-%s.bin", o->name);
     return write_atomic(sd, name, c, sizeof c / sizeof c[0], err);
 }
@@ -415,7 +416,7 @@ static int load_grid(const char *sd, esg_patch_obj_t *o)
     esg_patch_t *p = o->patch;
     size_t n = (size_t)p->I * (size_t)p->J;
     int32_t dims[2];
-    int ok = len == 16 + 7 * n * 8 && memcmp(buf, GRID_MAGIC, 8) == 0;
+    int ok = len == 16 + 25 * n * 8 && memcmp(buf, GRID_MAGIC, 8) == 0;
     if (ok) {
         memcpy(dims, buf + 8, sizeof dims);
         ok = dims[0] == p->I && dims[1] == p->J;
@@ -426,6 +427,7 @@ static int load_grid(const char *sd, esg_patch_obj_t *o)
         memcpy(p->xyz, q + 2 * n * 8, 3 * n * 8);
         memcpy(p->f, q + 5 * n * 8, n * 8);
         memcpy(p->g, q + 6 * n * 8, n * 8);
+        memcpy(p->d18, q + 7 * n * 8, 18 * n * 8);
     }
     free(buf);
     return ok ? 0 : -1;

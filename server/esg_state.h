@@ -7,7 +7,7 @@
 
    Layout (proto/PROTOCOL.md, "State directory"):
      DIR/<session id>/session.json     token, surfaces, patches, edges, last solve
-     DIR/<session id>/grid-<patch>.bin uv, xyz, f, g of a solved patch
+     DIR/<session id>/grid-<patch>.bin uv, xyz, f, g, r..rvv of a solved patch
      DIR/<session id>/lat-<surf>.bin   a lattice's u and v abscissae
      DIR/<session id>/lat-<surf>.rows  its streamed rows (append-only log)
    Main thread only. */
@@ -22,7 +22,8 @@ esg_status esg_state_init(const char *dir, esg_error_t *err);
 /* Rewrite DIR/<id>/session.json from the session (creating DIR/<id>). */
 esg_status esg_state_save_session(const char *dir, const esg_session_t *s, esg_error_t *err);
 
-/* Write the grid of patch o (uv, xyz, f, g) to grid-<name>.bin. */
+/* Write the grid of patch o (uv, xyz, f, g and the 18 derivatives at the
+   nodes, which quality measures read) to grid-<name>.bin. */
 esg_status esg_state_save_grid(const char *dir, const esg_session_t *s,
                                const esg_patch_obj_t *o, esg_error_t *err);
 
