@@ -377,30 +377,66 @@ static esg_patch_t *coarsen(const esg_patch_t *p, esg_error_t *err)
     return c;
 }
 
+/* Value at fine index t (0 .. 2(nc-1)) of data given at the nc coarse
+   points v[0], v[stride], ...: copied at even t, 4-point cubic at odd t
+   (quadratic next to the ends; linear when nc = 2). */
+static double interp_mid(const double *v, size_t stride, int nc, int t)
+{
+    const int a = t / 2;
+    if (!(t & 1))
+        return v[(size_t)a * stride];
+#define V(k) v[(size_t)(k) * stride]
+    if (nc < 3)
+        return 0.5 * (V(a) + V(a + 1));
+    if (a == 0)
+        return (3 * V(0) + 6 * V(1) - V(2)) / 8;
+    if (a + 1 == nc - 1)
+        return (3 * V(nc - 1) + 6 * V(nc - 2) - V(nc - 3)) / 8;
+    return (-V(a - 1) + 9 * V(a) + 9 * V(a + 1) - V(a + 2)) / 16;
+#undef V
+}
+
+static void clamp2(const esg_surface_t *s, double *uv, size_t n)
+{
+    double d[4];
+    esg_surface_domain(s, d);
+    for (size_t k = 0; k < n; k++) {
+        uv[2 * k] = fmin(fmax(uv[2 * k], d[0]), d[1]);
+        uv[2 * k + 1] = fmin(fmax(uv[2 * k + 1], d[2]), d[3]);
+    }
+}
+
 /* Prolong a coarse solution onto the fine patch: coarse nodes are copied,
-   the others interpolated (bilinearly in index space) in parameter space. */
+   the others interpolated in parameter space by tensor-product cubics in
+   index space (so that the finest level starts within O(h^4) of its
+   solution where the grid is smooth), clamped to the domains. */
 static esg_status prolong(esg_patch_t *p, const esg_patch_t *c, esg_error_t *err)
 {
-    const int I = p->I;
-    for (int j = 0; j < p->J; j++)
-        for (int i = 0; i < I; i++) {
-            int i0 = i / 2, j0 = j / 2, i1 = i0 + (i & 1), j1 = j0 + (j & 1);
-            for (int q = 0; q < 2; q++) {
-#define CUV(a, b) c->uv[2 * ((size_t)(a) + (size_t)c->I * (size_t)(b)) + q]
+    const int I = p->I, J = p->J, Ic = c->I, Jc = c->J;
+    double *row = malloc(2 * (size_t)I * (size_t)Jc * sizeof *row);
+    if (!row)
+        return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for prolongation");
+    /* along i on every coarse row, then along j */
+    for (int jc = 0; jc < Jc; jc++)
+        for (int i = 0; i < I; i++)
+            for (int q = 0; q < 2; q++)
+                row[2 * ((size_t)i + (size_t)I * jc) + q] =
+                    interp_mid(c->uv + 2 * (size_t)Ic * jc + q, 2, Ic, i);
+    for (int j = 0; j < J; j++)
+        for (int i = 0; i < I; i++)
+            for (int q = 0; q < 2; q++)
                 p->uv[2 * ((size_t)i + (size_t)I * j) + q] =
-                    0.25 * (CUV(i0, j0) + CUV(i1, j0) + CUV(i0, j1) + CUV(i1, j1));
-#undef CUV
-            }
-        }
+                    interp_mid(row + 2 * (size_t)i + q, 2 * (size_t)I, Jc, j);
+    free(row);
+    clamp2(p->surf, p->uv, (size_t)I * (size_t)J);
     for (int s = 0; s < 4; s++) {
         if (!p->uv2[s] || !c->uv2[s])
             continue;
-        const int n = esg_patch_side_nodes(p, s);
-        for (int t = 0; t < n; t++) {
-            const int t0 = t / 2, t1 = t0 + (t & 1);
+        const int n = esg_patch_side_nodes(p, s), nc = esg_patch_side_nodes(c, s);
+        for (int t = 0; t < n; t++)
             for (int q = 0; q < 2; q++)
-                p->uv2[s][2 * t + q] = 0.5 * (c->uv2[s][2 * t0 + q] + c->uv2[s][2 * t1 + q]);
-        }
+                p->uv2[s][2 * t + q] = interp_mid(c->uv2[s] + q, 2, nc, t);
+        clamp2(p->edge[s].other, p->uv2[s], (size_t)n);
     }
     return esg_patch_evaluate(p, err);
 }
