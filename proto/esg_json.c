@@ -226,11 +226,38 @@ int esg_json_add_array(cJSON *obj, const char *key, const double *v, size_t n)
     return 1;
 }
 
+/* Number nodes (from a parse, or made by cJSON itself) become Raw %.17g
+   text: cJSON prints them with 15 digits whenever that reads back within
+   DBL_EPSILON, which changes the last bit of many doubles. */
+static int numbers_to_raw(cJSON *item)
+{
+    for (; item; item = item->next) {
+        if (cJSON_IsNumber(item)) {
+            char text[32];
+            int len = snprintf(text, sizeof text, "%.17g", item->valuedouble);
+            char *copy = cJSON_malloc((size_t)len + 1);
+            if (!copy)
+                return 0;
+            memcpy(copy, text, (size_t)len + 1);
+            item->type = cJSON_Raw | (item->type & cJSON_StringIsConst);
+            item->valuestring = copy;
+        } else if (item->child && !numbers_to_raw(item->child)) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 char *esg_json_print(const cJSON *item)
 {
     if (!item)
         return NULL;
-    return cJSON_PrintUnformatted(item);
+    cJSON *copy = cJSON_Duplicate(item, 1);
+    if (!copy)
+        return NULL;
+    char *out = numbers_to_raw(copy) ? cJSON_PrintUnformatted(copy) : NULL;
+    cJSON_Delete(copy);
+    return out;
 }
 
 /* The numeric value of a Number node, or of a Raw node made by

@@ -226,6 +226,32 @@ static const char *DOC =
     "{\"patches\": [{\"name\": \"w\", \"dims\": [33, 17], \"tol\": 1e-10, \"big\": 1e999,"
     " \"s\": \"1.5\", \"frac\": 2.5, \"flag\": true, \"neg\": -4, \"Dims\": 5}]}";
 
+/* Numbers that came from a parse (or from cJSON_CreateNumber) print with 17
+   digits too, so that a document read and written again keeps every bit. */
+START_TEST(parsed_numbers_print_17_digits)
+{
+    const char *in = "{\"a\":0.010000000000000002,\"b\":[0.30000000000000004,2,-1e-300],"
+                     "\"c\":{\"d\":0.1}}";
+    esg_error_t err = {0};
+    cJSON *doc = esg_json_parse(in, strlen(in), &err);
+    ck_assert_msg(doc, "%s", err.msg);
+    cJSON_AddItemToObject(doc, "e", cJSON_CreateNumber(0.1 + 0.2));
+    char *out = esg_json_print(doc);
+    ck_assert_ptr_nonnull(out);
+    ck_assert_str_eq(out, "{\"a\":0.010000000000000002,\"b\":[0.30000000000000004,2,"
+                          "-1e-300],\"c\":{\"d\":0.10000000000000001},"
+                          "\"e\":0.30000000000000004}");
+    /* and the tree itself is left alone */
+    ck_assert(cJSON_IsNumber(cJSON_GetObjectItemCaseSensitive(doc, "a")));
+    cJSON *back = esg_json_parse(out, strlen(out), &err);
+    ck_assert(back);
+    ck_assert(cJSON_GetObjectItemCaseSensitive(back, "a")->valuedouble == 0.010000000000000002);
+    cJSON_Delete(back);
+    free(out);
+    cJSON_Delete(doc);
+}
+END_TEST
+
 START_TEST(getters_name_the_path)
 {
     esg_error_t err = {0};
@@ -348,6 +374,7 @@ static Suite *json_suite(void)
     tcase_add_test(tc, not_nul_terminated);
     tcase_add_test(tc, numbers_round_trip_bit_for_bit);
     tcase_add_test(tc, number_prints_17_digits);
+    tcase_add_test(tc, parsed_numbers_print_17_digits);
     tcase_add_test(tc, getters_name_the_path);
     tcase_add_test(tc, keys_are_case_sensitive);
     tcase_add_test(tc, check_keys_rejects_duplicates);
