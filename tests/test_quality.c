@@ -188,6 +188,16 @@ START_TEST(folded_node_pushed)
     ck_assert_uint_eq(q.folded, 2);
     grid_free(p);
 
+    /* a mirrored patch (xi runs along -x: clockwise about the normal) is
+       not folded; pushing its node past its neighbour folds two cells */
+    p = uniform_new(5, 5, -1.0, 1.0, 0.0);
+    esg_quality_compute(p, &q);
+    ck_assert_uint_eq(q.folded, 0);
+    p->xyz[3 * (2 + 5 * 2)] = -3.5;
+    esg_quality_compute(p, &q);
+    ck_assert_uint_eq(q.folded, 2);
+    grid_free(p);
+
     /* pushed past the node above it instead, to y = 3.5: the transposed
        case, folding cells (1,2) and (2,2) */
     p = uniform_new(5, 5, 1.0, 1.0, 0.0);
@@ -243,14 +253,16 @@ END_TEST
 
 START_TEST(reversed_normal)
 {
-    /* flip ru at every node: n = -z, every corner Jacobian is negative */
+    /* flip ru at every node: n = -z, every corner Jacobian is negative; the
+       patch runs clockwise about its normal, consistently, so nothing is
+       folded (a multi-block grid has blocks both ways) */
     esg_patch_t *p = uniform_new(6, 4, 1.0, 1.0, 0.0);
     for (int k = 0; k < 6 * 4; k++)
         p->d18[18 * k + ESG_RU] = -1.0;
     esg_quality_t q;
     esg_quality_compute(p, &q);
     ck_assert_uint_eq(q.cells, 15);
-    ck_assert_uint_eq(q.folded, 15);
+    ck_assert_uint_eq(q.folded, 0);
     grid_free(p);
 
     /* flip one node's normal only: the cells that have it as a corner fold */

@@ -94,6 +94,21 @@ void esg_quality_compute(const esg_patch_t *p, esg_quality_t *q)
     q->aspect_max = 1.0;
     double orth_sq = 0.0;
 
+    /* orientation: a patch whose (xi, eta) runs clockwise about the normal
+       is as good as one that runs counter-clockwise (blocks of a multi-block
+       grid come both ways); folded cells are those against the majority */
+    double sense = 0.0;
+    for (size_t j = 0; j + 1 < J; j++)
+        for (size_t i = 0; i + 1 < I; i++) {
+            const size_t k00 = i + I * j;
+            double xs[3], es[3];
+            sub3(X + 3 * (k00 + 1), X + 3 * k00, xs);
+            sub3(X + 3 * (k00 + I), X + 3 * k00, es);
+            const double cj = corner_jacobian(p->d18, k00, xs, es);
+            sense += cj > 0 ? 1.0 : cj < 0 ? -1.0 : 0.0;
+        }
+    const double sg = sense < 0 ? -1.0 : 1.0;
+
     for (size_t j = 0; j + 1 < J; j++) {
         for (size_t i = 0; i + 1 < I; i++) {
             /* corners counter-clockwise in (xi, eta): 00, 10, 11, 01 */
@@ -107,10 +122,10 @@ void esg_quality_compute(const esg_patch_t *p, esg_quality_t *q)
             sub3(r11, r10, es1);
 
             /* folding: one-sided edge vectors, both pointing to increasing index */
-            int folded = corner_jacobian(p->d18, k00, xs0, es0) <= 0.0
-                      || corner_jacobian(p->d18, k10, xs0, es1) <= 0.0
-                      || corner_jacobian(p->d18, k11, xs1, es1) <= 0.0
-                      || corner_jacobian(p->d18, k01, xs1, es0) <= 0.0;
+            int folded = sg * corner_jacobian(p->d18, k00, xs0, es0) <= 0.0
+                      || sg * corner_jacobian(p->d18, k10, xs0, es1) <= 0.0
+                      || sg * corner_jacobian(p->d18, k11, xs1, es1) <= 0.0
+                      || sg * corner_jacobian(p->d18, k01, xs1, es0) <= 0.0;
             q->folded += (size_t)folded;
 
             /* area: triangles (00,10,11) + (00,11,01), split along the 00-11 diagonal */

@@ -7,7 +7,9 @@
 /* Quality of one patch's cells; angles in degrees. */
 typedef struct {
     size_t cells;            /* (I-1)(J-1)                                      */
-    size_t folded;           /* cells with a corner where n.(r_xi x r_eta) <= 0  */
+    size_t folded;           /* cells with a corner where n.(r_xi x r_eta) has   */
+                             /* the sign opposite to most cells' (or is 0): a    */
+                             /* patch may run either way about the normal        */
     double area_min;         /* smallest cell area (two-triangle split)          */
     double area_max;         /* largest cell area                                */
     double orth_max;         /* max |angle between xi and eta lines - 90|        */
