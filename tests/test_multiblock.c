@@ -53,50 +53,67 @@ static double dist3(const double *a, const double *b)
                 (a[2] - b[2]) * (a[2] - b[2]));
 }
 
+/* T1's patch: the polar parameterization of the plane, its four edges the
+   intersections with the planes x = 0.1, x = 1, y = 0.1, y = 1. */
+typedef struct {
+    esg_surface_t *polar, *cut[4];
+    esg_patch_t *p;
+} t1_t;
+
+static t1_t t1_make(int I, int J, int elliptic_edges)
+{
+    t1_t t;
+    const double ey[3] = {0, 1, 0}, ez[3] = {0, 0, 1}, ex[3] = {1, 0, 0};
+    t.polar = builtin("polar_plane", NULL, NULL, 0);
+    t.cut[0] = plane("x0", (double[3]){0.1, 0, 0}, ey, ez, -3, 3);
+    t.cut[1] = plane("x1", (double[3]){1, 0, 0}, ey, ez, -3, 3);
+    t.cut[2] = plane("y0", (double[3]){0, 0.1, 0}, ex, ez, -3, 3);
+    t.cut[3] = plane("y1", (double[3]){0, 1, 0}, ex, ez, -3, 3);
+    esg_error_t err = {0};
+    t.p = esg_patch_new("t1", t.polar, I, J, &err);
+    ck_assert_msg(t.p, "%s", err.msg);
+    for (int s = 0; s < 4; s++)
+        t.p->edge[s] = cut(t.cut[s]);
+    t.p->elliptic_edges = elliptic_edges;
+    ck_assert_msg(esg_patch_init_tfi(t.p, &err) == ESG_OK, "%s", err.msg);
+    return t;
+}
+
+static void t1_free(t1_t *t)
+{
+    esg_patch_destroy(&t->p);
+    for (int s = 0; s < 4; s++)
+        esg_surface_destroy(&t->cut[s]);
+    esg_surface_destroy(&t->polar);
+}
+
+/* Largest distance of T1's nodes from the uniform grid of [0.1, 1]^2. */
+static double t1_error(const esg_patch_t *p)
+{
+    double e = 0;
+    for (int j = 0; j < p->J; j++)
+        for (int i = 0; i < p->I; i++) {
+            const double *r = p->xyz + 3 * (i + p->I * j);
+            e = fmax(e, fmax(fabs(r[0] - (0.1 + 0.9 * i / (p->I - 1))),
+                             fabs(r[1] - (0.1 + 0.9 * j / (p->J - 1)))));
+        }
+    return e;
+}
+
 /* T1: the polar parameterization of the plane with four intersection edges
    (the planes x = 0.1, x = 1, y = 0.1, y = 1) converges to the uniform grid
    of [0.1, 1]^2. */
 START_TEST(t1_polar_plane)
 {
-    esg_surface_t *s = builtin("polar_plane", NULL, NULL, 0);
-    const double ey[3] = {0, 1, 0}, ez[3] = {0, 0, 1}, ex[3] = {1, 0, 0};
-    esg_surface_t *x0 = plane("x0", (double[3]){0.1, 0, 0}, ey, ez, -3, 3);
-    esg_surface_t *x1 = plane("x1", (double[3]){1, 0, 0}, ey, ez, -3, 3);
-    esg_surface_t *y0 = plane("y0", (double[3]){0, 0.1, 0}, ex, ez, -3, 3);
-    esg_surface_t *y1 = plane("y1", (double[3]){0, 1, 0}, ex, ez, -3, 3);
-    esg_error_t err = {0};
-    const int I = 21, J = 17;
-    esg_patch_t *p = esg_patch_new("t1", s, I, J, &err);
-    p->edge[ESG_IMIN] = cut(x0);
-    p->edge[ESG_IMAX] = cut(x1);
-    p->edge[ESG_JMIN] = cut(y0);
-    p->edge[ESG_JMAX] = cut(y1);
-    ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
-    double e0 = 0;
-    for (int j = 0; j < J; j++)
-        for (int i = 0; i < I; i++) {
-            const double *r = p->xyz + 3 * (i + I * j);
-            e0 = fmax(e0, fmax(fabs(r[0] - (0.1 + 0.9 * i / (I - 1))),
-                               fabs(r[1] - (0.1 + 0.9 * j / (J - 1)))));
-        }
-    esg_solve_result_t res = solve_n(&p, 1, NULL, 0);
-    double e = 0;
-    for (int j = 0; j < J; j++)
-        for (int i = 0; i < I; i++) {
-            const double *r = p->xyz + 3 * (i + I * j);
-            e = fmax(e, fmax(fabs(r[0] - (0.1 + 0.9 * i / (I - 1))),
-                             fabs(r[1] - (0.1 + 0.9 * j / (J - 1)))));
-        }
+    t1_t t = t1_make(21, 17, 0);
+    const double e0 = t1_error(t.p);
+    esg_solve_result_t res = solve_n(&t.p, 1, NULL, 0);
+    const double e = t1_error(t.p);
     printf("T1: %d iterations, max node error %.3g (TFI %.3g)\n", res.iterations, e, e0);
     ck_assert_double_gt(e0, 1e-2);
     ck_assert_double_lt(e, 1e-10);
     esg_solve_result_free(&res);
-    esg_patch_destroy(&p);
-    esg_surface_destroy(&x0);
-    esg_surface_destroy(&x1);
-    esg_surface_destroy(&y0);
-    esg_surface_destroy(&y1);
-    esg_surface_destroy(&s);
+    t1_free(&t);
 }
 END_TEST
 
@@ -237,27 +254,9 @@ END_TEST
    T4 it must converge with the edge on the curve. */
 START_TEST(elliptic_edges_start)
 {
-    esg_surface_t *s = builtin("polar_plane", NULL, NULL, 0);
-    const double ey[3] = {0, 1, 0}, ez[3] = {0, 0, 1}, ex[3] = {1, 0, 0};
-    esg_surface_t *x0 = plane("x0", (double[3]){0.1, 0, 0}, ey, ez, -3, 3);
-    esg_surface_t *x1 = plane("x1", (double[3]){1, 0, 0}, ey, ez, -3, 3);
-    esg_surface_t *y0 = plane("y0", (double[3]){0, 0.1, 0}, ex, ez, -3, 3);
-    esg_surface_t *y1 = plane("y1", (double[3]){0, 1, 0}, ex, ez, -3, 3);
-    esg_error_t err = {0};
-    const int I = 21, J = 17;
-    esg_patch_t *p = esg_patch_new("t1", s, I, J, &err);
-    p->edge[ESG_IMIN] = cut(x0), p->edge[ESG_IMAX] = cut(x1);
-    p->edge[ESG_JMIN] = cut(y0), p->edge[ESG_JMAX] = cut(y1);
-    p->elliptic_edges = 1;
-    ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
-    esg_solve_result_t res = solve_n(&p, 1, NULL, 0);
-    double e = 0;
-    for (int j = 0; j < J; j++)
-        for (int i = 0; i < I; i++) {
-            const double *r = p->xyz + 3 * (i + I * j);
-            e = fmax(e, fmax(fabs(r[0] - (0.1 + 0.9 * i / (I - 1))),
-                             fabs(r[1] - (0.1 + 0.9 * j / (J - 1)))));
-        }
+    t1_t t1 = t1_make(21, 17, 1);
+    esg_solve_result_t res = solve_n(&t1.p, 1, NULL, 0);
+    const double e = t1_error(t1.p);
     t4_t t = t4_make(41, 21, 0);
     t.p->elliptic_edges = 1;
     esg_solve_result_t r4 = solve_n(&t.p, 1, NULL, 0);
@@ -273,12 +272,7 @@ START_TEST(elliptic_edges_start)
     esg_solve_result_free(&res);
     esg_solve_result_free(&r4);
     t4_free(&t);
-    esg_patch_destroy(&p);
-    esg_surface_destroy(&x0);
-    esg_surface_destroy(&x1);
-    esg_surface_destroy(&y0);
-    esg_surface_destroy(&y1);
-    esg_surface_destroy(&s);
+    t1_free(&t1);
 }
 END_TEST
 
@@ -588,33 +582,18 @@ START_TEST(sequencing_multiblock)
 {
     /* T1 (four intersection edges), the split saddle (floating), T9 (a
        shared curve between surfaces): sequencing on against off */
-    esg_surface_t *pol = builtin("polar_plane", NULL, NULL, 0);
-    const double ey[3] = {0, 1, 0}, ez[3] = {0, 0, 1}, ex[3] = {1, 0, 0};
-    esg_surface_t *cuts[4] = {plane("x0", (double[3]){0.1, 0, 0}, ey, ez, -3, 3),
-                              plane("x1", (double[3]){1, 0, 0}, ey, ez, -3, 3),
-                              plane("y0", (double[3]){0, 0.1, 0}, ex, ez, -3, 3),
-                              plane("y1", (double[3]){0, 1, 0}, ex, ez, -3, 3)};
-    esg_patch_t *t1[2];
-    esg_error_t err = {0};
-    for (int k = 0; k < 2; k++) {
-        t1[k] = esg_patch_new("t1", pol, 33, 33, &err);
-        for (int side = 0; side < 4; side++)
-            t1[k]->edge[side] = cut(cuts[side]);
-        ck_assert_msg(esg_patch_init_tfi(t1[k], &err) == ESG_OK, "%s", err.msg);
-    }
-    esg_solve_result_t ra = solve_seq(&t1[0], 1, NULL, 0, 0), rb = solve_seq(&t1[1], 1, NULL, 0, 1);
-    double d1 = esg_grid_distance(t1[0], t1[1]);
+    t1_t t1[2] = {t1_make(33, 33, 0), t1_make(33, 33, 0)};
+    esg_solve_result_t ra = solve_seq(&t1[0].p, 1, NULL, 0, 0);
+    esg_solve_result_t rb = solve_seq(&t1[1].p, 1, NULL, 0, 1);
+    double d1 = esg_grid_distance(t1[0].p, t1[1].p);
     printf("sequencing T1 33x33: %d levels, %d+%d iterations; distance to direct %.3g\n",
            rb.levels, rb.iterations, rb.coarse_iterations, d1);
     ck_assert_int_ge(rb.levels, 2);
     ck_assert_double_lt(d1, 1e-9);
     esg_solve_result_free(&ra);
     esg_solve_result_free(&rb);
-    for (int k = 0; k < 2; k++)
-        esg_patch_destroy(&t1[k]);
-    for (int k = 0; k < 4; k++)
-        esg_surface_destroy(&cuts[k]);
-    esg_surface_destroy(&pol);
+    t1_free(&t1[0]);
+    t1_free(&t1[1]);
 
     esg_surface_t *s = builtin("monkey_saddle", NULL, NULL, 0);
     esg_patch_t *p0[4], *p1[4];
