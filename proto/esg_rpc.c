@@ -83,6 +83,37 @@ static int valid_id(const cJSON *id)
     return cJSON_IsString(id) || cJSON_IsNumber(id) || cJSON_IsNull(id);
 }
 
+/* Members an object of a message may have; more is refused, so that the
+   duplicate check below stays cheap. */
+#define MAX_MEMBERS 1024
+
+/* The first duplicated member name in x or below it (JSON leaves duplicates
+   undefined and cJSON keeps both: refuse them), or NULL. *too_many is set
+   when an object has more than MAX_MEMBERS members. */
+static const char *duplicate_key(const cJSON *x, int *too_many)
+{
+    for (; x; x = x->next) {
+        if (cJSON_IsObject(x)) {
+            size_t n = 0;
+            for (const cJSON *a = x->child; a; a = a->next) {
+                if (++n > MAX_MEMBERS) {
+                    *too_many = 1;
+                    return "";
+                }
+                for (const cJSON *b = a->next; b; b = b->next)
+                    if (strcmp(a->string, b->string) == 0)
+                        return a->string;
+            }
+        }
+        if ((cJSON_IsObject(x) || cJSON_IsArray(x)) && x->child) {
+            const char *d = duplicate_key(x->child, too_many);
+            if (d)
+                return d;
+        }
+    }
+    return NULL;
+}
+
 int esg_msg_decode(const esg_frame_t *frames, size_t nframes, esg_msg_t *m, esg_rpc_fault_t *f)
 {
     memset(m, 0, sizeof *m);
@@ -95,6 +126,13 @@ int esg_msg_decode(const esg_frame_t *frames, size_t nframes, esg_msg_t *m, esg_
     if (!m->root)
         return esg_rpc_fault(f, ESG_RPC_PARSE_ERROR, "%s", e.msg);
     const cJSON *root = m->root;
+    int too_many = 0;
+    const char *dup = duplicate_key(root, &too_many);
+    if (dup)
+        return too_many ? esg_rpc_fault(f, ESG_RPC_INVALID_REQUEST,
+                                        "an object has more than %d members", MAX_MEMBERS)
+                        : esg_rpc_fault(f, ESG_RPC_INVALID_REQUEST,
+                                        "duplicate member \"%s\"", dup);
     if (cJSON_IsArray(root))
         return esg_rpc_fault(f, ESG_RPC_INVALID_REQUEST, "batches are not supported");
     if (!cJSON_IsObject(root))

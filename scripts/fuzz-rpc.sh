@@ -1,0 +1,31 @@
+#!/bin/sh
+# Build the libFuzzer target tests/fuzz/fuzz_rpc.c with clang under ASan and
+# UBSan and run it from the seed corpus tests/fuzz/corpus for a bounded
+# number of runs (default 200000; FUZZ_RUNS overrides). New inputs go to
+# build/fuzz/corpus, never into the committed seeds. Fails on any crash,
+# leak, sanitizer report, malformed reply or hang (-timeout per input).
+set -eu
+RUNS=${FUZZ_RUNS:-200000}
+OUT=build/fuzz
+CC=${FUZZ_CC:-clang}
+mkdir -p "$OUT/obj" "$OUT/corpus"
+# The Makefile's own flags for the optional back ends (HYPRE, ...).
+VARS=$(make -s --no-print-directory -f Makefile -f - esg-print-vars <<'MK'
+esg-print-vars: ; @echo "$(CPPFLAGS) $(HYPRE_CPPFLAGS)|$(PKG_LIBS) $(CGNS_LIBS) $(HYPRE_LIBS) $(LA_LIBS)"
+MK
+)
+CPP=${VARS%%|*}
+LIBS=${VARS#*|}
+CFLAGS="-std=c11 -O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined \
+  -fno-sanitize-recover=all -pthread $CPP $(pkg-config --cflags libzmq libcjson)"
+OBJS=""
+for s in $(ls server/core/*.c proto/*.c server/*.c | grep -v esgd_main.c) tests/fuzz/fuzz_rpc.c; do
+    o="$OUT/obj/$(echo "$s" | tr / _).o"
+    if [ ! -f "$o" ] || [ "$s" -nt "$o" ] || [ tests/fuzz_harness.h -nt "$o" ]; then
+        $CC $CFLAGS -c "$s" -o "$o"
+    fi
+    OBJS="$OBJS $o"
+done
+$CC -fsanitize=fuzzer,address,undefined -o "$OUT/fuzz_rpc" $OBJS $LIBS -lm -pthread
+ASAN_OPTIONS=detect_leaks=1 "$OUT/fuzz_rpc" -runs="$RUNS" -timeout=10 -max_len=65536 \
+    -print_final_stats=1 "$OUT/corpus" tests/fuzz/corpus
