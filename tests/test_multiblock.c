@@ -120,10 +120,14 @@ END_TEST
 
 /* Analytic Jacobian of the whole system against central differences, at a
    perturbed state (so that no equation is trivially satisfied). */
-static double jacobian_error(esg_patch_t **p, size_t np, const esg_shared_t *sh, size_t nsh)
+static double jacobian_error_in(esg_patch_t **p, size_t np, const esg_shared_t *sh, size_t nsh,
+                                esg_space space)
 {
     esg_error_t err = {0};
-    esg_system_t *S = esg_system_new(p, np, sh, nsh, NULL, &err);
+    esg_solve_opts_t opt;
+    esg_solve_opts_default(&opt);
+    opt.space = space;
+    esg_system_t *S = esg_system_new(p, np, sh, nsh, &opt, &err);
     ck_assert_msg(S, "%s", err.msg);
     size_t n = esg_system_size(S);
     double *x = malloc(n * sizeof *x), *R = malloc(n * sizeof *R);
@@ -191,6 +195,11 @@ static double jacobian_error(esg_patch_t **p, size_t np, const esg_shared_t *sh,
     return worst;
 }
 
+static double jacobian_error(esg_patch_t **p, size_t np, const esg_shared_t *sh, size_t nsh)
+{
+    return jacobian_error_in(p, np, sh, nsh, ESG_SPACE_PHYSICAL);
+}
+
 /* ---- T4: the wavy intersection edge ----------------------------------- */
 
 typedef struct {
@@ -249,6 +258,38 @@ START_TEST(t4_wavy_edge)
 }
 END_TEST
 
+/* The parametric baseline with intersection edges (T1): it converges, its
+   edge nodes lie on the cutting planes, and its grid is not the physical
+   one (the baseline really is the other method). */
+START_TEST(parametric_intersections)
+{
+    t1_t a = t1_make(21, 17, 0), b = t1_make(21, 17, 0);
+    esg_solve_opts_t opt;
+    esg_solve_opts_default(&opt);
+    opt.space = ESG_SPACE_PARAMETRIC;
+    esg_solve_result_t ra, rb = solve_n(&b.p, 1, NULL, 0);
+    esg_error_t err = {0};
+    ck_assert_msg(esg_solve(&a.p, 1, NULL, 0, &opt, NULL, NULL, &ra, &err) == ESG_OK, "%s",
+                  err.msg);
+    ck_assert(ra.converged);
+    double worst = 0;
+    for (int s = 0; s < 4; s++)
+        for (int t = 0; t < esg_patch_side_nodes(a.p, s); t++)
+            worst = fmax(worst, dist3(a.p->xyz + 3 * esg_patch_side_node(a.p, s, t, 0),
+                                      a.p->d2[s] + 18 * (size_t)t));
+    const double d = esg_grid_distance(a.p, b.p);
+    printf("T1 parametric baseline: %d iterations, edge |r1 - r2| <= %.3g, distance to the "
+           "physical grid %.3g\n",
+           ra.iterations, worst, d);
+    ck_assert_double_lt(worst, 1e-12);
+    ck_assert_double_gt(d, 1e-2);
+    esg_solve_result_free(&ra);
+    esg_solve_result_free(&rb);
+    t1_free(&a);
+    t1_free(&b);
+}
+END_TEST
+
 /* The thesis' robust fallback: edges first by the 1-D elliptic equation,
    then TFI. On T1 the answer is known, so the fallback must reach it; on
    T4 it must converge with the edge on the curve. */
@@ -280,11 +321,17 @@ START_TEST(jacobian_intersections)
 {
     t4_t t = t4_make(9, 7, 0);
     double e = jacobian_error(&t.p, 1, NULL, 0);
+    double ep = jacobian_error_in(&t.p, 1, NULL, 0, ESG_SPACE_PARAMETRIC);
     t.p->edge[ESG_IMAX].orthogonal = 1;
     double eo = jacobian_error(&t.p, 1, NULL, 0);
-    printf("Jacobian vs FD, T4 intersection edge: %.2e, orthogonal %.2e\n", e, eo);
+    double epo = jacobian_error_in(&t.p, 1, NULL, 0, ESG_SPACE_PARAMETRIC);
+    printf("Jacobian vs FD, T4 intersection edge: %.2e, orthogonal %.2e; parametric baseline "
+           "%.2e, orthogonal %.2e\n",
+           e, eo, ep, epo);
     ck_assert_double_lt(e, 1e-6);
     ck_assert_double_lt(eo, 1e-6);
+    ck_assert_double_lt(ep, 1e-6);
+    ck_assert_double_lt(epo, 1e-6);
     t4_free(&t);
 }
 END_TEST
@@ -718,6 +765,7 @@ static Suite *suite(void)
     tcase_add_test(tc, t1_polar_plane);
     tcase_add_test(tc, jacobian_intersections);
     tcase_add_test(tc, t4_wavy_edge);
+    tcase_add_test(tc, parametric_intersections);
     tcase_add_test(tc, elliptic_edges_start);
     tcase_add_test(tc, jacobian_floating);
     tcase_add_test(tc, split_saddle_matches_single_block);

@@ -466,13 +466,6 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
                               p->name, esg_edge_side_name(s));
                 goto fail;
             }
-            if (S->opt.space == ESG_SPACE_PARAMETRIC) {
-                esg_error_set(err, ESG_EINVAL,
-                              "solve: patch '%s' edge %s: the parametric baseline supports "
-                              "parameter-line edges only",
-                              p->name, esg_edge_side_name(s));
-                goto fail;
-            }
         }
         const size_t ck[4] = {0, (size_t)p->I - 1, n - (size_t)p->I, n - 1};
         for (int c = 0; c < 4; c++) {
@@ -890,34 +883,66 @@ static void edge_node(esg_system_t *S, size_t q, int s, int t, const stencil_t *
         cols[2] = c2;
         cols[3] = c2 + 1;
         nun = 4;
-        /* coincidence: rows base, base+1, c2 */
+        /* coincidence, on the real surfaces (also in the parametric
+           baseline, whose stencil data stand in for surface 1): rows base,
+           base+1, c2 */
+        const int param = S->opt.space == ESG_SPACE_PARAMETRIC;
+        const double *d1 = param ? p->d18 + 18 * esg_patch_side_node(p, s, t, 0) : dk;
         const size_t crow[3] = {base, base + 1, c2};
         for (int x = 0; x < 3; x++) {
-            R[crow[x]] = rk[x] - d2[x];
+            R[crow[x]] = d1[x] - d2[x];
             if (jac) {
-                TRIP(crow[x], base, dk[ESG_RU + x]);
-                TRIP(crow[x], base + 1, dk[ESG_RV + x]);
+                TRIP(crow[x], base, d1[ESG_RU + x]);
+                TRIP(crow[x], base + 1, d1[ESG_RV + x]);
                 TRIP(crow[x], c2, -d2[ESG_RU + x]);
                 TRIP(crow[x], c2 + 1, -d2[ESG_RV + x]);
             }
         }
         srow = c2 + 1;
-        double n1[3], n2[3], dn1[2][3], dn2[2][3], T[3];
-        normal_and_derivs(dk, n1, dn1);
-        normal_and_derivs(d2, n2, dn2);
-        cross3(n1, n2, T);
+        double T[3], dT[4][3];
+        if (param) {
+            /* the curve in surface 1's (u,v): N2 . dr = 0, so its direction
+               is (-rv1.N2, ru1.N2) */
+            double N2[3], dN2[2][3], t1[3], t2[3];
+            const double *ru1 = d1 + ESG_RU, *rv1 = d1 + ESG_RV;
+            cross3(d2 + ESG_RU, d2 + ESG_RV, N2);
+            for (int v = 0; v < 2; v++) {
+                cross3(d2 + (v ? ESG_RUV : ESG_RUU), d2 + ESG_RV, t1);
+                cross3(d2 + ESG_RU, d2 + (v ? ESG_RVV : ESG_RUV), t2);
+                for (int x = 0; x < 3; x++)
+                    dN2[v][x] = t1[x] + t2[x];
+            }
+            T[0] = -dot3(rv1, N2);
+            T[1] = dot3(ru1, N2);
+            T[2] = 0;
+            for (int v = 0; v < 2; v++) {
+                const double *drv = d1 + (v ? ESG_RVV : ESG_RUV), *dru = d1 + (v ? ESG_RUV : ESG_RUU);
+                dT[v][0] = -dot3(drv, N2);
+                dT[v][1] = dot3(dru, N2);
+                dT[v][2] = 0;
+                dT[2 + v][0] = -dot3(rv1, dN2[v]);
+                dT[2 + v][1] = dot3(ru1, dN2[v]);
+                dT[2 + v][2] = 0;
+            }
+        } else {
+            double n1[3], n2[3], dn1[2][3], dn2[2][3];
+            normal_and_derivs(dk, n1, dn1);
+            normal_and_derivs(d2, n2, dn2);
+            cross3(n1, n2, T);
+            for (int v = 0; v < 4; v++) {
+                if (v < 2)
+                    cross3(dn1[v], n2, dT[v]);
+                else
+                    cross3(n1, dn2[v - 2], dT[v]);
+            }
+        }
         Tl = sqrt(dot3(T, T));
         for (int x = 0; x < 3; x++)
             tv[x] = T[x] / Tl;
         for (int v = 0; v < 4; v++) {
-            double dT[3];
-            if (v < 2)
-                cross3(dn1[v], n2, dT);
-            else
-                cross3(n1, dn2[v - 2], dT);
-            const double tdT = dot3(tv, dT);
+            const double tdT = dot3(tv, dT[v]);
             for (int x = 0; x < 3; x++)
-                dt[v][x] = (dT[x] - tv[x] * tdT) / Tl;
+                dt[v][x] = (dT[v][x] - tv[x] * tdT) / Tl;
         }
     } else {
         const int fixed = e->kind == ESG_EDGE_ULINE ? 0 : 1;   /* which of u,v is fixed */
