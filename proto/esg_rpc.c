@@ -184,8 +184,10 @@ int esg_msg_decode(const esg_frame_t *frames, size_t nframes, esg_msg_t *m, esg_
         return 0;
     }
     const cJSON *code = cJSON_GetObjectItemCaseSensitive(error, "code");
-    if (!cJSON_IsObject(error) || !cJSON_IsNumber(code))
-        return esg_rpc_fault(f, ESG_RPC_INVALID_REQUEST, "\"error\" needs a numeric \"code\"");
+    if (!cJSON_IsObject(error) || !cJSON_IsNumber(code) ||
+        !(fabs(code->valuedouble) <= 2147483647.0) || code->valuedouble != floor(code->valuedouble))
+        return esg_rpc_fault(f, ESG_RPC_INVALID_REQUEST,
+                             "\"error\" needs an integer \"code\"");
     const cJSON *msg = cJSON_GetObjectItemCaseSensitive(error, "message");
     m->kind = ESG_MSG_ERROR;
     m->err_code = (int)code->valuedouble;

@@ -239,6 +239,27 @@ static void *make_router(void *ctx, const esg_server_opts_t *o, const char *secr
     return r;
 }
 
+/* The endpoints actually bound (ports resolved), one a line, written to a
+   temporary file and renamed so that a reader never sees half of it. */
+static int write_ready(const char *path, char ep[][256], size_t n)
+{
+    char tmp[PATH_MAX];
+    if (snprintf(tmp, sizeof tmp, "%s.tmp%ld", path, (long)getpid()) >= (int)sizeof tmp)
+        return -1;
+    FILE *fp = fopen(tmp, "w");
+    if (!fp)
+        return -1;
+    int bad = 0;
+    for (size_t k = 0; k < n; k++)
+        bad |= fprintf(fp, "%s\n", ep[k]) < 0;
+    bad |= fclose(fp) != 0;
+    if (bad || rename(tmp, path) != 0) {
+        unlink(tmp);
+        return -1;
+    }
+    return 0;
+}
+
 /* Socket-monitor events: disconnections, by fd. */
 static void serve_monitor(esg_server_t *srv, void *mon)
 {
@@ -277,29 +298,12 @@ static void serve_monitor(esg_server_t *srv, void *mon)
     }
 }
 
-/* The endpoints actually bound (ports resolved), one a line, written to a
-   temporary file and renamed so that a reader never sees half of it. */
-static int write_ready(const char *path, char ep[][256], size_t n)
-{
-    char tmp[PATH_MAX];
-    if (snprintf(tmp, sizeof tmp, "%s.tmp%ld", path, (long)getpid()) >= (int)sizeof tmp)
-        return -1;
-    FILE *fp = fopen(tmp, "w");
-    if (!fp)
-        return -1;
-    int bad = 0;
-    for (size_t k = 0; k < n; k++)
-        bad |= fprintf(fp, "%s\n", ep[k]) < 0;
-    bad |= fclose(fp) != 0;
-    if (bad || rename(tmp, path) != 0) {
-        unlink(tmp);
-        return -1;
-    }
-    return 0;
-}
-
-/* Drain up to `batch` messages of one socket into the server. */
-static void serve_router(esg_server_t *srv, void *router, esg_in_t *in)
+/* Drain up to ROUTER_BATCH messages of the ROUTER into the server. Before
+   each message the monitor is drained: a connection's DISCONNECTED event is
+   queued before its fd is closed, so before any message of a new connection
+   that reuses the fd; handling the events first keeps fds and peers
+   matched. */
+static void serve_router(esg_server_t *srv, void *router, void *mon, esg_in_t *in)
 {
     for (int k = 0; k < ROUTER_BATCH; k++) {
         int n = esg_in_recv(in, router, ZMQ_DONTWAIT);
@@ -309,6 +313,7 @@ static void serve_router(esg_server_t *srv, void *router, esg_in_t *in)
             esg_log(ESG_LOG_WARN, "receive failed: %s", zmq_strerror(errno));
             return;
         }
+        serve_monitor(srv, mon);
         esg_server_handle_fd(srv, esg_in_frames(in), esg_in_count(in), n == -2,
                              esg_in_srcfd(in));
     }
@@ -470,10 +475,10 @@ int esg_daemon_main(int argc, char **argv)
                 serve_worker(&srv, k, items[k + 1].socket, win);
         if (zap && (items[nw + 2].revents & ZMQ_POLLIN))
             esg_zap_serve(zap);
-        if (items[0].revents & ZMQ_POLLIN)
-            serve_router(&srv, router, in);
         if (items[nw + 1].revents & ZMQ_POLLIN)
             serve_monitor(&srv, mon);
+        if (items[0].revents & ZMQ_POLLIN)
+            serve_router(&srv, router, mon, in);
         double now = esg_rpc_now();
         if (now >= next_sweep) {
             esg_server_sweep(&srv);
