@@ -8,9 +8,10 @@
 set -eu
 BIN=${1:-./bin}
 T=$(mktemp -d /tmp/esg_valgrind_XXXXXX)
-trap 'kill $EPID 2>/dev/null || true; kill $DPID 2>/dev/null || true; rm -rf "$T"' EXIT
-EPID=0
-DPID=0
+EPID=
+DPID=
+# Only the children this script started, by pid.
+trap '[ -n "$EPID" ] && kill $EPID 2>/dev/null; [ -n "$DPID" ] && kill $DPID 2>/dev/null; rm -rf "$T"' EXIT
 EP="ipc://$T/esgd.sock"
 VG="valgrind --tool=memcheck --leak-check=full --show-leak-kinds=definite,indirect,possible \
     --errors-for-leak-kinds=definite,indirect,possible --error-exitcode=3 --track-fds=no"
@@ -29,6 +30,7 @@ start() {   # $1: log
 stop() {   # $1: log
     kill -TERM $DPID
     wait $DPID || { echo "esgd under valgrind exited $?"; cat "$T/$1"; exit 1; }
+    DPID=
     grep -E "definitely lost|indirectly lost|possibly lost|still reachable|ERROR SUMMARY|All heap" "$T/$1"
 }
 
@@ -45,7 +47,7 @@ done
 "$BIN/esg" --server "$EP" --timeout 300 --session-file "$T/lat.json" status > /dev/null
 kill $EPID 2>/dev/null || true
 wait $EPID 2>/dev/null || true
-EPID=0
+EPID=
 # The t0 session of esg solve expires (--session-idle 3); the lattice
 # session is kept alive by its status calls.
 for i in 1 2 3 4 5; do

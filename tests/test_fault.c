@@ -763,6 +763,57 @@ START_TEST(session_idle_expiry)
 END_TEST
 
 /* ================================================================== */
+/* Per-call timeouts and the limits hello reports                      */
+
+START_TEST(solve_timeout_and_limits)
+{
+    const char *extra[] = {"--solve-timeout", "1", "--max-frames", "77", "--max-patch-nodes",
+                           "5000", "--max-session-nodes", "9000", "--max-lattice-nodes", "4000",
+                           "--max-sessions", "12", "--max-queue", "5", "--session-idle", "600",
+                           "--handshake-ms", "3000", "--max-frame-bytes", "1048576", NULL};
+    start_daemon(extra);
+    esg_client_t *cl = connect_to(ep_ipc);
+    const cJSON *lim = cJSON_GetObjectItemCaseSensitive(esg_client_hello(cl), "limits");
+    struct {
+        const char *key;
+        double v;
+    } want[] = {{"max_frame_bytes", 1048576}, {"max_frames", 77},       {"max_patch_nodes", 5000},
+                {"max_session_nodes", 9000},  {"max_lattice_nodes", 4000}, {"max_sessions", 12},
+                {"max_queue", 5},             {"threads", 2},           {"max_concurrent_solves", 2},
+                {"eval_timeout", EVAL_TIMEOUT}, {"solve_timeout", 1},   {"session_idle", 600},
+                {"handshake_ms", 3000},       {"heartbeat_ms", 500},    {"heartbeat_timeout_ms", 1500}};
+    for (size_t k = 0; k < sizeof want / sizeof want[0]; k++)
+        ck_assert_msg(esg_client_num(lim, want[k].key) == want[k].v, "limits.%s = %g, not %g",
+                      want[k].key, esg_client_num(lim, want[k].key), want[k].v);
+    ck_assert(cJSON_IsNumber(cJSON_GetObjectItemCaseSensitive(lim, "eval_batch_max")));
+    ck_assert(cJSON_IsNumber(cJSON_GetObjectItemCaseSensitive(lim, "max_connections")));
+    ck_assert_str_eq(esg_client_str(esg_client_hello(cl), "security"), "none");
+    /* A solve that would take far longer is cut at --solve-timeout. */
+    esg_case_t *c = NULL;
+    esg_surface_t *surf = t2_surface(&c);
+    char sid[64], tok[64];
+    open_session(cl, sid, tok);
+    eng_t *e = calloc(1, sizeof *e);
+    e->define = 1;
+    e->delay_ms = 250;
+    eng_start(e, ep_tcp, sid, tok, surf);
+    cJSON *root = case_with_dims("examples/t2-p1.json", 33, 17);
+    send_case(cl, root);
+    double t0 = esg_rpc_now();
+    call_err(cl, "solve", NULL, ESG_RPC_TIMEOUT, "--solve-timeout");
+    double dt = esg_rpc_now() - t0;
+    ck_assert_msg(dt < 1.0 + 0.25 * 3 + 1.0, "the timeout took %.2f s", dt);
+    ck_assert_double_ge(stat_of(cl, "timeouts"), 1);
+    fprintf(stderr, "solve timeout 1 s: answered -32017 after %.2f s\n", dt);
+    eng_stop(e);
+    free(e);
+    cJSON_Delete(root);
+    esg_case_destroy(&c);
+    esg_client_destroy(&cl);
+}
+END_TEST
+
+/* ================================================================== */
 /* kill -9 and restart with --state-dir                                */
 
 START_TEST(kill9_restart_restores_state)
@@ -1146,6 +1197,7 @@ static Suite *fault_suite(void)
     tcase_add_test(tc, session_resume_after_reconnect);
     tcase_add_test(tc, session_isolation_without_token);
     tcase_add_test(tc, session_idle_expiry);
+    tcase_add_test(tc, solve_timeout_and_limits);
     tcase_add_test(tc, kill9_restart_restores_state);
     tcase_add_test(tc, curve_allow_list);
     tcase_add_test(tc, curve_options_checked);

@@ -268,9 +268,17 @@ START_TEST(sixty_four_clients)
             "(at its end %ld kB), after round 2 %ld kB\n",
             NCLIENTS, NREQUESTS, t, t2, NCLIENTS * NREQUESTS / t, tw, rss0, rss1, rss2, peak,
             rss3);
+#ifndef __SANITIZE_ADDRESS__
+    /* Not under ASan: its quarantine holds freed memory on purpose, so the
+       sanitizer build (whose daemon is ASan too) prints the figures only. */
     ck_assert_msg(rss2 <= rss1 + 8192, "RSS %ld kB after the sessions closed, baseline %ld kB",
                   rss2, rss1);
     ck_assert_msg(rss3 <= rss1 + 8192, "RSS %ld kB after round 2, baseline %ld kB", rss3, rss1);
+#else
+    /* Under ASan a second round must still not add to the first. */
+    ck_assert_msg(rss3 <= rss2 + 32768, "RSS %ld kB after round 2, %ld kB after round 1", rss3,
+                  rss2);
+#endif
     kill(daemon_pid, SIGTERM);
     int st = wait_exit(daemon_pid, 10);
     ck_assert_msg(st != -1 && WIFEXITED(st) && WEXITSTATUS(st) == 0, "esgd did not stop cleanly");
