@@ -28,4 +28,4 @@ for s in $(ls server/core/*.c proto/*.c server/*.c | grep -v esgd_main.c) tests/
 done
 $CC -fsanitize=fuzzer,address,undefined -o "$OUT/fuzz_rpc" $OBJS $LIBS -lm -pthread
 ASAN_OPTIONS=detect_leaks=1 "$OUT/fuzz_rpc" -runs="$RUNS" -timeout=10 -max_len=65536 \
-    -print_final_stats=1 "$OUT/corpus" tests/fuzz/corpus
+    -print_final_stats=1 -artifact_prefix="$OUT/" "$OUT/corpus" tests/fuzz/corpus
