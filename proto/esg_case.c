@@ -574,8 +574,8 @@ fail:
 esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solve_opts_t *opt,
                                     esg_error_t *err)
 {
-    static const char *const keys[] = {"space", "tol", "max_iter", "max_backtrack",
-                                       "freeze_tol", NULL};
+    static const char *const keys[] = {"space",    "tol",        "max_iter", "max_backtrack",
+                                       "freeze_tol", "chord", "sequencing", NULL};
     esg_solve_opts_default(opt);
     if (!obj)
         return ESG_OK;
@@ -603,6 +603,25 @@ esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solv
         return st;
     opt->max_iter = (int)mi;
     opt->max_backtrack = (int)mb;
+    int chord = opt->chord;
+    if ((st = esg_json_get_bool(obj, "chord", path, 0, &chord, err)) != ESG_OK)
+        return st;
+    opt->chord = chord;
+    const char *seq = NULL;
+    if ((st = esg_json_get_string(obj, "sequencing", path, 0, 32, &seq, err)) != ESG_OK)
+        return st;
+    if (seq) {
+        if (strcmp(seq, "auto") == 0)
+            opt->sequencing = -1;
+        else if (strcmp(seq, "on") == 0)
+            opt->sequencing = 1;
+        else if (strcmp(seq, "off") == 0)
+            opt->sequencing = 0;
+        else
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s.sequencing: must be \"auto\", \"on\" or \"off\", got '%s'",
+                                 path, seq);
+    }
     return ESG_OK;
 }
 
