@@ -211,8 +211,12 @@ int esg_run_main(int argc, char **argv)
         goto done;
     }
     if (st == ESG_ENOCONV) {
-        fprintf(stderr, PROG ": %s: did not converge in %d iterations (solver.max_iter): %s\n",
-                case_path, res.iterations, err.msg);
+        if (res.iterations >= c->opt.max_iter)
+            fprintf(stderr, PROG ": %s: did not converge in %d iterations (solver.max_iter): %s\n",
+                    case_path, res.iterations, err.msg);
+        else
+            fprintf(stderr, PROG ": %s: did not converge after %d iterations: %s\n", case_path,
+                    res.iterations, err.msg);
         goto done;
     }
     rc = 0;

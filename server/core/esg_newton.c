@@ -146,7 +146,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     if (opt->seq_level == 0)
         res->residual0 = resid;
     res->residual = resid;
-    int have_factor = 0, force_factor = 0, it = 0;
+    int have_factor = 0, force_factor = 0, it = 0, stalls = 0;
 
     for (;;) {
         if (esg_test_residual(resid, opt->tol) && frozen) {
@@ -242,6 +242,23 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
                 accepted = 1;
                 break;
             }
+        }
+        /* steps cut below 2^-10 of the Newton step, or taken without a
+           decrease, eight times running: stagnation */
+        stalls = accepted && !info.chord && lambda < 1.0 / 1024 ? stalls + 1 : 0;
+        if (stalls >= 8) {
+            /* a stationary point of the merit that is not a solution: going on
+               cannot help, and saying so beats max_iter useless iterations */
+            st = esg_error_set(err, ESG_ENOCONV,
+                               "solve: Newton stagnated at a scaled residual of %.3g after %d "
+                               "iterations (eight steps running cut below 1/1024 of the Newton "
+                               "step): the equations may have no solution near this grid "
+                               "(strong control functions, or edge curves too sharp for the "
+                               "node count)",
+                               resid, it);
+            esg_error_t ignore = {0};
+            esg_system_set_x(S, x, &ignore);   /* the grid of the last iterate */
+            goto done;
         }
         if (!accepted && info.chord) {
             /* the old factorization no longer contracts: back, and refactor */
