@@ -29,14 +29,26 @@ CHECK_LIBS = $(call memo,CHECK_LIBS,pkg-config --libs check)
 
 CPPFLAGS := -Iserver/core -Iserver -Iproto -Iclient -I/usr/include/suitesparse \
             -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE
-CFLAGS_ALL = -std=c11 $(OPT) $(WARN) -pthread -MMD -MP $(PKG_CFLAGS) $(CFLAGS)
+CFLAGS_ALL = -std=c11 $(OPT) $(WARN) -pthread -MMD -MP $(PKG_CFLAGS) $(HYPRE_CPPFLAGS) $(CFLAGS)
 # OpenBLAS is named before UMFPACK so that its BLAS symbols bind first.
 LA_LIBS := -Wl,--no-as-needed -lopenblas -Wl,--as-needed -lumfpack -lamd -lsuitesparseconfig
 # Debian's libcgns-dev ships no pkg-config file.
 CGNS_LIBS := -lcgns
-LDLIBS_ALL = $(PKG_LIBS) $(CGNS_LIBS) $(LA_LIBS) -lm -pthread $(LDFLAGS)
+LDLIBS_ALL = $(PKG_LIBS) $(CGNS_LIBS) $(HYPRE_LIBS) $(LA_LIBS) -lm -pthread $(LDFLAGS)
 
-CORE_SRC   := $(wildcard server/core/*.c)
+# Krylov-AMG inside Newton (hypre's GMRES + BoomerAMG, esg_linsolve_hypre.c):
+# on by default (Debian's libhypre-dev, OpenMPI with it; scripts/deps.sh
+# installs them); HYPRE=0 builds without it (direct solver only).
+HYPRE ?= 1
+ifeq ($(HYPRE),1)
+# -isystem: hypre's and MPI's headers are not -Wstrict-prototypes clean.
+HYPRE_CPPFLAGS = -DESG_WITH_HYPRE -isystem /usr/include/hypre \
+                 $(call memo,MPI_CFLAGS,pkg-config --cflags ompi-c | sed 's/-I/-isystem /g')
+HYPRE_LIBS     = -lHYPRE $(call memo,MPI_LIBS,pkg-config --libs ompi-c)
+endif
+
+CORE_SRC   := $(filter-out $(if $(filter 1,$(HYPRE)),,server/core/esg_linsolve_hypre.c),\
+                $(wildcard server/core/*.c))
 PROTO_SRC  := $(wildcard proto/*.c)
 SERVER_SRC := $(filter-out server/esgd_main.c,$(wildcard server/*.c))
 CLIENT_SRC := $(wildcard client/lib/*.c)

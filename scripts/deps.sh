@@ -24,6 +24,8 @@ need_pc cairo libcairo2-dev
 need_file /usr/include/cgnslib.h libcgns-dev
 # cgnscheck (tests/test_cgns validates every file it writes) is in cgns-convert.
 need_file /usr/bin/cgnscheck cgns-convert
+# hypre (GMRES + BoomerAMG inside Newton; pulls in OpenMPI): skip with HYPRE=0.
+[ "${HYPRE:-1}" = 0 ] || need_file /usr/include/hypre/HYPRE.h libhypre-dev
 # tests/test_python runs client/python/esg_engine.py with Debian's python3
 # (not a python3 on PATH, which may be pyenv's) and its pyzmq.
 need_file /usr/bin/python3 python3

@@ -135,6 +135,7 @@ esg_status esg_lin_hypre_setup(void *state, const esg_triplets_t *T, double *t_s
 esg_status esg_lin_hypre_solve(void *state, double *x, const double *b, double rtol, int *its,
                                esg_error_t *err);
 size_t esg_lin_hypre_nnz(const void *state);
+void esg_lin_hypre_set_scale(void *state, const double *w);
 #endif
 
 int esg_lin_available(esg_linear kind)
@@ -216,4 +217,14 @@ size_t esg_lin_nnz(const esg_lin_t *L)
         return esg_lin_hypre_nnz(L->iter);
 #endif
     return L->direct.Ap ? (size_t)L->direct.Ap[L->direct.n] : 0;
+}
+
+void esg_lin_set_scale(esg_lin_t *L, const double *w)
+{
+#ifdef ESG_WITH_HYPRE
+    if (L->kind == ESG_LINEAR_KRYLOV)
+        esg_lin_hypre_set_scale(L->iter, w);
+#endif
+    (void)L;
+    (void)w;
 }

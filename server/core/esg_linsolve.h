@@ -28,9 +28,16 @@ esg_status esg_lin_setup(esg_lin_t *self, const esg_triplets_t *T, double *t_sym
 /* Solve A x = b with the last matrix set up. Iterative backends stop at a
    residual below rtol |b| (Newton's forcing term) and report their
    iterations in *its (may be NULL); the direct backend ignores rtol and
-   reports 0. */
+   reports 0. An iterative backend that cannot meet rtol (or, in setup,
+   cannot build its preconditioner) returns ESG_ENOCONV: Newton then redoes
+   the step with the direct solver (esg_solve_result_t.lin_fallbacks). */
 esg_status esg_lin_solve(esg_lin_t *self, double *x, const double *b, double rtol, int *its,
                          esg_error_t *err);
+
+/* Row weights w[n] (borrowed; must outlive the solver; NULL: the backend's
+   own row equilibration): iterative backends solve diag(w) A x = diag(w) b,
+   so that rtol is measured in the weighted norm of Newton's merit. */
+void esg_lin_set_scale(esg_lin_t *self, const double *w);
 
 /* Nonzeros of the matrix (after the first setup). */
 size_t esg_lin_nnz(const esg_lin_t *self);

@@ -84,6 +84,26 @@ static esg_status push_hist(esg_solve_result_t *res, const esg_iter_t *it, size_
     return ESG_OK;
 }
 
+/* The Krylov backend could not set up its preconditioner or meet the
+   forcing term: that step is never taken; the direct solver, set up on the
+   same matrix T, replaces it for the rest of this level (counted in
+   res->lin_fallbacks). */
+static esg_status fallback_direct(esg_lin_t **L, size_t n, const esg_triplets_t *T,
+                                  esg_iter_t *info, esg_solve_result_t *res, esg_error_t *err)
+{
+    esg_lin_destroy(L);
+    res->lin_fallbacks++;
+    if (!(*L = esg_lin_new(ESG_LINEAR_DIRECT, (long)n, err)))
+        return err ? err->status : ESG_ENOMEM;
+    double ts, tn;
+    esg_status st = esg_lin_setup(*L, T, &ts, &tn, err);
+    info->t_symbolic += ts;
+    info->t_numeric += tn;
+    info->forcing = 0;
+    res->nnz = esg_lin_nnz(*L);
+    return st;
+}
+
 /* One level of damped Newton from the patches' current grid. */
 static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_shared_t *shared,
                          size_t nshared, const esg_solve_opts_t *opt, esg_progress_fn progress,
@@ -121,7 +141,11 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         st = err ? err->status : ESG_EINVAL;
         goto done;
     }
-    const int krylov = kind == ESG_LINEAR_KRYLOV;
+    int krylov = kind == ESG_LINEAR_KRYLOV;
+    if (krylov)
+        esg_lin_set_scale(L, S->rscale);   /* rtol in the merit's norm */
+    if (opt->seq_level == 0)
+        res->linear = kind;
     double eta = 0.1, merit_prev = 0;   /* Eisenstat-Walker forcing (choice 2) */
     esg_system_get_x(S, x);
 
@@ -170,7 +194,12 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
             if ((st = esg_system_eval(S, R, &T, err)) != ESG_OK)
                 break;
             info.t_assemble += now() - t0;
-            if ((st = esg_lin_setup(L, &T, &info.t_symbolic, &info.t_numeric, err)) != ESG_OK)
+            st = esg_lin_setup(L, &T, &info.t_symbolic, &info.t_numeric, err);
+            if (st == ESG_ENOCONV && krylov) {
+                krylov = 0;
+                st = fallback_direct(&L, n, &T, &info, res, err);
+            }
+            if (st != ESG_OK)
                 break;
             have_factor = 1;
             if (opt->seq_level == 0)
@@ -183,19 +212,36 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
             rhs[r] = -R[r];
         if (krylov) {
             /* Eisenstat-Walker choice 2: eta = 0.9 (|F_k| / |F_k-1|)^2, with
-               the safeguard 0.9 eta_prev^2 and bounds [1e-12, 0.5] */
+               the safeguard 0.9 eta_prev^2 and bounds [1e-12, 0.01] (0.5
+               stagnates on examples/t5-manual, strong manual control; 0.1
+               converges there to another solution, 0.14 away); while
+               automatic control is recomputed the step is solved to 1e-9:
+               the control differentiates the grid twice, so the error an
+               inexact step leaves comes back amplified (T5 129^2: eta
+               1e-3 stalls at 1e-6, 1e-6 takes 23 iterations, 1e-9 19 as
+               the direct solver) */
             const double m = sqrt(merit(S, R));
             if (merit_prev > 0) {
                 double e = 0.9 * (m / merit_prev) * (m / merit_prev), sg = 0.9 * eta * eta;
                 eta = sg > 0.1 && sg > e ? sg : e;
             }
-            eta = fmin(0.5, fmax(1e-12, eta));
+            eta = fmin(0.01, fmax(1e-12, eta));
+            if (!frozen)
+                eta = fmin(eta, 1e-9);
             merit_prev = m;
             info.forcing = eta;
             memset(dx, 0, n * sizeof *dx);
         }
-        if ((st = esg_lin_solve(L, dx, rhs, eta, &info.lin_its, err)) != ESG_OK)
+        st = esg_lin_solve(L, dx, rhs, eta, &info.lin_its, err);
+        if (st == ESG_ENOCONV && krylov) {
+            krylov = 0;
+            if ((st = fallback_direct(&L, n, &T, &info, res, err)) == ESG_OK)
+                st = esg_lin_solve(L, dx, rhs, 0, NULL, err);
+        }
+        if (st != ESG_OK)
             break;
+        if (opt->seq_level == 0)
+            res->lin_its += info.lin_its;
         info.t_solve = now() - t0;
 
         size_t o = 0;

@@ -81,6 +81,11 @@ typedef struct {
     int factorizations;  /* numeric factorizations on the finest level          */
     int levels;          /* grid-sequencing levels used (1 = none)              */
     int coarse_iterations; /* Newton iterations on all coarser levels           */
+    esg_linear linear;   /* linear solver of the finest level's first step      */
+    long lin_its;        /* Krylov iterations, finest level (0: direct)         */
+    int lin_fallbacks;   /* Krylov solves that failed (no convergence) and were */
+                         /* redone by the direct solver, which then kept the    */
+                         /* rest of that level; every level counts (0: none)    */
     int seq_abandoned;   /* coarse levels that did not converge, after which   */
                          /* the next finer level started from its own grid     */
     double t_eval, t_assemble, t_symbolic, t_numeric, t_solve, t_total; /* sums */

@@ -1,0 +1,495 @@
+/* esg_linsolve_hypre.c: the iterative backend of esg_linsolve.h: hypre's
+   GMRES preconditioned by one V-cycle of BoomerAMG set up for the
+   two-unknown system (2 functions, interleaved (u,v) columns, nodal
+   coarsening), on one process (MPI_COMM_SELF).
+
+   MPI and threads: hypre 2.26 as Debian builds it calls MPI even on one
+   process, so MPI must be initialized. The first solver made initializes
+   it (MPI_Init_thread, MPI_THREAD_MULTIPLE asked, SERIALIZED needed) unless
+   the program already did (PETSc under mpirun), and finalizes it at exit
+   if it did it. hypre itself keeps global state (its error flag, its
+   handle), so every hypre call in the process is serialized by one mutex:
+   the daemon's concurrent Krylov solves take turns in the linear solver;
+   the rest of Newton (assembly, line search) still runs in parallel.
+
+   Two row scalings. BoomerAMG is built on the row-equilibrated matrix
+   E A (each row divided by its largest entry): the grid system mixes rows
+   of very different sizes (interior and edge equations), which AMG's
+   strength measure dislikes. GMRES runs on W A x = W b with W Newton's
+   residual weights (esg_lin_set_scale), so that the forcing term is met
+   in the norm of Newton's merit; measured in the equilibrated norm
+   instead, inexact Newton stalls under automatic control (T5: residual
+   1e-5 after 50 iterations at rtol 1e-3). The preconditioner of W A is
+   the V-cycle for E A applied to E W^-1 r, exact when the V-cycle is. */
+#include "esg_linsolve.h"
+
+#include <math.h>
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include <mpi.h>
+#include <HYPRE.h>
+#include <HYPRE_IJ_mv.h>
+#include <HYPRE_krylov.h>
+#include <HYPRE_parcsr_ls.h>
+#include <_hypre_parcsr_mv.h>   /* hypre_ParVectorLocalVector, hypre_VectorData */
+
+/* The declarations esg_linsolve.c calls (not a public header: only it). */
+void *esg_lin_hypre_new(long n, esg_error_t *err);
+void esg_lin_hypre_free(void *state);
+esg_status esg_lin_hypre_setup(void *state, const esg_triplets_t *T, double *t_sym,
+                               double *t_num, esg_error_t *err);
+esg_status esg_lin_hypre_solve(void *state, double *x, const double *b, double rtol, int *its,
+                               esg_error_t *err);
+size_t esg_lin_hypre_nnz(const void *state);
+void esg_lin_hypre_set_scale(void *state, const double *w);
+
+/* Krylov and AMG settings, measured (bench_scale; wing 513^2 and saddle
+   257^2): HMIS + ext+i with one level of aggressive coarsening and l1-GS
+   was the fastest of HMIS/PMIS/Falgout, relax 3/6/8, nodal 0/1/4, strong
+   0.25/0.5 that never missed the forcing term. */
+enum {
+    KDIM = 50,          /* GMRES restart                                     */
+    MAX_ITS = 400,      /* GMRES iteration limit before the step fails       */
+    COARSEN = 10,       /* HMIS                                              */
+    INTERP = 6,         /* extended+i                                        */
+    PMAX = 4,           /* interpolation truncation: elements per row        */
+    RELAX = 8,          /* l1-scaled hybrid symmetric Gauss-Seidel           */
+    NODAL = 4,          /* nodal strength: row-sum norm of the 2x2 blocks    */
+    AGG_LEVELS = 1,     /* aggressive-coarsening levels                      */
+};
+static const double STRONG = 0.5;   /* strength threshold                    */
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static pthread_mutex_t hypre_lock = PTHREAD_MUTEX_INITIALIZER;
+static pthread_once_t hypre_once = PTHREAD_ONCE_INIT;
+static int hypre_ready;      /* MPI and hypre initialized                  */
+static int mpi_ours;         /* we called MPI_Init_thread                  */
+
+static void hypre_finish(void)
+{
+    pthread_mutex_lock(&hypre_lock);
+    HYPRE_Finalize();
+    int fin = 0;
+    MPI_Finalized(&fin);
+    if (mpi_ours && !fin)
+        MPI_Finalize();
+    hypre_ready = 0;
+    pthread_mutex_unlock(&hypre_lock);
+}
+
+static void hypre_start(void)
+{
+    int init = 0, provided = 0;
+    MPI_Initialized(&init);
+    if (!init) {
+        if (MPI_Init_thread(NULL, NULL, MPI_THREAD_MULTIPLE, &provided) != MPI_SUCCESS)
+            return;
+        mpi_ours = 1;
+    } else {
+        MPI_Query_thread(&provided);
+    }
+    if (provided < MPI_THREAD_SERIALIZED && mpi_ours)
+        return;   /* hypre would be called from several threads: refuse */
+    if (HYPRE_Init() != 0)
+        return;
+    hypre_ready = 1;
+    if (mpi_ours)
+        atexit(hypre_finish);
+}
+
+/* The hypre state: the matrix pattern in CSR, built once from the triplets
+   (the triplet sequence is the same every Newton iteration). */
+typedef struct {
+    long n;                  /* order                                       */
+    HYPRE_Int *rowptr;       /* [n+1] CSR row pointers                      */
+    HYPRE_Int *ncols;        /* [n] entries per row                         */
+    HYPRE_BigInt *colind;    /* [nnz] column indices                        */
+    HYPRE_BigInt *rows;      /* [n] 0..n-1                                  */
+    double *val;             /* [nnz] values (equilibrated)                 */
+    double *rs;              /* [n] equilibration E: 1 / max_j |a_ij|       */
+    double *ew;              /* [n] E / W (1 without weights)               */
+    double *val2;            /* [nnz] values of W A (weights set)           */
+    double *work;            /* [n] scaled right-hand side                  */
+    size_t *map;             /* [nz + n] triplet (then diagonal) -> CSR slot */
+    size_t *diag;            /* [n] CSR slot of a_rr                         */
+    size_t nz;               /* triplets in the pattern                     */
+    const double *w;         /* [n] borrowed row weights, or NULL           */
+    HYPRE_IJMatrix A, WA;    /* E A (AMG); W A (GMRES), or NULL: E A        */
+    HYPRE_IJVector b, x, t;  /* t: the preconditioner's scaled input        */
+    HYPRE_Solver amg, gmres;
+} hyp_t;
+
+static void hyp_release(hyp_t *H)
+{
+    if (H->gmres)
+        HYPRE_ParCSRGMRESDestroy(H->gmres);
+    if (H->amg)
+        HYPRE_BoomerAMGDestroy(H->amg);
+    if (H->A)
+        HYPRE_IJMatrixDestroy(H->A);
+    if (H->WA)
+        HYPRE_IJMatrixDestroy(H->WA);
+    H->gmres = H->amg = NULL;
+    H->A = H->WA = NULL;
+}
+
+void *esg_lin_hypre_new(long n, esg_error_t *err)
+{
+    pthread_once(&hypre_once, hypre_start);
+    if (!hypre_ready) {
+        esg_error_set(err, ESG_EINVAL,
+                      "solve: MPI/hypre could not be initialized (or MPI is not thread-safe "
+                      "here) for the Krylov solver");
+        return NULL;
+    }
+    if (n <= 0 || n > 0x7fffffffL) {
+        esg_error_set(err, ESG_EINVAL, "solve: %ld unknowns is out of range for hypre", n);
+        return NULL;
+    }
+    hyp_t *H = calloc(1, sizeof *H);
+    if (!H) {
+        esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
+        return NULL;
+    }
+    H->n = n;
+    return H;
+}
+
+void esg_lin_hypre_free(void *state)
+{
+    hyp_t *H = state;
+    if (!H)
+        return;
+    pthread_mutex_lock(&hypre_lock);
+    hyp_release(H);
+    if (H->b)
+        HYPRE_IJVectorDestroy(H->b);
+    if (H->x)
+        HYPRE_IJVectorDestroy(H->x);
+    if (H->t)
+        HYPRE_IJVectorDestroy(H->t);
+    pthread_mutex_unlock(&hypre_lock);
+    free(H->rowptr);
+    free(H->ncols);
+    free(H->colind);
+    free(H->rows);
+    free(H->val);
+    free(H->rs);
+    free(H->ew);
+    free(H->val2);
+    free(H->work);
+    free(H->map);
+    free(H->diag);
+    free(H);
+}
+
+/* The CSR pattern of the triplets plus every diagonal entry, columns
+   sorted within rows, duplicates merged; map[k] = the slot of triplet k,
+   diag[r] the slot of a_rr. */
+#define ROW(k) ((k) < nz ? T->row[k] : (long)((k) - nz))
+#define COL(k) ((k) < nz ? T->col[k] : (long)((k) - nz))
+static esg_status build_pattern(hyp_t *H, const esg_triplets_t *T, esg_error_t *err)
+{
+    const long n = H->n;
+    const size_t nz = T->nz, ne = nz + (size_t)n;
+    size_t *cnt = calloc((size_t)n + 1, sizeof *cnt), *perm = malloc(ne * sizeof *perm);
+    H->map = malloc(ne * sizeof *H->map);
+    H->diag = malloc((size_t)n * sizeof *H->diag);
+    H->rowptr = malloc(((size_t)n + 1) * sizeof *H->rowptr);
+    H->ncols = malloc((size_t)n * sizeof *H->ncols);
+    H->rows = malloc((size_t)n * sizeof *H->rows);
+    H->rs = malloc((size_t)n * sizeof *H->rs);
+    H->ew = malloc((size_t)n * sizeof *H->ew);
+    H->work = malloc((size_t)n * sizeof *H->work);
+    esg_status st = ESG_OK;
+    if (!cnt || !perm || !H->map || !H->diag || !H->rowptr || !H->ncols || !H->rows || !H->rs ||
+        !H->ew || !H->work) {
+        st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
+        goto done;
+    }
+    for (size_t k = 0; k < ne; k++) {
+        if (ROW(k) < 0 || ROW(k) >= n || COL(k) < 0 || COL(k) >= n) {
+            st = esg_error_set(err, ESG_EINVAL, "solve: matrix entry out of range");
+            goto done;
+        }
+        cnt[ROW(k) + 1]++;
+    }
+    for (long r = 0; r < n; r++)
+        cnt[r + 1] += cnt[r];
+    /* bucket the entries by row, then insertion-sort each row by column */
+    {
+        size_t *next = malloc((size_t)n * sizeof *next);
+        if (!next) {
+            st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
+            goto done;
+        }
+        memcpy(next, cnt, (size_t)n * sizeof *next);
+        for (size_t k = 0; k < ne; k++)
+            perm[next[ROW(k)]++] = k;
+        free(next);
+    }
+    size_t slots = 0;
+    for (long r = 0; r < n; r++) {
+        size_t a = cnt[r], e = cnt[r + 1];
+        for (size_t i = a + 1; i < e; i++) {
+            size_t k = perm[i], j = i;
+            for (; j > a && COL(perm[j - 1]) > COL(k); j--)
+                perm[j] = perm[j - 1];
+            perm[j] = k;
+        }
+        H->rowptr[r] = (HYPRE_Int)slots;
+        for (size_t i = a; i < e; i++) {
+            if (i == a || COL(perm[i]) != COL(perm[i - 1]))
+                slots++;
+            H->map[perm[i]] = slots - 1;
+        }
+        if (slots > 0x7fffffff) {
+            st = esg_error_set(err, ESG_EINVAL, "solve: too many nonzeros for hypre");
+            goto done;
+        }
+        H->ncols[r] = (HYPRE_Int)(slots - H->rowptr[r]);
+        H->rows[r] = (HYPRE_BigInt)r;
+    }
+    H->rowptr[n] = (HYPRE_Int)slots;
+    H->colind = malloc(slots * sizeof *H->colind);
+    H->val = malloc(slots * sizeof *H->val);
+    if (!H->colind || !H->val) {
+        st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
+        goto done;
+    }
+    for (size_t k = 0; k < ne; k++)
+        H->colind[H->map[k]] = (HYPRE_BigInt)COL(k);
+    for (long r = 0; r < n; r++)
+        H->diag[r] = H->map[nz + (size_t)r];
+    H->nz = nz;
+done:
+    free(cnt);
+    free(perm);
+    return st;
+}
+#undef ROW
+#undef COL
+
+static esg_status make_vector(HYPRE_IJVector *v, long n)
+{
+    if (HYPRE_IJVectorCreate(MPI_COMM_SELF, 0, (HYPRE_BigInt)(n - 1), v) ||
+        HYPRE_IJVectorSetObjectType(*v, HYPRE_PARCSR) || HYPRE_IJVectorInitialize(*v) ||
+        HYPRE_IJVectorAssemble(*v))
+        return ESG_ENOMEM;
+    return ESG_OK;
+}
+
+/* An IJ matrix of the pattern with values val. */
+static esg_status make_matrix(const hyp_t *H, HYPRE_IJMatrix *A, const double *val)
+{
+    const long n = H->n;
+    HYPRE_Int *offd = calloc((size_t)n, sizeof *offd);
+    if (!offd)
+        return ESG_ENOMEM;
+    int bad = HYPRE_IJMatrixCreate(MPI_COMM_SELF, 0, (HYPRE_BigInt)(n - 1), 0,
+                                   (HYPRE_BigInt)(n - 1), A) ||
+              HYPRE_IJMatrixSetObjectType(*A, HYPRE_PARCSR) ||
+              HYPRE_IJMatrixSetDiagOffdSizes(*A, H->ncols, offd) ||
+              HYPRE_IJMatrixInitialize(*A) ||
+              HYPRE_IJMatrixSetValues(*A, (HYPRE_Int)n, H->ncols, H->rows, H->colind, val) ||
+              HYPRE_IJMatrixAssemble(*A);
+    free(offd);
+    return bad ? ESG_EINVAL : ESG_OK;
+}
+
+/* GMRES' preconditioner for W A: z = V-cycle(E A) applied to E W^-1 r.
+   BoomerAMG is set up beforehand on E A, so the setup hook does nothing. */
+static HYPRE_Int precond_setup(HYPRE_Solver s, HYPRE_ParCSRMatrix A, HYPRE_ParVector r,
+                               HYPRE_ParVector z)
+{
+    (void)s, (void)A, (void)r, (void)z;
+    return 0;
+}
+
+static HYPRE_Int precond_solve(HYPRE_Solver s, HYPRE_ParCSRMatrix A, HYPRE_ParVector r,
+                               HYPRE_ParVector z)
+{
+    hyp_t *H = (hyp_t *)s;
+    HYPRE_ParCSRMatrix pA;
+    HYPRE_ParVector pt;
+    (void)A;
+    HYPRE_IJMatrixGetObject(H->A, (void **)&pA);
+    HYPRE_IJVectorGetObject(H->t, (void **)&pt);
+    const double *rv = hypre_VectorData(hypre_ParVectorLocalVector(r));
+    double *tv = hypre_VectorData(hypre_ParVectorLocalVector(pt));
+    for (long i = 0; i < H->n; i++)
+        tv[i] = rv[i] * H->ew[i];   /* t = E W^-1 r */
+    HYPRE_ParVectorSetConstantValues(z, 0.0);
+    return HYPRE_BoomerAMGSolve(H->amg, pA, pt, z);
+}
+
+static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym, double *t_num,
+                               esg_error_t *err)
+{
+    const long n = H->n;
+    double t0 = now();
+    esg_status st;
+    *t_sym = 0;
+    if (!H->map) {
+        if ((st = build_pattern(H, T, err)) != ESG_OK)
+            return st;
+        if (make_vector(&H->b, n) != ESG_OK || make_vector(&H->x, n) != ESG_OK ||
+            make_vector(&H->t, n) != ESG_OK)
+            return esg_error_set(err, ESG_ENOMEM, "solve: hypre could not make its vectors");
+        *t_sym = now() - t0;
+        t0 = now();
+    } else if (T->nz != H->nz) {
+        return esg_error_set(err, ESG_EINVAL, "solve: matrix pattern changed");
+    }
+    if (H->w && !H->val2 && !(H->val2 = malloc((size_t)H->rowptr[n] * sizeof *H->val2)))
+        return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
+    /* values: duplicates summed, then each row divided by its largest entry */
+    memset(H->val, 0, (size_t)H->rowptr[n] * sizeof *H->val);
+    for (size_t k = 0; k < T->nz; k++)
+        H->val[H->map[k]] += T->val[k];
+    for (long r = 0; r < n; r++) {
+        double m = 0;
+        for (HYPRE_Int s = H->rowptr[r]; s < H->rowptr[r + 1]; s++)
+            m = fmax(m, fabs(H->val[s]));
+        if (!(m > 0) || !isfinite(m))
+            return esg_error_set(err, m > 0 ? ESG_EINVAL : ESG_ESINGULAR,
+                                 "solve: row %ld of the Newton matrix is %s", r,
+                                 m > 0 ? "not finite" : "zero");
+        H->rs[r] = 1.0 / m;
+        H->ew[r] = H->w ? H->rs[r] / H->w[r] : 1.0;
+        for (HYPRE_Int s = H->rowptr[r]; s < H->rowptr[r + 1]; s++) {
+            if (H->val2)
+                H->val2[s] = H->val[s] * H->w[r];
+            H->val[s] *= H->rs[r];
+        }
+        /* constraint rows (intersection and orthogonal edges) can have no
+           diagonal, which BoomerAMG's smoothers cannot take: the matrix
+           the preconditioner is built from gets 1 there (GMRES still solves
+           the true system) */
+        if (fabs(H->val[H->diag[r]]) < 1e-8)
+            H->val[H->diag[r]] = 1.0;
+    }
+    /* fresh IJ matrices, preconditioner and Krylov solver per Newton matrix */
+    hyp_release(H);
+    HYPRE_ParCSRMatrix pA, pW;
+    HYPRE_ParVector pb, px;
+    if (make_matrix(H, &H->A, H->val) != ESG_OK ||
+        (H->val2 && make_matrix(H, &H->WA, H->val2) != ESG_OK)) {
+        HYPRE_ClearAllErrors();
+        return esg_error_set(err, ESG_EINVAL, "solve: hypre could not assemble the matrix");
+    }
+    HYPRE_IJMatrixGetObject(H->A, (void **)&pA);
+    HYPRE_IJMatrixGetObject(H->WA ? H->WA : H->A, (void **)&pW);
+    HYPRE_IJVectorGetObject(H->b, (void **)&pb);
+    HYPRE_IJVectorGetObject(H->x, (void **)&px);
+
+    HYPRE_BoomerAMGCreate(&H->amg);
+    HYPRE_BoomerAMGSetNumFunctions(H->amg, 2);   /* (u,v) interleaved: dof = column mod 2 */
+    HYPRE_BoomerAMGSetNodal(H->amg, NODAL);
+    HYPRE_BoomerAMGSetCoarsenType(H->amg, COARSEN);
+    HYPRE_BoomerAMGSetInterpType(H->amg, INTERP);
+    HYPRE_BoomerAMGSetPMaxElmts(H->amg, PMAX);
+    HYPRE_BoomerAMGSetStrongThreshold(H->amg, STRONG);
+    HYPRE_BoomerAMGSetRelaxType(H->amg, RELAX);
+    HYPRE_BoomerAMGSetAggNumLevels(H->amg, AGG_LEVELS);
+    HYPRE_BoomerAMGSetMaxIter(H->amg, 1);   /* a preconditioner: one V-cycle */
+    HYPRE_BoomerAMGSetTol(H->amg, 0.0);
+    HYPRE_BoomerAMGSetPrintLevel(H->amg, 0);
+
+    HYPRE_ParCSRGMRESCreate(MPI_COMM_SELF, &H->gmres);
+    HYPRE_GMRESSetKDim(H->gmres, KDIM);
+    HYPRE_GMRESSetMaxIter(H->gmres, MAX_ITS);
+    HYPRE_GMRESSetPrintLevel(H->gmres, 0);
+    HYPRE_GMRESSetLogging(H->gmres, 0);
+    HYPRE_GMRESSetPrecond(H->gmres, (HYPRE_PtrToSolverFcn)precond_solve,
+                          (HYPRE_PtrToSolverFcn)precond_setup, (HYPRE_Solver)H);
+    HYPRE_Int herr = HYPRE_BoomerAMGSetup(H->amg, pA, pb, px);
+    if (!herr)
+        herr = HYPRE_ParCSRGMRESSetup(H->gmres, pW, pb, px);
+    HYPRE_ClearAllErrors();
+    if (herr) {
+        hyp_release(H);   /* no half-built preconditioner is ever used */
+        return esg_error_set(err, ESG_ENOCONV,
+                             "solve: GMRES-AMG: BoomerAMG setup failed (hypre error %d)",
+                             (int)herr);
+    }
+    *t_num = now() - t0;
+    return ESG_OK;
+}
+
+esg_status esg_lin_hypre_setup(void *state, const esg_triplets_t *T, double *t_sym,
+                               double *t_num, esg_error_t *err)
+{
+    hyp_t *H = state;
+    pthread_mutex_lock(&hypre_lock);
+    esg_status st = setup_locked(H, T, t_sym, t_num, err);
+    pthread_mutex_unlock(&hypre_lock);
+    return st;
+}
+
+static esg_status solve_locked(hyp_t *H, double *x, const double *b, double rtol, int *its,
+                               esg_error_t *err)
+{
+    const long n = H->n;
+    if (!H->gmres)
+        return esg_error_set(err, ESG_EINVAL, "solve: Krylov solve before setup");
+    for (long r = 0; r < n; r++)
+        H->work[r] = b[r] * (H->w ? H->w[r] : H->rs[r]);   /* W b (E b without weights) */
+    HYPRE_ParCSRMatrix pA;
+    HYPRE_ParVector pb, px;
+    HYPRE_IJVectorSetValues(H->b, (HYPRE_Int)n, H->rows, H->work);
+    HYPRE_IJVectorSetValues(H->x, (HYPRE_Int)n, H->rows, x);   /* initial guess */
+    HYPRE_IJMatrixGetObject(H->WA ? H->WA : H->A, (void **)&pA);
+    HYPRE_IJVectorGetObject(H->b, (void **)&pb);
+    HYPRE_IJVectorGetObject(H->x, (void **)&px);
+    HYPRE_GMRESSetTol(H->gmres, rtol);
+    HYPRE_GMRESSetAbsoluteTol(H->gmres, 0.0);
+    HYPRE_ParCSRGMRESSolve(H->gmres, pA, pb, px);
+    HYPRE_Int nit = 0;
+    double rel = 0;
+    HYPRE_GMRESGetNumIterations(H->gmres, &nit);
+    HYPRE_GMRESGetFinalRelativeResidualNorm(H->gmres, &rel);
+    HYPRE_ClearAllErrors();   /* a non-converged solve sets hypre's error flag */
+    if (its)
+        *its = (int)nit;
+    if (!isfinite(rel) || rel > rtol)
+        return esg_error_set(err, ESG_ENOCONV,
+                             "solve: GMRES-AMG did not reach the relative residual %.2g in %d "
+                             "iterations (%.2g)",
+                             rtol, (int)nit, rel);
+    HYPRE_IJVectorGetValues(H->x, (HYPRE_Int)n, H->rows, x);
+    for (long r = 0; r < n; r++)
+        if (!isfinite(x[r]))
+            return esg_error_set(err, ESG_ENOCONV, "solve: GMRES-AMG gave a non-finite step");
+    return ESG_OK;
+}
+
+esg_status esg_lin_hypre_solve(void *state, double *x, const double *b, double rtol, int *its,
+                               esg_error_t *err)
+{
+    hyp_t *H = state;
+    pthread_mutex_lock(&hypre_lock);
+    esg_status st = solve_locked(H, x, b, rtol, its, err);
+    pthread_mutex_unlock(&hypre_lock);
+    return st;
+}
+
+size_t esg_lin_hypre_nnz(const void *state)
+{
+    const hyp_t *H = state;
+    return H->rowptr ? (size_t)H->rowptr[H->n] : 0;
+}
+
+void esg_lin_hypre_set_scale(void *state, const double *w)
+{
+    ((hyp_t *)state)->w = w;
+}
