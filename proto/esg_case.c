@@ -1113,6 +1113,19 @@ cJSON *esg_report_json(const char *case_name, esg_patch_t *const *patches, size_
              (timing = cJSON_AddObjectToObject(r, "timing")) &&
              (blocks = cJSON_AddArrayToObject(r, "blocks")) &&
              (sharr = cJSON_AddArrayToObject(r, "shared_edges"));
+    cJSON *sv = ok ? cJSON_AddObjectToObject(r, "solver") : NULL;
+    ok = ok && sv && cJSON_AddNumberToObject(sv, "levels", res->levels) &&
+         cJSON_AddNumberToObject(sv, "coarse_iterations", res->coarse_iterations) &&
+         cJSON_AddNumberToObject(sv, "levels_abandoned", res->seq_abandoned) &&
+         cJSON_AddNumberToObject(sv, "factorizations", res->factorizations) &&
+         cJSON_AddStringToObject(sv, "linear",
+                                 res->linear == ESG_LINEAR_KRYLOV ? "krylov" : "direct") &&
+         cJSON_AddNumberToObject(sv, "krylov_iterations", res->lin_its) &&
+         cJSON_AddNumberToObject(sv, "krylov_fallbacks", res->lin_fallbacks) &&
+         cJSON_AddNumberToObject(sv, "control_relaxations", res->control_relaxations) &&
+         cJSON_AddBoolToObject(sv, "control_accelerated", res->control_accelerated != 0) &&
+         (res->forced_freeze > 0 ? add_num(sv, "control_frozen_at", res->forced_freeze)
+                                 : cJSON_AddNullToObject(sv, "control_frozen_at") != NULL);
     for (size_t k = 0; ok && k < res->nhist; k++) {
         const esg_iter_t *it = &res->hist[k];
         cJSON *x = num_or_null(it->residual);

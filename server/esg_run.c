@@ -220,6 +220,12 @@ int esg_run_main(int argc, char **argv)
         goto done;
     }
     rc = 0;
+    if (res.forced_freeze > 0)
+        fprintf(stderr,
+                PROG ": %s: warning: the automatic control stalled at a scaled residual of "
+                "%.3g, above solver.freeze_tol, and was frozen there (report.json: "
+                "solver.control_frozen_at)\n",
+                case_path, res.forced_freeze);
     if (!quiet)
         fprintf(stderr, PROG ": %s: converged in %d iterations, residual %.3e, %.3fs; wrote %s\n",
                 case_path, res.iterations, res.residual, res.t_total, out);

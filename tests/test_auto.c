@@ -194,6 +194,35 @@ START_TEST(t5_monkey_saddle)
 }
 END_TEST
 
+/* T5 at other sizes: 33x33 and 65x33 made the plain grid-control iteration
+   diverge (measured before the safeguards); now it converges, unfolded,
+   with the same f+g range. Where the control cannot reach freeze_tol it is
+   frozen where it stalled, and the result says so. */
+START_TEST(t5_other_sizes)
+{
+    static const int dims[][2] = {{33, 33}, {65, 33}};
+    esg_surface_t *s = builtin("monkey_saddle", NULL, 0);
+    for (int c = 0; c < 2; c++) {
+        esg_patch_t *p = make_patch(s, dims[c][0], dims[c][1], -1, 1, -1, 1, 0.2, 0.5);
+        esg_solve_result_t r = solve(p, 0);
+        double lo, hi;
+        fg_range(p, &lo, &hi);
+        printf("T5 %dx%d: %d iterations, control relaxations %d, accelerated %d, frozen at "
+               "%.3g, f+g [%.6f, %.6f]\n",
+               dims[c][0], dims[c][1], r.iterations, r.control_relaxations,
+               r.control_accelerated, r.forced_freeze, lo, hi);
+        ck_assert_double_lt(fabs(lo - 2.000), 0.01);
+        ck_assert_double_lt(fabs(hi - 3.031), 0.01);
+        ck_assert_double_lt(r.forced_freeze, 1e-4);
+        esg_quality_t q = quality("T5", p);
+        ck_assert_uint_eq(q.folded, 0);
+        esg_solve_result_free(&r);
+        esg_patch_destroy(&p);
+    }
+    esg_surface_destroy(&s);
+}
+END_TEST
+
 START_TEST(t5_small_a)
 {
     /* the sweep's a = 0.1 and 0.3: |kappa l|^a is steep at 0, and the
@@ -551,6 +580,7 @@ static Suite *auto_suite(void)
     tcase_add_test(c, t3_swept_wing);
     tcase_add_test(c, t3_early_freeze_differs);
     tcase_add_test(c, t5_monkey_saddle);
+    tcase_add_test(c, t5_other_sizes);
     tcase_add_test(c, t5_small_a);
     tcase_add_test(c, t5_C0_is_uncontrolled);
     tcase_add_test(c, t5_reparameterized);

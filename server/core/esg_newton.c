@@ -42,6 +42,170 @@ static void update_control(esg_system_t *S)
         esg_control_update(S->patch[q]);
 }
 
+/* Copy every patch's f and g into (to = 0) or out of (to = 1) buf[2 nnode]. */
+static void control_copy(esg_system_t *S, double *buf, int to)
+{
+    size_t o = 0;
+    for (size_t q = 0; q < S->np; q++) {
+        esg_patch_t *p = S->patch[q];
+        const size_t m = (size_t)p->I * (size_t)p->J;
+        if (to) {
+            memcpy(p->f, buf + o, m * sizeof *p->f);
+            memcpy(p->g, buf + o + m, m * sizeof *p->g);
+        } else {
+            memcpy(buf + o, p->f, m * sizeof *p->f);
+            memcpy(buf + o + m, p->g, m * sizeof *p->g);
+        }
+        o += 2 * m;
+    }
+}
+
+/* Control updates with relaxation: the new control is old + omega (F(x) -
+   old), F the control functions of the current grid. The fixed point, and
+   so the frozen control, is F's whatever omega; omega < 1 only tames an
+   update that would throw the grid off (METHOD §4: kappa enters as |kappa
+   l|^a, whose slope is unbounded at 0). Returns the largest gap |F - new|
+   left by the relaxation. */
+static double relax_control(esg_system_t *S, const double *old, const double *Fx, double omega)
+{
+    double gap = 0;
+    size_t o = 0;
+    for (size_t q = 0; q < S->np; q++) {
+        esg_patch_t *p = S->patch[q];
+        const size_t m = (size_t)p->I * (size_t)p->J;
+        for (size_t k = 0; k < 2 * m; k++) {
+            const double v = old[o + k] + omega * (Fx[o + k] - old[o + k]);
+            gap = fmax(gap, fabs(Fx[o + k] - v));
+            if (k < m)
+                p->f[k] = v;
+            else
+                p->g[k - m] = v;
+        }
+        o += 2 * m;
+    }
+    return gap;
+}
+
+/* Anderson acceleration of the control fixed point c = F(x(c)) (depth
+   ESG_AA_DEPTH), switched on when plain updates throw the grid off: with
+   a < 1, |kappa l|^a has an unbounded slope at 0 and the plain iteration
+   can diverge (measured: T5 at 33x33 and 65x33). Only the path changes:
+   the frozen control is still F of the final grid. */
+#define ESG_AA_DEPTH 5
+typedef struct {
+    size_t n;                       /* control unknowns (2 nodes)          */
+    int m;                          /* pairs stored                        */
+    int head;                       /* next slot                           */
+    double *dC[ESG_AA_DEPTH];       /* c_{j+1} - c_j                       */
+    double *dG[ESG_AA_DEPTH];       /* g_{j+1} - g_j, g = F - c            */
+    double *c_prev, *g_prev;        /* last input and its residual         */
+    int have_prev;
+} anderson_t;
+
+static void anderson_free(anderson_t *A)
+{
+    for (int j = 0; j < ESG_AA_DEPTH; j++) {
+        free(A->dC[j]);
+        free(A->dG[j]);
+    }
+    free(A->c_prev);
+    free(A->g_prev);
+    memset(A, 0, sizeof *A);
+}
+
+static int anderson_init(anderson_t *A, size_t n)
+{
+    memset(A, 0, sizeof *A);
+    A->n = n;
+    int ok = (A->c_prev = malloc(n * sizeof(double))) && (A->g_prev = malloc(n * sizeof(double)));
+    for (int j = 0; ok && j < ESG_AA_DEPTH; j++)
+        ok = (A->dC[j] = malloc(n * sizeof(double))) && (A->dG[j] = malloc(n * sizeof(double)));
+    if (!ok)
+        anderson_free(A);
+    return ok;
+}
+
+/* Given the current control c and F = F(x), write the accelerated control
+   into out (which may alias F). */
+static void anderson_step(anderson_t *A, const double *c, const double *F, double *out)
+{
+    const size_t n = A->n;
+    if (A->have_prev) {   /* record the newest pair */
+        double *dc = A->dC[A->head], *dg = A->dG[A->head];
+        for (size_t k = 0; k < n; k++) {
+            dc[k] = c[k] - A->c_prev[k];
+            dg[k] = (F[k] - c[k]) - A->g_prev[k];
+        }
+        A->head = (A->head + 1) % ESG_AA_DEPTH;
+        if (A->m < ESG_AA_DEPTH)
+            A->m++;
+    }
+    for (size_t k = 0; k < n; k++) {
+        A->c_prev[k] = c[k];
+        A->g_prev[k] = F[k] - c[k];
+    }
+    A->have_prev = 1;
+    const int m = A->m;
+    double gamma[ESG_AA_DEPTH] = {0};
+    if (m > 0) {
+        /* least squares min |g - dG gamma| by the normal equations, with a
+           tiny ridge against a rank-deficient history */
+        double H[ESG_AA_DEPTH * ESG_AA_DEPTH] = {0}, b[ESG_AA_DEPTH] = {0}, tr = 0;
+        for (int i = 0; i < m; i++) {
+            for (int j = 0; j <= i; j++) {
+                double sum = 0;
+                for (size_t k = 0; k < n; k++)
+                    sum += A->dG[i][k] * A->dG[j][k];
+                H[i * m + j] = H[j * m + i] = sum;
+            }
+            for (size_t k = 0; k < n; k++)
+                b[i] += A->dG[i][k] * A->g_prev[k];
+            tr += H[i * m + i];
+        }
+        for (int i = 0; i < m; i++)
+            H[i * m + i] += 1e-10 * tr + 1e-300;
+        /* Cholesky */
+        int ok = 1;
+        for (int j = 0; j < m && ok; j++) {
+            double d = H[j * m + j];
+            for (int k = 0; k < j; k++)
+                d -= H[j * m + k] * H[j * m + k];
+            if (!(d > 0)) {
+                ok = 0;
+                break;
+            }
+            H[j * m + j] = sqrt(d);
+            for (int i = j + 1; i < m; i++) {
+                double v = H[i * m + j];
+                for (int k = 0; k < j; k++)
+                    v -= H[i * m + k] * H[j * m + k];
+                H[i * m + j] = v / H[j * m + j];
+            }
+        }
+        if (ok) {
+            double y[ESG_AA_DEPTH];
+            for (int i = 0; i < m; i++) {
+                double v = b[i];
+                for (int k = 0; k < i; k++)
+                    v -= H[i * m + k] * y[k];
+                y[i] = v / H[i * m + i];
+            }
+            for (int i = m - 1; i >= 0; i--) {
+                double v = y[i];
+                for (int k = i + 1; k < m; k++)
+                    v -= H[k * m + i] * gamma[k];
+                gamma[i] = v / H[i * m + i];
+            }
+        }
+    }
+    for (size_t k = 0; k < n; k++) {
+        double v = c[k] + (F[k] - c[k]);
+        for (int j = 0; j < m; j++)
+            v -= gamma[j] * (A->dC[j][k] + A->dG[j][k]);
+        out[k] = v > 1e-12 ? v : 1e-12;   /* control functions stay > 0 */
+    }
+}
+
 /* Largest node displacement between two position sets, over the patches. */
 static double max_move(const esg_system_t *S, const double *xyz_old)
 {
@@ -114,6 +278,10 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     esg_lin_t *L = NULL;
     size_t hcap = res->nhist, nxyz = 0;
     double *x = NULL, *dx = NULL, *xt = NULL, *R = NULL, *Rt = NULL, *rhs = NULL, *xyz0 = NULL;
+    double *c_old = NULL, *c_new = NULL;   /* control before / F(x) after a step */
+    anderson_t aa = {0};
+    int accel = 0;                          /* Anderson on (after an unstable update) */
+    size_t nctl = 0;
     esg_system_t *S = esg_system_new(patches, np, shared, nshared, opt, err);
     if (!S)
         return err ? err->status : ESG_EINVAL;
@@ -151,6 +319,20 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
 
     const int autoctl = any_auto(S) && !opt->edges_only;
     int frozen = !autoctl;
+    double omega = 1.0, ctl_gap = 0, best_unfrozen = 0;
+    int it_best_age = 0;
+    if (autoctl) {
+        size_t nn = 0;
+        for (size_t q = 0; q < np; q++)
+            nn += 2 * (size_t)patches[q]->I * (size_t)patches[q]->J;
+        nctl = nn;
+        c_old = malloc(nn * sizeof *c_old);
+        c_new = malloc(nn * sizeof *c_new);
+        if (!c_old || !c_new) {
+            st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the control");
+            goto done;
+        }
+    }
     if (autoctl)
         update_control(S);
     else
@@ -330,9 +512,55 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         /* the next residual; control recomputed until frozen */
         t0 = now();
         if (!frozen) {
+            /* F(x); relaxed while the full update would raise the residual
+               above both the last one and this step's (old-control) one */
+            const double r_step = esg_system_scaled_norm(S, Rt), r_last = resid;
+            control_copy(S, c_old, 0);
             update_control(S);
-            if ((st = esg_system_eval(S, R, NULL, err)) != ESG_OK)
+            control_copy(S, c_new, 0);
+            if (accel) {
+                double *gap_ref = malloc(nctl * sizeof *gap_ref);
+                if (!gap_ref) {
+                    st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the control");
+                    break;
+                }
+                memcpy(gap_ref, c_new, nctl * sizeof *gap_ref);
+                anderson_step(&aa, c_old, gap_ref, c_new);   /* c_new: accelerated */
+                free(gap_ref);
+            }
+            omega = 1.0;
+            for (;;) {
+                ctl_gap = relax_control(S, c_old, c_new, omega);
+                if ((st = esg_system_eval(S, R, NULL, err)) != ESG_OK)
+                    break;
+                const double r = esg_system_scaled_norm(S, R);
+                if (r <= fmax(r_last, 4 * r_step) || omega <= 1.0 / 64)
+                    break;
+                if (!accel && omega == 1.0) {
+                    /* the plain update throws the grid off: accelerate from now on */
+                    if (!anderson_init(&aa, nctl)) {
+                        st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the control");
+                        break;
+                    }
+                    accel = 1;
+                    res->control_accelerated = 1;
+                }
+                omega *= 0.5;
+                res->control_relaxations++;
+            }
+            if (st != ESG_OK)
                 break;
+            if (accel) {   /* the gap to F(x), not to the accelerated value */
+                double gap = 0;
+                control_copy(S, c_old, 0);
+                update_control(S);
+                control_copy(S, c_new, 0);
+                control_copy(S, c_old, 1);
+                for (size_t k = 0; k < nctl; k++)
+                    gap = fmax(gap, fabs(c_new[k] - c_old[k]));
+                ctl_gap = gap;
+            }
+            info.omega = omega;
         } else {
             double *tmp = R;
             R = Rt;
@@ -341,8 +569,25 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         t_res = now() - t0;
         t_eval = 0;
         resid = esg_system_scaled_norm(S, R);
-        if (!frozen && resid < opt->freeze_tol)
+        if (!frozen && resid < opt->freeze_tol && ctl_gap < opt->freeze_tol)
             frozen = 1;   /* METHOD §4: freeze on the residual, not an iteration count */
+        if (!frozen) {
+            /* the grid-control iteration can stall short of freeze_tol (|kappa
+               l|^a is not smooth at 0): when the residual has not halved in
+               ten iterations and is small, freeze there rather than fail, and
+               say so in the result (parameterization independence then holds
+               only to about that residual) */
+            if (best_unfrozen == 0 || resid < 0.5 * best_unfrozen) {
+                best_unfrozen = resid;
+                it_best_age = 0;
+            } else {
+                it_best_age++;
+            }
+            if (it_best_age >= 10 && resid < 1e-4) {
+                frozen = 1;
+                res->forced_freeze = resid;
+            }
+        }
         info.residual = resid;
         info.elapsed = now() - t_start;
         if (opt->seq_level == 0) {
@@ -366,6 +611,9 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         }
     }
 done:
+    anderson_free(&aa);
+    free(c_old);
+    free(c_new);
     esg_lin_destroy(&L);
     free(x);
     free(dx);

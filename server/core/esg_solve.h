@@ -56,6 +56,8 @@ typedef struct {
     int level;           /* grid-sequencing level (0 = finest)                   */
     int lin_its;         /* Krylov iterations of the step (0: direct)            */
     double forcing;      /* Krylov relative tolerance used (0: direct)           */
+    double omega;        /* relaxation of the control update after this step     */
+                         /* (1: the full update; 0 once frozen)                  */
     double t_eval;       /* seconds: surface evaluation                          */
     double t_assemble;   /* seconds: residual + Jacobian assembly                */
     double t_symbolic;   /* seconds: symbolic analysis (first iteration only)    */
@@ -86,6 +88,10 @@ typedef struct {
     int lin_fallbacks;   /* Krylov solves that failed (no convergence) and were */
                          /* redone by the direct solver, which then kept the    */
                          /* rest of that level; every level counts (0: none)    */
+    int control_relaxations; /* halvings of the control-update relaxation     */
+    int control_accelerated; /* Anderson acceleration of the control was used */
+    double forced_freeze;    /* > 0: the automatic control could not reach     */
+                             /* freeze_tol and was frozen at this residual       */
     int seq_abandoned;   /* coarse levels that did not converge, after which   */
                          /* the next finer level started from its own grid     */
     double t_eval, t_assemble, t_symbolic, t_numeric, t_solve, t_total; /* sums */
