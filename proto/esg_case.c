@@ -575,7 +575,7 @@ esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solv
                                     esg_error_t *err)
 {
     static const char *const keys[] = {"space",    "tol",        "max_iter", "max_backtrack",
-                                       "freeze_tol", "chord", "sequencing", NULL};
+                                       "freeze_tol", "chord", "sequencing", "linear", NULL};
     esg_solve_opts_default(opt);
     if (!obj)
         return ESG_OK;
@@ -621,6 +621,21 @@ esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solv
             return esg_error_set(err, ESG_EINVAL,
                                  "%s.sequencing: must be \"auto\", \"on\" or \"off\", got '%s'",
                                  path, seq);
+    }
+    const char *lin = NULL;
+    if ((st = esg_json_get_string(obj, "linear", path, 0, 32, &lin, err)) != ESG_OK)
+        return st;
+    if (lin) {
+        if (strcmp(lin, "auto") == 0)
+            opt->linear = ESG_LINEAR_AUTO;
+        else if (strcmp(lin, "direct") == 0)
+            opt->linear = ESG_LINEAR_DIRECT;
+        else if (strcmp(lin, "krylov") == 0)
+            opt->linear = ESG_LINEAR_KRYLOV;
+        else
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s.linear: must be \"auto\", \"direct\" or \"krylov\", got '%s'",
+                                 path, lin);
     }
     return ESG_OK;
 }

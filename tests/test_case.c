@@ -115,7 +115,7 @@ START_TEST(good_variants)
         CASE_(SURF, PATCH_(""), ", \"shared_edges\": [], \"solver\": {}"),
         CASE_(SURF, PATCH_(""), ", \"solver\": {\"space\": \"parametric\", \"tol\": 1e-8, "
                                 "\"max_iter\": 7, \"max_backtrack\": 3, \"freeze_tol\": 1e-6, "
-                                "\"chord\": false, \"sequencing\": \"off\"}"),
+                                "\"chord\": false, \"sequencing\": \"off\", \"linear\": \"krylov\"}"),
         CASE_P(CTRL("{\"boxes\": [{\"i\": [1, 21], \"j\": [17, 17], \"f\": 2}], "
                     "\"auto\": {\"C\": 0.1, \"a_eta\": 0.3}}")),
         /* a patch rotated in parameter space: imin/imax are v-lines */
@@ -141,6 +141,7 @@ START_TEST(good_variants)
     ck_assert(c->opt.tol == 1e-8 && c->opt.freeze_tol == 1e-6);
     ck_assert_int_eq(c->opt.chord, 0);
     ck_assert_int_eq(c->opt.sequencing, 0);
+    ck_assert_int_eq(c->opt.linear, ESG_LINEAR_KRYLOV);
     ck_assert_int_eq(c->opt.max_iter, 7);
     ck_assert_int_eq(c->opt.max_backtrack, 3);
     esg_case_destroy(&c);
@@ -378,6 +379,8 @@ static const bad_case_t bad[] = {
      ESG_EINVAL, "solver.space"},
     {"bad sequencing", CASE_(SURF, PATCH_(""), ", \"solver\": {\"sequencing\": \"yes\"}"),
      ESG_EINVAL, "solver.sequencing: must be \"auto\", \"on\" or \"off\", got 'yes'"},
+    {"bad linear", CASE_(SURF, PATCH_(""), ", \"solver\": {\"linear\": \"umfpack\"}"),
+     ESG_EINVAL, "solver.linear: must be \"auto\", \"direct\" or \"krylov\", got 'umfpack'"},
     {"chord not a boolean", CASE_(SURF, PATCH_(""), ", \"solver\": {\"chord\": 1}"),
      ESG_EINVAL, "solver.chord: expected a boolean"},
     {"solver tol 0", CASE_(SURF, PATCH_(""), ", \"solver\": {\"tol\": 0}"), ESG_EINVAL,

@@ -352,6 +352,8 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     if (opt->seq_level == 0)
         res->residual0 = resid;
     res->residual = resid;
+    if (!frozen && resid < opt->freeze_tol)
+        frozen = 1;   /* a start already within freeze_tol (a warm re-solve) */
     int have_factor = 0, force_factor = 0, it = 0, stalls = 0;
 
     for (;;) {
