@@ -5,6 +5,7 @@
 #include "esg_builtin.h"
 #include "esg_case.h"
 #include "esg_cgns.h"
+#include "lib/esg_plot.h"
 #include "esg_json.h"
 #include "esg_lattice.h"
 #include "esg_log.h"
@@ -1412,10 +1413,47 @@ static int h_export(call_t *c)
               : strcmp(format, "plot3d-ascii") == 0 ? 1
               : strcmp(format, "vtk") == 0          ? 2
               : strcmp(format, "cgns") == 0         ? 3
+              : strcmp(format, "png") == 0          ? 4
+              : strcmp(format, "svg") == 0          ? 5
                                                     : -1;
     if (fmt < 0)
         return fault(c, ESG_RPC_INVALID_PARAMS,
-                     "params.format must be \"plot3d\", \"plot3d-ascii\", \"vtk\" or \"cgns\"");
+                     "params.format must be \"plot3d\", \"plot3d-ascii\", \"vtk\", \"cgns\", "
+                     "\"png\" or \"svg\"");
+    /* pictures: the view and the shading (the defaults of `esg plot`) */
+    esg_plot_opts_t po;
+    esg_plot_opts_default(&po);
+    if (fmt >= 4) {
+        esg_error_t pe = {0};
+        long w = po.width, h = po.height;
+        const char *color = NULL;
+        if (esg_json_get_int(c->params, "width", "params", 0, 16, 16384, &w, &pe) ||
+            esg_json_get_int(c->params, "height", "params", 0, 16, 16384, &h, &pe) ||
+            esg_json_get_double(c->params, "az", "params", 0, &po.az, &pe) ||
+            esg_json_get_double(c->params, "el", "params", 0, &po.el, &pe) ||
+            esg_json_get_bool(c->params, "uv", "params", 0, &po.uv, &pe) ||
+            esg_json_get_string(c->params, "color", "params", 0, 16, &color, &pe))
+            return fault(c, ESG_RPC_INVALID_PARAMS, "%s", pe.msg);
+        po.width = (int)w;
+        po.height = (int)h;
+        if (color) {
+            if (strcmp(color, "f+g") == 0)
+                po.color = ESG_PLOT_COLOR_FG;
+            else if (strcmp(color, "quality") == 0)
+                po.color = ESG_PLOT_COLOR_QUALITY;
+            else if (strcmp(color, "none") == 0)
+                po.color = ESG_PLOT_COLOR_NONE;
+            else
+                return fault(c, ESG_RPC_INVALID_PARAMS,
+                             "params.color must be \"f+g\", \"quality\" or \"none\"");
+        }
+    } else {
+        static const char *const plot_keys[] = {"width", "height", "az", "el", "uv", "color"};
+        for (size_t k = 0; k < sizeof plot_keys / sizeof plot_keys[0]; k++)
+            if (cJSON_GetObjectItemCaseSensitive(c->params, plot_keys[k]))
+                return fault(c, ESG_RPC_INVALID_PARAMS,
+                             "params.%s: only for the png and svg formats", plot_keys[k]);
+    }
     char full[PATH_MAX + 256];
     int rc = export_path(c, rel, full, sizeof full);
     if (rc)
@@ -1453,6 +1491,17 @@ static int h_export(call_t *c)
         st = esg_cgns_write(full, (const esg_patch_t *const *)ps, np, conn, nsh, &e);
         free(conn);
         free(sh);
+    } else if (fmt >= 4) {
+        esg_plot_block_t *pb = calloc(np, sizeof *pb);
+        if (!pb) {
+            free(ps);
+            return oom(c);
+        }
+        for (size_t k = 0; k < np; k++)
+            pb[k] = (esg_plot_block_t){ps[k]->name, ps[k]->I, ps[k]->J, ps[k]->xyz,
+                                       ps[k]->uv,   ps[k]->f, ps[k]->g};
+        st = esg_plot_render(pb, np, &po, fmt == 4 ? full : NULL, fmt == 5 ? full : NULL, &e);
+        free(pb);
     } else {
         st = esg_write_plot3d(full, (const esg_patch_t *const *)ps, np,
                               fmt == 0 ? ESG_P3D_BINARY : ESG_P3D_ASCII, &e);
@@ -1602,7 +1651,8 @@ static const method_t methods[] = {
     {"cancel", h_cancel, M_SESSION, KEYS("job")},
     {"grid.get", h_grid_get, M_SESSION | M_IDLE,
      KEYS("patch", "fields", "binary", "format", "case")},
-    {"export", h_export, M_SESSION | M_IDLE, KEYS("format", "path")},
+    {"export", h_export, M_SESSION | M_IDLE,
+     KEYS("format", "path", "width", "height", "az", "el", "uv", "color")},
     {"status", h_status, 0, KEYS(NULL)},
     {"stats", h_stats, 0, KEYS(NULL)},
 };

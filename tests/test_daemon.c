@@ -13,6 +13,7 @@
 #include "lib/esg_client.h"
 #include "lib/esg_client_case.h"
 
+#include <cairo.h>
 #include <check.h>
 #include <dirent.h>
 #include <errno.h>
@@ -1148,8 +1149,37 @@ START_TEST(export_confined)
     ck_assert_int_eq(symlink("/tmp", p), 0);
     call_err(cl, "export", parse("{\"format\":\"plot3d\",\"path\":\"link/evil.xyz\"}"),
              ESG_RPC_PATH, "symlink");
-    call_err(cl, "export", parse("{\"format\":\"png\",\"path\":\"x\"}"), ESG_RPC_INVALID_PARAMS,
+    call_err(cl, "export", parse("{\"format\":\"gif\",\"path\":\"x\"}"), ESG_RPC_INVALID_PARAMS,
              "params.format");
+    /* pictures: the size asked for, not blank; bad view options name the field */
+    cJSON_Delete(call_ok(cl, "export", parse("{\"format\":\"png\",\"path\":\"t0.png\","
+                                             "\"width\":320,\"height\":200,\"color\":\"quality\"}")));
+    cJSON_Delete(call_ok(cl, "export", parse("{\"format\":\"svg\",\"path\":\"t0.svg\",\"uv\":true}")));
+    snprintf(p, sizeof p, "%s/export/t0.png", tmpdir);
+    cairo_surface_t *img = cairo_image_surface_create_from_png(p);
+    ck_assert_int_eq(cairo_surface_status(img), CAIRO_STATUS_SUCCESS);
+    ck_assert_int_eq(cairo_image_surface_get_width(img), 320);
+    ck_assert_int_eq(cairo_image_surface_get_height(img), 200);
+    {
+        const unsigned char *px = cairo_image_surface_get_data(img);
+        const int stride = cairo_image_surface_get_stride(img);
+        size_t dark = 0;
+        for (int y = 0; y < 200; y++)
+            for (int x = 0; x < 320; x++) {
+                const unsigned char *q = px + (size_t)y * (size_t)stride + 4 * (size_t)x;
+                dark += q[0] < 64 && q[1] < 64 && q[2] < 64;
+            }
+        ck_assert_uint_gt(dark, 320 * 200 / 100);   /* >= 1% grid-line pixels */
+    }
+    cairo_surface_destroy(img);
+    snprintf(p, sizeof p, "%s/export/t0.svg", tmpdir);
+    ck_assert_int_eq(access(p, R_OK), 0);
+    call_err(cl, "export", parse("{\"format\":\"png\",\"path\":\"a.png\",\"width\":3}"),
+             ESG_RPC_INVALID_PARAMS, "params.width");
+    call_err(cl, "export", parse("{\"format\":\"png\",\"path\":\"a.png\",\"color\":\"red\"}"),
+             ESG_RPC_INVALID_PARAMS, "params.color");
+    call_err(cl, "export", parse("{\"format\":\"vtk\",\"path\":\"a\",\"az\":10}"),
+             ESG_RPC_INVALID_PARAMS, "params.az");
     cJSON_Delete(root);
     esg_client_destroy(&cl);
 }
