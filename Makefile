@@ -2,6 +2,7 @@
 #   make            programs into bin/, libraries into lib/
 #   make test       every test, then the whole suite again under ASan + UBSan
 #   make bench      benchmarks (figures, never pass/fail)
+#   make test-petsc the PETSc backend (PETSC=1 build in build/petsc), mpirun -n 1 and -n 2
 #   make demo       the main job on the builtin geometry
 # Objects go to $(BUILD); a sanitizer build uses BUILD=build/asan SAN=1.
 
@@ -29,12 +30,13 @@ CHECK_LIBS = $(call memo,CHECK_LIBS,pkg-config --libs check)
 
 CPPFLAGS := -Iserver/core -Iserver -Iproto -Iclient -I/usr/include/suitesparse \
             -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE
-CFLAGS_ALL = -std=c11 $(OPT) $(WARN) -pthread -MMD -MP $(PKG_CFLAGS) $(HYPRE_CPPFLAGS) $(CFLAGS)
+CFLAGS_ALL = -std=c11 $(OPT) $(WARN) -pthread -MMD -MP $(PKG_CFLAGS) $(HYPRE_CPPFLAGS) \
+             $(PETSC_CPPFLAGS) $(CFLAGS)
 # OpenBLAS is named before UMFPACK so that its BLAS symbols bind first.
 LA_LIBS := -Wl,--no-as-needed -lopenblas -Wl,--as-needed -lumfpack -lamd -lsuitesparseconfig
 # Debian's libcgns-dev ships no pkg-config file.
 CGNS_LIBS := -lcgns
-LDLIBS_ALL = $(PKG_LIBS) $(CGNS_LIBS) $(HYPRE_LIBS) $(LA_LIBS) -lm -pthread $(LDFLAGS)
+LDLIBS_ALL = $(PKG_LIBS) $(CGNS_LIBS) $(PETSC_LIBS) $(HYPRE_LIBS) $(LA_LIBS) -lm -pthread $(LDFLAGS)
 
 # Krylov-AMG inside Newton (hypre's GMRES + BoomerAMG, esg_linsolve_hypre.c):
 # on by default (Debian's libhypre-dev, OpenMPI with it; scripts/deps.sh
@@ -42,12 +44,24 @@ LDLIBS_ALL = $(PKG_LIBS) $(CGNS_LIBS) $(HYPRE_LIBS) $(LA_LIBS) -lm -pthread $(LD
 HYPRE ?= 1
 ifeq ($(HYPRE),1)
 # -isystem: hypre's and MPI's headers are not -Wstrict-prototypes clean.
-HYPRE_CPPFLAGS = -DESG_WITH_HYPRE -isystem /usr/include/hypre \
-                 $(call memo,MPI_CFLAGS,pkg-config --cflags ompi-c | sed 's/-I/-isystem /g')
+HYPRE_CPPFLAGS = -DESG_WITH_HYPRE -isystem /usr/include/hypre $(MPI_ISYSTEM)
 HYPRE_LIBS     = -lHYPRE $(call memo,MPI_LIBS,pkg-config --libs ompi-c)
 endif
 
-CORE_SRC   := $(filter-out $(if $(filter 1,$(HYPRE)),,server/core/esg_linsolve_hypre.c),\
+# The distributed backend (PETSc KSP on a MatMPIAIJ over the MPI ranks,
+# esg_linsolve_petsc.c): off by default; PETSC=1 builds it (Debian's
+# petsc-dev and its OpenMPI; scripts/deps.sh installs them only then).
+PETSC ?= 0
+MPI_ISYSTEM   = $(call memo,MPI_ISYSTEM,pkg-config --cflags ompi-c | sed 's/-I/-isystem /g')
+PETSC_ISYSTEM = $(call memo,PETSC_ISYSTEM,pkg-config --cflags petsc | sed 's/-I/-isystem /g')
+ifeq ($(PETSC),1)
+PETSC_CPPFLAGS = -DESG_WITH_PETSC $(MPI_ISYSTEM) $(PETSC_ISYSTEM)
+PETSC_LIBS     = $(call memo,PETSC_LIBS_PC,pkg-config --libs petsc) \
+                 $(call memo,MPI_LIBS,pkg-config --libs ompi-c)
+endif
+
+CORE_SRC   := $(filter-out $(if $(filter 1,$(HYPRE)),,server/core/esg_linsolve_hypre.c) \
+                $(if $(filter 1,$(PETSC)),,server/core/esg_linsolve_petsc.c),\
                 $(wildcard server/core/*.c))
 PROTO_SRC  := $(wildcard proto/*.c)
 SERVER_SRC := $(filter-out server/esgd_main.c,$(wildcard server/*.c))
@@ -70,13 +84,13 @@ BENCHES  := $(patsubst bench/%.c,$(BUILD)/bench/%,$(BENCH_SRC))
 
 DEPS_STAMP := $(BUILD)/.deps-ok
 
-.PHONY: all deps test test-run test-asan bench demo clean install
+.PHONY: all deps test test-run test-asan test-petsc bench demo clean install
 all: $(PROGRAMS) $(LIBS_ALL)
 
 deps: $(DEPS_STAMP)
 $(DEPS_STAMP): scripts/deps.sh
 	@mkdir -p $(@D)
-	sh scripts/deps.sh
+	HYPRE=$(HYPRE) PETSC=$(PETSC) sh scripts/deps.sh
 	@touch $@
 
 $(BUILD)/%.o: %.c | $(DEPS_STAMP)
@@ -118,6 +132,12 @@ test: test-run
 
 test-asan:
 	$(MAKE) BUILD=build/asan OUT=build/asan SAN=1 test-run
+
+# The PETSc backend, in its own build: `esgd run --solver petsc` under
+# mpirun -n 1 and -n 2 against the direct solver (tests/test_petsc.sh).
+test-petsc:
+	$(MAKE) BUILD=build/petsc OUT=build/petsc PETSC=1 all
+	ESG_BIN=$(abspath build/petsc/bin) sh tests/test_petsc.sh
 
 bench: $(BENCHES) $(PROGRAMS)
 	@for b in $(BENCHES); do echo "== $$b"; ESG_BIN=$(abspath $(BIN)) $$b || exit 1; done

@@ -632,9 +632,12 @@ esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solv
             opt->linear = ESG_LINEAR_DIRECT;
         else if (strcmp(lin, "krylov") == 0)
             opt->linear = ESG_LINEAR_KRYLOV;
+        else if (strcmp(lin, "petsc") == 0)
+            opt->linear = ESG_LINEAR_PETSC;
         else
             return esg_error_set(err, ESG_EINVAL,
-                                 "%s.linear: must be \"auto\", \"direct\" or \"krylov\", got '%s'",
+                                 "%s.linear: must be \"auto\", \"direct\" or \"krylov\", got "
+                                 "'%s' (or \"petsc\" in a PETSC=1 build)",
                                  path, lin);
     }
     return ESG_OK;
@@ -1134,7 +1137,9 @@ cJSON *esg_report_json(const char *case_name, esg_patch_t *const *patches, size_
          cJSON_AddNumberToObject(sv, "levels_abandoned", res->seq_abandoned) &&
          cJSON_AddNumberToObject(sv, "factorizations", res->factorizations) &&
          cJSON_AddStringToObject(sv, "linear",
-                                 res->linear == ESG_LINEAR_KRYLOV ? "krylov" : "direct") &&
+                                 res->linear == ESG_LINEAR_KRYLOV  ? "krylov"
+                                 : res->linear == ESG_LINEAR_PETSC ? "petsc"
+                                                                   : "direct") &&
          cJSON_AddNumberToObject(sv, "krylov_iterations", res->lin_its) &&
          cJSON_AddNumberToObject(sv, "krylov_fallbacks", res->lin_fallbacks) &&
          cJSON_AddNumberToObject(sv, "control_relaxations", res->control_relaxations) &&

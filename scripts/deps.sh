@@ -1,6 +1,8 @@
 #!/bin/sh
 # Install the Debian packages the build needs, but only those that are missing.
-# Called by `make`; a fresh machine needs nothing by hand.
+# Called by `make`; a fresh machine needs nothing by hand. Optional parts
+# follow the make flags, passed in the environment: HYPRE (default 1) and
+# PETSC (default 0): `PETSC=1 sh scripts/deps.sh`.
 set -eu
 
 missing=""
@@ -26,6 +28,12 @@ need_file /usr/include/cgnslib.h libcgns-dev
 need_file /usr/bin/cgnscheck cgns-convert
 # hypre (GMRES + BoomerAMG inside Newton; pulls in OpenMPI): skip with HYPRE=0.
 [ "${HYPRE:-1}" = 0 ] || need_file /usr/include/hypre/HYPRE.h libhypre-dev
+# PETSc (the distributed backend, with OpenMPI's mpirun): only with PETSC=1
+# (`make PETSC=1`, `make test-petsc`); a default build never pulls it in.
+if [ "${PETSC:-0}" = 1 ]; then
+    need_pc petsc petsc-dev
+    need_file /usr/bin/mpirun openmpi-bin
+fi
 # tests/test_python runs client/python/esg_engine.py with Debian's python3
 # (not a python3 on PATH, which may be pyenv's) and its pyzmq.
 need_file /usr/bin/python3 python3

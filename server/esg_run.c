@@ -1,11 +1,14 @@
 /* esg_run.c: `esgd run CASE.json --out DIR`: load a case, TFI, solve in
    process (every patch and shared edge in one system), write report.json,
-   grid.xyz (Plot3D), grid.vtm/.vts and grid.cgns. */
+   grid.xyz (Plot3D), grid.vtm/.vts and grid.cgns. With --solver petsc
+   under mpirun, every process runs the same Newton iteration and shares
+   the linear solves (esg_lin_dist_begin); only rank 0 prints and writes. */
 #include "esg_run.h"
 
 #include "esg_case.h"
 #include "esg_cgns.h"
 #include "esg_json.h"
+#include "esg_linsolve.h"
 #include "esg_writer.h"
 
 #include <errno.h>
@@ -21,8 +24,13 @@ static void usage(FILE *fp)
 {
     fprintf(fp,
             "usage: esgd run CASE.json --out DIR [--format ascii|binary] [--quiet]\n"
+            "                [--solver auto|direct|krylov|petsc] [-- PETSC-OPTIONS...]\n"
             "  solves CASE.json in process and writes DIR/report.json, DIR/grid.xyz\n"
             "  (Plot3D), DIR/grid.vtm and its .vts files, and DIR/grid.cgns (CGNS).\n"
+            "  --solver overrides the case's solver.linear. With petsc (a PETSC=1\n"
+            "  build), run it as `mpirun -n K esgd run ...`: the linear solves are\n"
+            "  shared by the K processes, rank 0 prints and writes; the arguments\n"
+            "  after -- are PETSc's (-ksp_type, -pc_type, ...), as is PETSC_OPTIONS.\n"
             "  Exit 0 when converged, 1 on a bad case or a failed solve, 2 on a\n"
             "  usage error.\n");
 }
@@ -129,14 +137,36 @@ int esg_run_main(int argc, char **argv)
 {
     const char *case_path = NULL, *out = NULL;
     esg_p3d_format fmt = ESG_P3D_BINARY;
-    int quiet = 0;
+    int quiet = 0, solver = 0;   /* solver: 0, or 1 + the esg_linear of --solver */
+    esg_linear linear = ESG_LINEAR_AUTO;
+    int pargc = 1;               /* PETSc's options: argv[0] and those after -- */
+    char **pargv = NULL;
     for (int k = 1; k < argc; k++) {
         const char *a = argv[k];
         if (strcmp(a, "-h") == 0 || strcmp(a, "--help") == 0) {
             usage(stdout);
             return 0;
+        } else if (strcmp(a, "--") == 0) {
+            pargv = argv + k;    /* pargv[0] stands for the program */
+            pargc = argc - k;
+            break;
         } else if (strcmp(a, "--quiet") == 0 || strcmp(a, "-q") == 0) {
             quiet = 1;
+        } else if (strcmp(a, "--solver") == 0) {
+            static const char *const names[] = {"auto", "direct", "krylov", "petsc"};
+            static const esg_linear kinds[] = {ESG_LINEAR_AUTO, ESG_LINEAR_DIRECT,
+                                               ESG_LINEAR_KRYLOV, ESG_LINEAR_PETSC};
+            const char *v = k + 1 < argc ? argv[++k] : "";
+            for (size_t q = 0; q < sizeof names / sizeof *names && !solver; q++)
+                if (strcmp(v, names[q]) == 0) {
+                    linear = kinds[q];
+                    solver = 1;
+                }
+            if (!solver) {
+                fprintf(stderr, PROG ": --solver must be auto, direct, krylov or petsc, got '%s'\n",
+                        v);
+                return 2;
+            }
         } else if (strcmp(a, "--out") == 0 || strcmp(a, "--format") == 0) {
             if (k + 1 >= argc) {
                 fprintf(stderr, PROG ": %s needs a value\n", a);
@@ -175,10 +205,25 @@ int esg_run_main(int argc, char **argv)
     esg_case_t *c = NULL;
     esg_solve_result_t res;
     memset(&res, 0, sizeof res);
-    int rc = 1;
+    int rc = 1, rank = 0, nproc = 1, dist = 0;
     if (esg_case_load(case_path, &c, &err) != ESG_OK) {
         fprintf(stderr, PROG ": %s: %s\n", case_path, err.msg);
         goto done;
+    }
+    if (solver)
+        c->opt.linear = linear;
+    if (c->opt.linear == ESG_LINEAR_PETSC) {
+        if (!esg_lin_available(ESG_LINEAR_PETSC)) {
+            fprintf(stderr, PROG ": %s: the petsc solver is not built into this program "
+                    "(build with make PETSC=1)\n", case_path);
+            goto done;
+        }
+        if (esg_lin_dist_begin(pargc, pargv, &rank, &nproc, &err) != ESG_OK) {
+            fprintf(stderr, PROG ": %s\n", err.msg);
+            goto done;
+        }
+        dist = 1;
+        quiet |= rank != 0;   /* rank 0 speaks for the job */
     }
     /* Before the solve, so that a bad --out fails fast. */
     if (make_dirs(out) != 0) {
@@ -197,8 +242,9 @@ int esg_run_main(int argc, char **argv)
     esg_status st = esg_solve(c->patch, c->npatch, c->shared, c->nshared, &c->opt,
                               quiet ? NULL : progress, &any_auto, &res, &err);
     if (st != ESG_OK && st != ESG_ENOCONV) {
-        fprintf(stderr, PROG ": %s: solve failed (%s): %s\n", case_path, esg_strerror(st),
-                err.msg);
+        if (rank == 0)
+            fprintf(stderr, PROG ": %s: solve failed (%s): %s\n", case_path, esg_strerror(st),
+                    err.msg);
         goto done;
     }
     if (st == ESG_OK && !res.converged) {
@@ -206,31 +252,37 @@ int esg_run_main(int argc, char **argv)
         snprintf(err.msg, sizeof err.msg, "residual %.3e above solver.tol", res.residual);
     }
     esg_error_t werr = {0};
-    if (write_outputs(out, c, &res, fmt, &werr) != ESG_OK) {
+    if (rank == 0 && write_outputs(out, c, &res, fmt, &werr) != ESG_OK) {
         fprintf(stderr, PROG ": %s: writing the results: %s\n", case_path, werr.msg);
         goto done;
     }
-    if (st == ESG_ENOCONV) {
+    if (st == ESG_ENOCONV && rank == 0) {
         if (res.iterations >= c->opt.max_iter)
             fprintf(stderr, PROG ": %s: did not converge in %d iterations (solver.max_iter): %s\n",
                     case_path, res.iterations, err.msg);
         else
             fprintf(stderr, PROG ": %s: did not converge after %d iterations: %s\n", case_path,
                     res.iterations, err.msg);
-        goto done;
     }
+    if (st == ESG_ENOCONV)
+        goto done;
     rc = 0;
-    if (res.forced_freeze > 0)
+    if (res.forced_freeze > 0 && rank == 0)
         fprintf(stderr,
                 PROG ": %s: warning: the automatic control stalled at a scaled residual of "
                 "%.3g, above solver.freeze_tol, and was frozen there (report.json: "
                 "solver.control_frozen_at)\n",
                 case_path, res.forced_freeze);
+    char how[48] = "";
+    if (dist)
+        snprintf(how, sizeof how, " (PETSc, %d MPI process%s)", nproc, nproc > 1 ? "es" : "");
     if (!quiet)
-        fprintf(stderr, PROG ": %s: converged in %d iterations, residual %.3e, %.3fs; wrote %s\n",
-                case_path, res.iterations, res.residual, res.t_total, out);
+        fprintf(stderr, PROG ": %s: converged in %d iterations, residual %.3e, %.3fs%s; wrote %s\n",
+                case_path, res.iterations, res.residual, res.t_total, how, out);
 done:
     esg_solve_result_free(&res);
     esg_case_destroy(&c);
+    if (dist)
+        esg_lin_dist_end();
     return rc;
 }

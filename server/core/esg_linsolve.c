@@ -138,6 +138,20 @@ size_t esg_lin_hypre_nnz(const void *state);
 void esg_lin_hypre_set_scale(void *state, const double *w);
 #endif
 
+#ifdef ESG_WITH_PETSC
+/* The distributed backend (esg_linsolve_petsc.c). */
+void *esg_lin_petsc_new(long n, esg_error_t *err);
+void esg_lin_petsc_free(void *state);
+esg_status esg_lin_petsc_setup(void *state, const esg_triplets_t *T, double *t_sym,
+                               double *t_num, esg_error_t *err);
+esg_status esg_lin_petsc_solve(void *state, double *x, const double *b, double rtol, int *its,
+                               esg_error_t *err);
+size_t esg_lin_petsc_nnz(const void *state);
+void esg_lin_petsc_set_scale(void *state, const double *w);
+esg_status esg_lin_petsc_begin(int argc, char **argv, int *rank, int *size, esg_error_t *err);
+void esg_lin_petsc_end(void);
+#endif
+
 int esg_lin_available(esg_linear kind)
 {
     if (kind == ESG_LINEAR_DIRECT)
@@ -146,7 +160,30 @@ int esg_lin_available(esg_linear kind)
     if (kind == ESG_LINEAR_KRYLOV)
         return 1;
 #endif
+#ifdef ESG_WITH_PETSC
+    if (kind == ESG_LINEAR_PETSC)
+        return 1;
+#endif
     return 0;
+}
+
+esg_status esg_lin_dist_begin(int argc, char **argv, int *rank, int *size, esg_error_t *err)
+{
+#ifdef ESG_WITH_PETSC
+    return esg_lin_petsc_begin(argc, argv, rank, size, err);
+#else
+    (void)argc, (void)argv;
+    *rank = 0;
+    *size = 1;
+    return esg_error_set(err, ESG_EINVAL, "PETSc is not built into this program (make PETSC=1)");
+#endif
+}
+
+void esg_lin_dist_end(void)
+{
+#ifdef ESG_WITH_PETSC
+    esg_lin_petsc_end();
+#endif
 }
 
 esg_lin_t *esg_lin_new(esg_linear kind, long n, esg_error_t *err)
@@ -170,6 +207,12 @@ esg_lin_t *esg_lin_new(esg_linear kind, long n, esg_error_t *err)
         return NULL;
     }
 #endif
+#ifdef ESG_WITH_PETSC
+    if (kind == ESG_LINEAR_PETSC && !(L->iter = esg_lin_petsc_new(n, err))) {
+        free(L);
+        return NULL;
+    }
+#endif
     return L;
 }
 
@@ -180,8 +223,12 @@ void esg_lin_destroy(esg_lin_t **self_p)
     esg_lin_t *L = *self_p;
     lin_free(&L->direct);
 #ifdef ESG_WITH_HYPRE
-    if (L->iter)
+    if (L->iter && L->kind == ESG_LINEAR_KRYLOV)
         esg_lin_hypre_free(L->iter);
+#endif
+#ifdef ESG_WITH_PETSC
+    if (L->iter && L->kind == ESG_LINEAR_PETSC)
+        esg_lin_petsc_free(L->iter);
 #endif
     free(L);
     *self_p = NULL;
@@ -194,6 +241,10 @@ esg_status esg_lin_setup(esg_lin_t *L, const esg_triplets_t *T, double *t_sym, d
     if (L->kind == ESG_LINEAR_KRYLOV)
         return esg_lin_hypre_setup(L->iter, T, t_sym, t_num, err);
 #endif
+#ifdef ESG_WITH_PETSC
+    if (L->kind == ESG_LINEAR_PETSC)
+        return esg_lin_petsc_setup(L->iter, T, t_sym, t_num, err);
+#endif
     return lin_factor(&L->direct, L->direct.n, T, t_sym, t_num, err);
 }
 
@@ -203,6 +254,10 @@ esg_status esg_lin_solve(esg_lin_t *L, double *x, const double *b, double rtol, 
 #ifdef ESG_WITH_HYPRE
     if (L->kind == ESG_LINEAR_KRYLOV)
         return esg_lin_hypre_solve(L->iter, x, b, rtol, its, err);
+#endif
+#ifdef ESG_WITH_PETSC
+    if (L->kind == ESG_LINEAR_PETSC)
+        return esg_lin_petsc_solve(L->iter, x, b, rtol, its, err);
 #endif
     (void)rtol;
     if (its)
@@ -216,6 +271,10 @@ size_t esg_lin_nnz(const esg_lin_t *L)
     if (L->kind == ESG_LINEAR_KRYLOV)
         return esg_lin_hypre_nnz(L->iter);
 #endif
+#ifdef ESG_WITH_PETSC
+    if (L->kind == ESG_LINEAR_PETSC)
+        return esg_lin_petsc_nnz(L->iter);
+#endif
     return L->direct.Ap ? (size_t)L->direct.Ap[L->direct.n] : 0;
 }
 
@@ -224,6 +283,10 @@ void esg_lin_set_scale(esg_lin_t *L, const double *w)
 #ifdef ESG_WITH_HYPRE
     if (L->kind == ESG_LINEAR_KRYLOV)
         esg_lin_hypre_set_scale(L->iter, w);
+#endif
+#ifdef ESG_WITH_PETSC
+    if (L->kind == ESG_LINEAR_PETSC)
+        esg_lin_petsc_set_scale(L->iter, w);
 #endif
     (void)L;
     (void)w;

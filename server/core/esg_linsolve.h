@@ -1,7 +1,8 @@
 /* esg_linsolve.h: the linear solver inside Newton, behind one interface so
    that backends can be swapped: the sparse direct solver (UMFPACK, symbolic
    analysis once, numeric factorization per setup) and, when built in,
-   iterative Krylov solvers with an algebraic-multigrid preconditioner. */
+   iterative Krylov solvers with an algebraic-multigrid preconditioner, and
+   PETSc's KSP distributed over MPI ranks. */
 #ifndef ESG_LINSOLVE_H
 #define ESG_LINSOLVE_H
 
@@ -41,5 +42,17 @@ void esg_lin_set_scale(esg_lin_t *self, const double *w);
 
 /* Nonzeros of the matrix (after the first setup). */
 size_t esg_lin_nnz(const esg_lin_t *self);
+
+/* The distributed backend (ESG_LINEAR_PETSC) across the processes of an
+   MPI job: start MPI and PETSc once, before the first solver, with
+   PETSc's options from argv (argv[0] the program; may be NULL) and the
+   PETSC_OPTIONS environment variable; *rank and *size get this process's
+   place in the job. Every process must then run the identical solve (each
+   assembles the whole system, owns a range of its rows, and gets the whole
+   solution back). esg_lin_dist_end finalizes PETSc and MPI. Without it,
+   a PETSc solver runs on one process (PETSc started on first use).
+   ESG_EINVAL when PETSc is not built in. */
+esg_status esg_lin_dist_begin(int argc, char **argv, int *rank, int *size, esg_error_t *err);
+void esg_lin_dist_end(void);
 
 #endif

@@ -18,6 +18,8 @@ typedef enum {
                            /* krylov_min_unknowns unknowns, else direct       */
     ESG_LINEAR_DIRECT = 0, /* UMFPACK                                          */
     ESG_LINEAR_KRYLOV = 1, /* GMRES + algebraic multigrid (inexact Newton)      */
+    ESG_LINEAR_PETSC = 2,  /* PETSc KSP on a MatMPIAIJ over the MPI ranks      */
+                           /* (esg_lin_dist_begin; never chosen by auto)        */
 } esg_linear;
 
 /* Solver options; esg_solve_opts_default fills the documented defaults. */
