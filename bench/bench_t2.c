@@ -1,7 +1,8 @@
 /* bench_t2.c: the T2 wing (physical space, f = g = 1) at growing sizes:
    Newton iterations, time per phase per iteration, total, peak RSS, and the
    fitted exponent of total time against node count. Figures, not a test.
-   Two solver paths run side by side at every size:
+   Both paths use the direct solver (UMFPACK); bench_scale compares it with
+   Krylov-AMG. Two solver paths run side by side at every size:
      exact    one factorization per Newton iteration, no grid sequencing;
      default  the solver's defaults: chord steps near convergence and grid
               sequencing above esg_solve_opts_t.seq_min_nodes.
@@ -41,6 +42,7 @@ static sample_t run_once(int I, int J, int exact)
     esg_solve_result_t res;
     esg_solve_opts_t opt;
     esg_solve_opts_default(&opt);
+    opt.linear = ESG_LINEAR_DIRECT;   /* this table is the direct solver's (bench_scale: Krylov) */
     if (exact) {
         opt.chord = 0;
         opt.sequencing = 0;
