@@ -1,8 +1,9 @@
 # ESG: the elliptic surface grid server.
 #   make            programs into bin/, libraries into lib/
-#   make test       every test, then the whole suite again under ASan + UBSan
+#   make test       every test, then the whole suite again under ASan + UBSan, then
+#                   test-petsc (which installs petsc-dev on first use: ~20 s here)
 #   make bench      benchmarks (figures, never pass/fail)
-#   make test-petsc the PETSc backend (PETSC=1 build in build/petsc), mpirun -n 1 and -n 2
+#   make test-petsc the PETSc backend (PETSC=1 build in build/petsc): mpirun -n 1, -n 2
 #   make demo       the main job on the builtin geometry
 # Objects go to $(BUILD); a sanitizer build uses BUILD=build/asan SAN=1.
 
@@ -129,6 +130,7 @@ test-run: $(TESTS) $(PROGRAMS)
 test: test-run
 	MAKE="$(MAKE)" sh scripts/check-install.sh
 	$(MAKE) test-asan
+	$(MAKE) test-petsc
 
 test-asan:
 	$(MAKE) BUILD=build/asan OUT=build/asan SAN=1 test-run
