@@ -18,6 +18,11 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+/* Under LeakSanitizer: fontconfig (loaded by cairo's text, for pictures)
+   keeps a process-lifetime cache by design; it is not a leak of ours. */
+const char *__lsan_default_suppressions(void);
+const char *__lsan_default_suppressions(void) { return "leak:libfontconfig.so\n"; }
+
 #define PROG "esg"
 #define DEFAULT_SERVER "tcp://127.0.0.1:5570"
 

@@ -5,6 +5,11 @@
 
 #include <string.h>
 
+/* Under LeakSanitizer: fontconfig (loaded by cairo's text, for pictures)
+   keeps a process-lifetime cache by design; it is not a leak of ours. */
+const char *__lsan_default_suppressions(void);
+const char *__lsan_default_suppressions(void) { return "leak:libfontconfig.so\n"; }
+
 int main(int argc, char **argv)
 {
     if (argc >= 2 && strcmp(argv[1], "run") == 0)
