@@ -30,10 +30,10 @@ static int nchildren;
 
 /* ---- processes ---- */
 
-static pid_t spawn(const char *prog, const char *const *args, const char *log)
+/* Start the program at `path` with args, stdout and stderr appended to
+   tmpdir/log; remembered for the clean-up. */
+static pid_t spawn_path(const char *path, const char *const *args, const char *log)
 {
-    char path[4096];
-    snprintf(path, sizeof path, "%s/%s", bin_dir, prog);
     const char *argv[64];
     int n = 0;
     argv[n++] = path;
@@ -55,6 +55,15 @@ static pid_t spawn(const char *prog, const char *const *args, const char *log)
     return pid;
 }
 
+/* The same for program `prog` of $ESG_BIN (bin_dir). */
+static pid_t spawn(const char *prog, const char *const *args, const char *log)
+{
+    char path[4096];
+    snprintf(path, sizeof path, "%s/%s", bin_dir, prog);
+    return spawn_path(path, args, log);
+}
+
+/* Wait up to `timeout` s for pid to exit; its wait status, or -1. */
 static int wait_exit(pid_t pid, double timeout)
 {
     double end = esg_rpc_now() + timeout;

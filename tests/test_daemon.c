@@ -30,89 +30,13 @@
 #include <unistd.h>
 #include <zmq.h>
 
-extern char **environ;
+#include "proc_harness.h"   /* spawn, wait_exit, kill_child, wait_file, tmp_path, rm_rf */
 
 #define EVAL_TIMEOUT 1.5   /* the test daemon's --eval-timeout, seconds */
 #define CALL_TIMEOUT 30.0  /* longest silence a test call accepts        */
-#define MAX_CHILDREN 16
 
-static char bin_dir[2048];
-static char tmpdir[256];
 static char ep_ipc[512], ep_tcp[512];
 static pid_t daemon_pid;
-static pid_t children[MAX_CHILDREN];
-static int nchildren;
-
-/* ---- processes ---- */
-
-static pid_t spawn(const char *prog, const char *const *args, const char *log)
-{
-    char path[4096];
-    snprintf(path, sizeof path, "%s/%s", bin_dir, prog);
-    const char *argv[64];
-    int n = 0;
-    argv[n++] = path;
-    for (int k = 0; args[k] && n < 63; k++)
-        argv[n++] = args[k];
-    argv[n] = NULL;
-    posix_spawn_file_actions_t fa;
-    posix_spawn_file_actions_init(&fa);
-    char logpath[512];
-    snprintf(logpath, sizeof logpath, "%s/%s", tmpdir, log);
-    posix_spawn_file_actions_addopen(&fa, 1, logpath, O_WRONLY | O_CREAT | O_APPEND, 0644);
-    posix_spawn_file_actions_addopen(&fa, 2, logpath, O_WRONLY | O_CREAT | O_APPEND, 0644);
-    pid_t pid = -1;
-    int rc = posix_spawn(&pid, path, &fa, NULL, (char *const *)argv, environ);
-    posix_spawn_file_actions_destroy(&fa);
-    ck_assert_msg(rc == 0, "cannot start %s: %s", path, strerror(rc));
-    if (nchildren < MAX_CHILDREN)
-        children[nchildren++] = pid;
-    return pid;
-}
-
-/* Wait up to `timeout` s for pid to exit; its wait status, or -1. */
-static int wait_exit(pid_t pid, double timeout)
-{
-    double end = esg_rpc_now() + timeout;
-    for (;;) {
-        int st;
-        pid_t r = waitpid(pid, &st, WNOHANG);
-        if (r == pid) {
-            for (int k = 0; k < nchildren; k++)
-                if (children[k] == pid)
-                    children[k] = 0;
-            return st;
-        }
-        if (r < 0 || esg_rpc_now() > end)
-            return -1;
-        usleep(10000);
-    }
-}
-
-static void kill_child(pid_t pid)
-{
-    if (pid <= 0)
-        return;
-    kill(pid, SIGCONT);
-    kill(pid, SIGKILL);
-    wait_exit(pid, 5);
-}
-
-static int wait_file(const char *path, double timeout)
-{
-    double end = esg_rpc_now() + timeout;
-    while (esg_rpc_now() < end) {
-        if (access(path, R_OK) == 0)
-            return 0;
-        usleep(10000);
-    }
-    return -1;
-}
-
-static void tmp_path(char *buf, size_t n, const char *name)
-{
-    snprintf(buf, n, "%s/%s", tmpdir, name);
-}
 
 /* ---- the daemon fixture ---- */
 
@@ -152,29 +76,6 @@ static int stop_daemon(void)
         kill_child(daemon_pid);
     daemon_pid = 0;
     return st;
-}
-
-static void rm_rf(const char *path)
-{
-    struct stat sb;
-    if (lstat(path, &sb) != 0)
-        return;
-    if (S_ISDIR(sb.st_mode)) {
-        DIR *d = opendir(path);
-        struct dirent *e;
-        while (d && (e = readdir(d))) {
-            if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, ".."))
-                continue;
-            char sub[4096];
-            snprintf(sub, sizeof sub, "%s/%s", path, e->d_name);
-            rm_rf(sub);
-        }
-        if (d)
-            closedir(d);
-        rmdir(path);
-    } else {
-        unlink(path);
-    }
 }
 
 static void setup(void)

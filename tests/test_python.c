@@ -27,10 +27,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-extern char **environ;
+#include "proc_harness.h"   /* spawn, spawn_path, wait_exit, kill_child, wait_file, tmp_path, rm_rf */
 
 #define CALL_TIMEOUT 30.0           /* longest silence a test call accepts */
-#define MAX_CHILDREN 16
 #define ENGINE "client/python/esg_engine.py"
 /* Debian's interpreter, where python3-zmq lives (scripts/deps.sh): a
    python3 found on PATH (pyenv, a venv) may lack zmq. ESG_PYTHON overrides. */
@@ -42,45 +41,11 @@ extern char **environ;
    h, the O(h^4) of bicubic Hermite). The bound leaves a factor 4.6. */
 #define LATTICE_201_BOUND 2e-10
 
-static char bin_dir[2048], python[2048];
-static char tmpdir[256];
+static char python[2048];
 static char ep[512];
 static pid_t daemon_pid;
-static pid_t children[MAX_CHILDREN];
-static int nchildren;
 
 /* ---- processes ---- */
-
-/* Start `path` with args, stdout and stderr appended to tmpdir/log. */
-static pid_t spawn_path(const char *path, const char *const *args, const char *log)
-{
-    const char *argv[64];
-    int n = 0;
-    argv[n++] = path;
-    for (int k = 0; args[k] && n < 63; k++)
-        argv[n++] = args[k];
-    argv[n] = NULL;
-    posix_spawn_file_actions_t fa;
-    posix_spawn_file_actions_init(&fa);
-    char logpath[512];
-    snprintf(logpath, sizeof logpath, "%s/%s", tmpdir, log);
-    posix_spawn_file_actions_addopen(&fa, 1, logpath, O_WRONLY | O_CREAT | O_APPEND, 0644);
-    posix_spawn_file_actions_addopen(&fa, 2, logpath, O_WRONLY | O_CREAT | O_APPEND, 0644);
-    pid_t pid = -1;
-    int rc = posix_spawn(&pid, path, &fa, NULL, (char *const *)argv, environ);
-    posix_spawn_file_actions_destroy(&fa);
-    ck_assert_msg(rc == 0, "cannot start %s: %s", path, strerror(rc));
-    if (nchildren < MAX_CHILDREN)
-        children[nchildren++] = pid;
-    return pid;
-}
-
-static pid_t spawn_bin(const char *prog, const char *const *args, const char *log)
-{
-    char path[4096];
-    snprintf(path, sizeof path, "%s/%s", bin_dir, prog);
-    return spawn_path(path, args, log);
-}
 
 /* python3 client/python/esg_engine.py args... */
 static pid_t spawn_python(const char *const *args, const char *log)
@@ -94,34 +59,6 @@ static pid_t spawn_python(const char *const *args, const char *log)
     return spawn_path(python, argv, log);
 }
 
-/* Wait up to `timeout` s for pid to exit; its wait status, or -1. */
-static int wait_exit(pid_t pid, double timeout)
-{
-    double end = esg_rpc_now() + timeout;
-    for (;;) {
-        int st;
-        pid_t r = waitpid(pid, &st, WNOHANG);
-        if (r == pid) {
-            for (int k = 0; k < nchildren; k++)
-                if (children[k] == pid)
-                    children[k] = 0;
-            return st;
-        }
-        if (r < 0 || esg_rpc_now() > end)
-            return -1;
-        usleep(10000);
-    }
-}
-
-static void kill_child(pid_t pid)
-{
-    if (pid <= 0)
-        return;
-    kill(pid, SIGCONT);
-    kill(pid, SIGKILL);
-    wait_exit(pid, 5);
-}
-
 /* The exit code of pid within `timeout` s (killed and -1 if it overruns). */
 static int exit_code(pid_t pid, double timeout)
 {
@@ -131,22 +68,6 @@ static int exit_code(pid_t pid, double timeout)
         return -1;
     }
     return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-}
-
-static int wait_file(const char *path, double timeout)
-{
-    double end = esg_rpc_now() + timeout;
-    while (esg_rpc_now() < end) {
-        if (access(path, R_OK) == 0)
-            return 0;
-        usleep(10000);
-    }
-    return -1;
-}
-
-static void tmp_path(char *buf, size_t n, const char *name)
-{
-    snprintf(buf, n, "%s/%s", tmpdir, name);
 }
 
 /* Copy tmpdir/log to stderr (a failing child says why there). */
@@ -178,29 +99,6 @@ static char *slurp(const char *path, size_t *n)
     return buf;
 }
 
-static void rm_rf(const char *path)
-{
-    struct stat sb;
-    if (lstat(path, &sb) != 0)
-        return;
-    if (S_ISDIR(sb.st_mode)) {
-        DIR *d = opendir(path);
-        struct dirent *e;
-        while (d && (e = readdir(d))) {
-            if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, ".."))
-                continue;
-            char sub[4096];
-            snprintf(sub, sizeof sub, "%s/%s", path, e->d_name);
-            rm_rf(sub);
-        }
-        if (d)
-            closedir(d);
-        rmdir(path);
-    } else {
-        unlink(path);
-    }
-}
-
 /* ---- the daemon fixture ---- */
 
 static void setup(void)
@@ -216,7 +114,7 @@ static void setup(void)
     snprintf(ep, sizeof ep, "ipc://%s/esgd.sock", tmpdir);
     const char *args[] = {"--bind", ep, "--ready-file", ready, "--threads", "2",
                           "--eval-timeout", "10", "--quiet", NULL};
-    daemon_pid = spawn_bin("esgd", args, "esgd.log");
+    daemon_pid = spawn("esgd", args, "esgd.log");
     ck_assert_msg(wait_file(ready, 20) == 0, "esgd did not write its ready file");
 }
 
@@ -524,7 +422,7 @@ START_TEST(cli_with_python_session)
     tmp_path(run, sizeof run, "run");
     const char *solve[] = {"--server", ep, "solve", "examples/t2-p2.json", "--out", out,
                            "--session-file", sfile, NULL};
-    ck_assert_int_eq(exit_code(spawn_bin("esg", solve, "esg.log"), 60), 0);
+    ck_assert_int_eq(exit_code(spawn("esg", solve, "esg.log"), 60), 0);
     /* Not a terminal: one plain progress line per Newton iteration. */
     char rpath[600];
     snprintf(rpath, sizeof rpath, "%s/report.json", out);
@@ -534,7 +432,7 @@ START_TEST(cli_with_python_session)
     ck_assert_int_ge(iters, 1);
     check_progress("esg.log", iters, 0);
     const char *rr[] = {"run", "examples/t2-p2.json", "--out", run, "--quiet", NULL};
-    ck_assert_int_eq(exit_code(spawn_bin("esgd", rr, "run.log"), 60), 0);
+    ck_assert_int_eq(exit_code(spawn("esgd", rr, "run.log"), 60), 0);
     const char *const files[] = {"grid.xyz", "grid.vtm", "grid_wing.vts"};
     for (int k = 0; k < 3; k++) {
         char a[600], b[600];
@@ -551,13 +449,13 @@ START_TEST(cli_with_python_session)
     tmp_path(out, sizeof out, "cli-live");
     const char *live[] = {"--server", ep, "solve", "examples/t5.json", "--out", out,
                           "--progress", "live", NULL};
-    ck_assert_int_eq(exit_code(spawn_bin("esg", live, "esg-live.log"), 60), 0);
+    ck_assert_int_eq(exit_code(spawn("esg", live, "esg-live.log"), 60), 0);
     grid_t t5 = solve_builtin("examples/t5.json");
     check_progress("esg-live.log", t5.iterations, 1);
     free(t5.xyz);
     const char *badp[] = {"--server", ep, "solve", "examples/t5.json", "--out", out,
                           "--progress", "sometimes", NULL};
-    ck_assert_int_eq(exit_code(spawn_bin("esg", badp, "esg-bad.log"), 30), 2);
+    ck_assert_int_eq(exit_code(spawn("esg", badp, "esg-bad.log"), 30), 2);
 }
 END_TEST
 
@@ -591,7 +489,7 @@ static double lattice_run(const grid_t *ref, int nu, int nv, int compare_c)
         tmp_path(csfile, sizeof csfile, "c-lattice.session");
         const char *args[] = {"examples/t2-p1.json", "--server", ep, "--as", "lattice",
                               "--lattice", lat, "--session-file", csfile, "--quiet", NULL};
-        ck_assert_int_eq(exit_code(spawn_bin("esg-engine", args, "c-engine.log"), 60), 0);
+        ck_assert_int_eq(exit_code(spawn("esg-engine", args, "c-engine.log"), 60), 0);
         esg_client_t *c2 = connect_to();
         resume_from_file(c2, csfile);
         grid_t gc = solve_in_session(c2, "examples/t2-p1.json");
