@@ -101,9 +101,27 @@ static void run_job(esg_worker_t *w, esg_job_t *job)
     if (st == ESG_OK && atomic_load(&job->cancel))
         st = esg_error_set(&job->err, ESG_ECANCEL, "cancelled before the first iteration");
     if (st == ESG_OK) {
+        /* A warm start is already near its solution: grid sequencing would
+           restrict it to a coarse level and throw that away, and the
+           elliptic-edges start would refill its interior by TFI. */
+        esg_solve_opts_t opt = job->opt;
+        int warm = 0;
+        for (size_t k = 0; k < job->np; k++)
+            warm |= !job->tfi[k];
+        if (warm && opt.sequencing == -1)
+            opt.sequencing = 0;
+        int *ell = calloc(job->np ? job->np : 1, sizeof *ell);
+        for (size_t k = 0; ell && k < job->np; k++) {
+            ell[k] = job->patches[k]->elliptic_edges;
+            if (!job->tfi[k])
+                job->patches[k]->elliptic_edges = 0;
+        }
         memset(&job->res, 0, sizeof job->res);
-        st = esg_solve(job->patches, job->np, job->shared, job->nshared, &job->opt, progress_cb,
-                       w, &job->res, &job->err);
+        st = esg_solve(job->patches, job->np, job->shared, job->nshared, &opt, progress_cb, w,
+                       &job->res, &job->err);
+        for (size_t k = 0; ell && k < job->np; k++)
+            job->patches[k]->elliptic_edges = ell[k];
+        free(ell);
         job->has_res = 1;
     }
     job->status = st;

@@ -1097,6 +1097,8 @@ static cJSON *solve_result_json(const esg_job_t *job, const esg_solve_result_t *
     cJSON_AddNumberToObject(r, "unknowns", (double)res->unknowns);
     cJSON_AddNumberToObject(r, "nnz", (double)res->nnz);
     cJSON_AddNumberToObject(r, "engine_calls", (double)job->evals);
+    cJSON_AddNumberToObject(r, "levels", res->levels);
+    cJSON_AddNumberToObject(r, "coarse_iterations", res->coarse_iterations);
     int warm = 0;
     for (size_t k = 0; k < job->np; k++)
         warm |= !job->tfi[k];

@@ -996,6 +996,27 @@ START_TEST(warm_resolve)
     fprintf(stderr, "warm re-solve after a 1%% control change: %d iterations (cold: %d)\n",
             warm_it, cold_it);
     cJSON_Delete(warm);
+    /* Above the sequencing threshold the cold solve goes coarse to fine; the
+       warm one starts from the fine grid and stays there. */
+    cJSON_Delete(root);
+    open_session(cl, sid, tok);
+    root = case_with_dims("examples/t2-p1.json", 129, 65);
+    cold = solve_case(cl, root);
+    ck_assert_int_gt((int)esg_client_num(cold, "levels"), 1);
+    cJSON_Delete(cold);
+    ur = call_ok(cl, "patch.update",
+                 parse("{\"name\":\"wing\",\"patch\":{\"control\":{\"boxes\":["
+                       "{\"i\":[40,90],\"j\":[20,45],\"f\":1.01,\"g\":1.01}]}}}"));
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(ur, "warm")));
+    cJSON_Delete(ur);
+    warm = call_ok(cl, "solve", NULL);
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(warm, "converged")));
+    ck_assert_int_eq((int)esg_client_num(warm, "levels"), 1);
+    warm_it = (int)esg_client_num(warm, "iterations");
+    fprintf(stderr, "warm re-solve of T2 129x65 after a 1%% control change: %d iterations, "
+            "1 level\n", warm_it);
+    ck_assert_int_le(warm_it, 4);
+    cJSON_Delete(warm);
     /* A dims change interpolates the old grid (on T2: from the warm start
        of T5 at 33x33 the core's Newton does not converge, nor cold at
        28..31; reported to the core). */
