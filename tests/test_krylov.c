@@ -236,7 +236,7 @@ END_TEST
 START_TEST(backend_direct_checks)
 {
     const long m = 40, n = 2 * m * m;
-    long *row = malloc(10 * (size_t)n * sizeof *row), *col = malloc(10 * (size_t)n * sizeof *col);
+    int32_t *row = malloc(10 * (size_t)n * sizeof *row), *col = malloc(10 * (size_t)n * sizeof *col);
     double *val = malloc(10 * (size_t)n * sizeof *val), *b = malloc((size_t)n * sizeof *b),
            *x = calloc((size_t)n, sizeof *x), *y = malloc((size_t)n * sizeof *y);
     size_t nz = 0;

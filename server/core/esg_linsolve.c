@@ -77,8 +77,22 @@ static esg_status lin_factor(lin_t *L, long n, const esg_triplets_t *T, double *
         L->Map = malloc(T->nz * sizeof *L->Map);
         if (!L->Ap || !L->Ai || !L->Ax || !L->Map)
             return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
-        long st = umfpack_dl_triplet_to_col(n, n, (long)T->nz, T->row, T->col, T->val, L->Ap,
-                                            L->Ai, L->Ax, L->Map);
+        /* UMFPACK's dl API takes 64-bit triplet indices: widened once,
+           for the pattern (the system keeps 32-bit ones, to save memory) */
+        long *ti = malloc(T->nz * sizeof *ti), *tj = malloc(T->nz * sizeof *tj);
+        if (!ti || !tj) {
+            free(ti);
+            free(tj);
+            return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
+        }
+        for (size_t k = 0; k < T->nz; k++) {
+            ti[k] = T->row[k];
+            tj[k] = T->col[k];
+        }
+        long st = umfpack_dl_triplet_to_col(n, n, (long)T->nz, ti, tj, T->val, L->Ap, L->Ai,
+                                            L->Ax, L->Map);
+        free(ti);
+        free(tj);
         if (st != UMFPACK_OK)
             return esg_error_set(err, ESG_EINVAL, "solve: matrix assembly failed (UMFPACK %ld)",
                                  st);

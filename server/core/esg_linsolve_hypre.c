@@ -25,6 +25,7 @@
 
 #include <math.h>
 #include <pthread.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -51,7 +52,7 @@ void esg_lin_hypre_set_scale(void *state, const double *w);
    was the fastest of HMIS/PMIS/Falgout, relax 3/6/8, nodal 0/1/4, strong
    0.25/0.5 that never missed the forcing term. */
 enum {
-    KDIM = 50,          /* GMRES restart                                     */
+    KDIM = 30,          /* GMRES restart                                     */
     MAX_ITS = 400,      /* GMRES iteration limit before the step fails       */
     COARSEN = 10,       /* HMIS                                              */
     INTERP = 6,         /* extended+i                                        */
@@ -119,7 +120,7 @@ typedef struct {
     double *ew;              /* [n] E / W (1 without weights)               */
     double *val2;            /* [nnz] values of W A (weights set)           */
     double *work;            /* [n] scaled right-hand side                  */
-    size_t *map;             /* [nz + n] triplet (then diagonal) -> CSR slot */
+    uint32_t *map;           /* [nz + n] triplet (then diagonal) -> CSR slot */
     size_t *diag;            /* [n] CSR slot of a_rr                         */
     size_t nz;               /* triplets in the pattern                     */
     const double *w;         /* [n] borrowed row weights, or NULL           */
@@ -250,7 +251,7 @@ static esg_status build_pattern(hyp_t *H, const esg_triplets_t *T, esg_error_t *
         for (size_t i = a; i < e; i++) {
             if (i == a || COL(perm[i]) != COL(perm[i - 1]))
                 slots++;
-            H->map[perm[i]] = slots - 1;
+            H->map[perm[i]] = (uint32_t)(slots - 1);   /* slots < 2^31: checked below */
         }
         if (slots > 0x7fffffff) {
             st = esg_error_set(err, ESG_EINVAL, "solve: too many nonzeros for hypre");

@@ -7,6 +7,8 @@
 
 #include "esg_patch.h"
 
+#include <stdint.h>
+
 typedef enum {
     ESG_SPACE_PHYSICAL = 0,   /* stencils projected on the tangent plane (METHOD §3) */
     ESG_SPACE_PARAMETRIC = 1, /* the classic baseline on (u,v) directly (METHOD §6)  */
@@ -142,7 +144,7 @@ void esg_system_clamp(const esg_system_t *self, double *x);
    and are valid until the next call. */
 typedef struct {
     size_t nz;            /* entries                                            */
-    const long *row, *col;
+    const int32_t *row, *col; /* 32-bit: the system has < 2^31 unknowns (checked) */
     const double *val;
 } esg_triplets_t;
 esg_status esg_system_eval(esg_system_t *self, double *R, esg_triplets_t *trip,

@@ -497,6 +497,11 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
         build_layout(S, shared, nshared, err) != ESG_OK)
         goto fail;
     const size_t n = S->n;
+    if (n >= (size_t)INT32_MAX) {
+        esg_error_set(err, ESG_ELIMIT, "solve: %zu unknowns is more than one system holds (2^31)",
+                      n);
+        goto fail;
+    }
     /* 36 entries per interior node; an intersection node has at most 20 */
     S->cap = 36 * nn + 8;
     S->ti = malloc(S->cap * sizeof *S->ti);
@@ -645,8 +650,8 @@ void esg_system_clamp(const esg_system_t *S, double *x)
 
 #define TRIP(r, c, v)                                                         \
     do {                                                                      \
-        S->ti[S->nz] = (long)(r);                                             \
-        S->tj[S->nz] = (long)(c);                                             \
+        S->ti[S->nz] = (int32_t)(r);                                          \
+        S->tj[S->nz] = (int32_t)(c);                                          \
         S->tx[S->nz] = (v);                                                   \
         S->nz++;                                                              \
     } while (0)

@@ -46,7 +46,7 @@ struct esg_system {
     double (*corner)[4][2];   /* [np] fixed corner parameters (0,0),(I-1,0),(0,J-1),(I-1,J-1) */
     double h;                 /* mean cell size of the initial grid                */
     double *rscale;           /* [n] row scale of the scaled residual              */
-    long *ti, *tj;            /* triplet rows and columns, owned                   */
+    int32_t *ti, *tj;         /* triplet rows and columns, owned                   */
     double *tx;               /* triplet values                                    */
     size_t nz, cap;           /* triplets used and allocated                       */
 };
