@@ -628,6 +628,8 @@ done:
     return st;
 }
 
+#define ESG_COARSE_TOL 1e-6   /* scaled residual a coarse sequencing level stops at */
+
 /* Grid sequencing: can every patch be halved (odd node counts, coarse dims
    >= 9), and is the system big enough to pay for it? */
 static int can_coarsen(esg_patch_t *const *patches, size_t np, size_t nshared,
@@ -769,6 +771,12 @@ static esg_status solve_level(esg_patch_t *const *patches, size_t np, const esg_
             esg_solve_opts_t copt = *opt;
             copt.seq_level = opt->seq_level + 1;
             copt.sequencing = 1;
+            /* a coarse level is only the next level's start: its
+               discretization differs from the finer one's by far more than
+               1e-6, so it need not be solved further (the finest level
+               decides the answer, to opt->tol) */
+            copt.tol = fmax(opt->tol, ESG_COARSE_TOL);
+            copt.freeze_tol = fmax(opt->freeze_tol, ESG_COARSE_TOL);
             st = solve_level(coarse, np, shared, nshared, &copt, progress, progress_ctx, t_start,
                              res, err);
             if (st == ESG_ENOCONV || st == ESG_ESINGULAR || st == ESG_EDEGENERATE) {
