@@ -39,6 +39,8 @@
 
 #define EVAL_TIMEOUT 1.5   /* the test daemons' --eval-timeout, seconds */
 #define CALL_TIMEOUT 30.0
+#define CLIENT_NAME "test_fault"
+#include "client_harness.h"   /* connect_to, call_ok, call_err, parse, open_session */
 
 static char ep_ipc[512], ep_tcp[512];
 static pid_t daemon_pid;
@@ -126,55 +128,7 @@ static void teardown(void)
     ck_assert_msg(clean, "esgd did not exit cleanly on SIGTERM (status %d)", st);
 }
 
-/* ---- clients ---- */
-
-static esg_client_t *connect_to(const char *ep)
-{
-    esg_rpc_fault_t f = {0};
-    esg_client_t *cl = esg_client_connect(ep, "test_fault", 10, &f);
-    ck_assert_msg(cl != NULL, "connect %s: %s", ep, f.msg);
-    return cl;
-}
-
-static cJSON *call_ok(esg_client_t *cl, const char *method, cJSON *params)
-{
-    esg_rpc_fault_t f = {0};
-    esg_msg_t rep;
-    int rc = esg_client_call(cl, method, params, CALL_TIMEOUT, &rep, &f);
-    ck_assert_msg(rc == 0, "%s failed: %d %s", method, rc, f.msg);
-    cJSON *r = cJSON_Duplicate(rep.result, 1);
-    esg_msg_clear(&rep);
-    return r;
-}
-
-static void call_err(esg_client_t *cl, const char *method, cJSON *params, int code,
-                     const char *needle)
-{
-    esg_rpc_fault_t f = {0};
-    esg_msg_t rep;
-    int rc = esg_client_call(cl, method, params, CALL_TIMEOUT, &rep, &f);
-    if (rc == 0)
-        esg_msg_clear(&rep);
-    ck_assert_msg(rc == code, "%s: expected error %d, got %d (%s)", method, code, rc, f.msg);
-    ck_assert_msg(!needle || strstr(f.msg, needle), "%s: message '%s' lacks '%s'", method, f.msg,
-                  needle);
-}
-
-static cJSON *parse(const char *text)
-{
-    esg_error_t e = {0};
-    cJSON *x = esg_json_parse(text, strlen(text), &e);
-    ck_assert_msg(x != NULL, "bad test JSON: %s: %s", e.msg, text);
-    return x;
-}
-
-static void open_session(esg_client_t *cl, char *sid, char *tok)
-{
-    cJSON *r = call_ok(cl, "session.open", NULL);
-    snprintf(sid, 64, "%s", esg_client_str(r, "session"));
-    snprintf(tok, 64, "%s", esg_client_str(r, "token"));
-    cJSON_Delete(r);
-}
+/* ---- clients (more in client_harness.h) ---- */
 
 static cJSON *resume_params(const char *sid, const char *tok)
 {
