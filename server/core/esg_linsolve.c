@@ -3,6 +3,7 @@
    (the triplet sequence is the same every iteration), the symbolic analysis
    once, AMD ordering, no iterative refinement (Newton does not need it). */
 #include "esg_linsolve.h"
+#include "esg_mem.h"
 
 #include <pthread.h>
 #include <stdlib.h>
@@ -54,10 +55,10 @@ static void lin_free(lin_t *L)
         umfpack_dl_free_symbolic(&L->Symbolic);
     if (L->Numeric)
         umfpack_dl_free_numeric(&L->Numeric);
-    free(L->Ap);
-    free(L->Ai);
-    free(L->Ax);
-    free(L->Map);
+    esg_mem_free(L->Ap);
+    esg_mem_free(L->Ai);
+    esg_mem_free(L->Ax);
+    esg_mem_free(L->Map);
     memset(L, 0, sizeof *L);
 }
 
@@ -71,18 +72,18 @@ static esg_status lin_factor(lin_t *L, long n, const esg_triplets_t *T, double *
     if (!L->Ap) {
         L->n = n;
         L->nz = T->nz;
-        L->Ap = malloc((size_t)(n + 1) * sizeof *L->Ap);
-        L->Ai = malloc(T->nz * sizeof *L->Ai);
-        L->Ax = malloc(T->nz * sizeof *L->Ax);
-        L->Map = malloc(T->nz * sizeof *L->Map);
+        L->Ap = esg_mem_calloc((size_t)n + 1, sizeof *L->Ap);
+        L->Ai = esg_mem_calloc(T->nz, sizeof *L->Ai);
+        L->Ax = esg_mem_calloc(T->nz, sizeof *L->Ax);
+        L->Map = esg_mem_calloc(T->nz, sizeof *L->Map);
         if (!L->Ap || !L->Ai || !L->Ax || !L->Map)
             return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
         /* UMFPACK's dl API takes 64-bit triplet indices: widened once,
            for the pattern (the system keeps 32-bit ones, to save memory) */
-        long *ti = malloc(T->nz * sizeof *ti), *tj = malloc(T->nz * sizeof *tj);
+        long *ti = esg_mem_calloc(T->nz, sizeof *ti), *tj = esg_mem_calloc(T->nz, sizeof *tj);
         if (!ti || !tj) {
-            free(ti);
-            free(tj);
+            esg_mem_free(ti);
+            esg_mem_free(tj);
             return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
         }
         for (size_t k = 0; k < T->nz; k++) {
@@ -91,8 +92,8 @@ static esg_status lin_factor(lin_t *L, long n, const esg_triplets_t *T, double *
         }
         long st = umfpack_dl_triplet_to_col(n, n, (long)T->nz, ti, tj, T->val, L->Ap, L->Ai,
                                             L->Ax, L->Map);
-        free(ti);
-        free(tj);
+        esg_mem_free(ti);
+        esg_mem_free(tj);
         if (st != UMFPACK_OK)
             return esg_error_set(err, ESG_EINVAL, "solve: matrix assembly failed (UMFPACK %ld)",
                                  st);
@@ -208,6 +209,7 @@ esg_lin_t *esg_lin_new(esg_linear kind, long n, esg_error_t *err)
         return NULL;
     }
     pthread_once(&blas_once, blas_threads);
+    esg_mem_use_for_suitesparse(); /* the factors on huge pages (esg_mem.h) */
     esg_lin_t *L = calloc(1, sizeof *L);
     if (!L) {
         esg_error_set(err, ESG_ENOMEM, "solve: out of memory");

@@ -3,6 +3,7 @@
    on the tangent plane, sliding edge nodes with their spacing equation,
    fixed corners) and their analytic Jacobian (METHOD §5). */
 #include "esg_system_impl.h"
+#include "esg_mem.h"
 
 #include <math.h>
 #include <stdint.h>
@@ -504,9 +505,10 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
     }
     /* 36 entries per interior node; an intersection node has at most 20 */
     S->cap = 36 * nn + 8;
-    S->ti = malloc(S->cap * sizeof *S->ti);
-    S->tj = malloc(S->cap * sizeof *S->tj);
-    S->tx = malloc(S->cap * sizeof *S->tx);
+    /* the triplets are tens of MB on large grids: huge pages (esg_mem.h) */
+    S->ti = esg_mem_alloc(S->cap * sizeof *S->ti);
+    S->tj = esg_mem_alloc(S->cap * sizeof *S->tj);
+    S->tx = esg_mem_alloc(S->cap * sizeof *S->tx);
     S->rscale = malloc(n * sizeof *S->rscale);
     S->lo = malloc(n * sizeof *S->lo);
     S->hi = malloc(n * sizeof *S->hi);
@@ -568,9 +570,9 @@ void esg_system_destroy(esg_system_t **self_p)
     free(S->x2col);
     free(S->owner);
     free(S->cls);
-    free(S->ti);
-    free(S->tj);
-    free(S->tx);
+    esg_mem_free(S->ti);
+    esg_mem_free(S->tj);
+    esg_mem_free(S->tx);
     free(S->rscale);
     free(S->lo);
     free(S->hi);
