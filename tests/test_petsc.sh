@@ -3,7 +3,8 @@
 # `esgd run --solver petsc` under mpirun -n 1 and -n 2 gives the grid of the
 # direct solver to 1e-9 (max coordinate difference) on T2, T3, T5 and the
 # split saddle, with the default KSP (GMRES + ASM/ILU) and with MUMPS LU, and
-# on T1, whose constraint rows defeat ILU(0) (the backend's switch to LU).
+# on T1, whose constraint rows defeat ILU(0) (the backend's switch to LU);
+# and every other example case under -n 2.
 # ESG_BIN: the directory holding that build's esgd.
 set -eu
 
@@ -71,6 +72,13 @@ done
 run "t1-n2-ilu-fails" examples/t1.json 2
 run "t2-p1-n2-mumps" examples/t2-p1.json 2 -pc_type lu -pc_factor_mat_solver_type mumps
 run "t5-n2-mumps" examples/t5.json 2 -pc_type lu -pc_factor_mat_solver_type mumps
+# Every other example case converges under -n 2 to the direct grid too.
+for case in examples/*.json; do
+    base=$(basename "$case" .json)
+    [ -d "$OUT/direct-$base" ] && continue
+    "$ESGD" run "$case" --out "$OUT/direct-$base" --format ascii --quiet --solver direct
+    run "$base-n2" "$case" 2
+done
 
 if [ "$fails" -ne 0 ]; then
     echo "test_petsc: $fails failed"
