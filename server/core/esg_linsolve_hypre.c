@@ -22,6 +22,7 @@
    1e-5 after 50 iterations at rtol 1e-3). The preconditioner of W A is
    the V-cycle for E A applied to E W^-1 r, exact when the V-cycle is. */
 #include "esg_linsolve.h"
+#include "esg_mem.h"
 
 #include <math.h>
 #include <pthread.h>
@@ -115,10 +116,11 @@ typedef struct {
     HYPRE_Int *ncols;        /* [n] entries per row                         */
     HYPRE_BigInt *colind;    /* [nnz] column indices                        */
     HYPRE_BigInt *rows;      /* [n] 0..n-1                                  */
-    double *val;             /* [nnz] values (equilibrated)                 */
+    double *val;             /* [nnz] values (equilibrated), and            */
     double *rs;              /* [n] equilibration E: 1 / max_j |a_ij|       */
     double *ew;              /* [n] E / W (1 without weights)               */
-    double *val2;            /* [nnz] values of W A (weights set)           */
+    double *val2;            /* [nnz] values of W A (weights set): both only */
+                             /* while the IJ matrices are built (they copy) */
     double *work;            /* [n] scaled right-hand side                  */
     uint32_t *map;           /* [nz + n] triplet (then diagonal) -> CSR slot */
     size_t *diag;            /* [n] CSR slot of a_rr                         */
@@ -183,10 +185,10 @@ void esg_lin_hypre_free(void *state)
     free(H->ncols);
     free(H->colind);
     free(H->rows);
-    free(H->val);
+    esg_mem_free(H->val);
     free(H->rs);
     free(H->ew);
-    free(H->val2);
+    esg_mem_free(H->val2);
     free(H->work);
     free(H->map);
     free(H->diag);
@@ -262,8 +264,7 @@ static esg_status build_pattern(hyp_t *H, const esg_triplets_t *T, esg_error_t *
     }
     H->rowptr[n] = (HYPRE_Int)slots;
     H->colind = malloc(slots * sizeof *H->colind);
-    H->val = malloc(slots * sizeof *H->val);
-    if (!H->colind || !H->val) {
+    if (!H->colind) {
         st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
         goto done;
     }
@@ -333,6 +334,13 @@ static HYPRE_Int precond_solve(HYPRE_Solver s, HYPRE_ParCSRMatrix A, HYPRE_ParVe
     return HYPRE_BoomerAMGSolve(H->amg, pA, pt, z);
 }
 
+static void drop_values(hyp_t *H)
+{
+    esg_mem_free(H->val);
+    esg_mem_free(H->val2);
+    H->val = H->val2 = NULL;
+}
+
 static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym, double *t_num,
                                esg_error_t *err)
 {
@@ -351,20 +359,28 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
     } else if (T->nz != H->nz) {
         return esg_error_set(err, ESG_EINVAL, "solve: matrix pattern changed");
     }
-    if (H->w && !H->val2 && !(H->val2 = malloc((size_t)H->rowptr[n] * sizeof *H->val2)))
+    /* the values live only until hypre has copied them: at a million nodes
+       each array is 300 MB, and the AMG hierarchy is built next */
+    const size_t nnz = (size_t)H->rowptr[n];
+    if (!(H->val = esg_mem_alloc(nnz * sizeof *H->val)) ||
+        (H->w && !(H->val2 = esg_mem_alloc(nnz * sizeof *H->val2)))) {
+        drop_values(H);
         return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
+    }
     /* values: duplicates summed, then each row divided by its largest entry */
-    memset(H->val, 0, (size_t)H->rowptr[n] * sizeof *H->val);
+    memset(H->val, 0, nnz * sizeof *H->val);
     for (size_t k = 0; k < T->nz; k++)
         H->val[H->map[k]] += T->val[k];
     for (long r = 0; r < n; r++) {
         double m = 0;
         for (HYPRE_Int s = H->rowptr[r]; s < H->rowptr[r + 1]; s++)
             m = fmax(m, fabs(H->val[s]));
-        if (!(m > 0) || !isfinite(m))
+        if (!(m > 0) || !isfinite(m)) {
+            drop_values(H);
             return esg_error_set(err, m > 0 ? ESG_EINVAL : ESG_ESINGULAR,
                                  "solve: row %ld of the Newton matrix is %s", r,
                                  m > 0 ? "not finite" : "zero");
+        }
         H->rs[r] = 1.0 / m;
         H->ew[r] = H->w ? H->rs[r] / H->w[r] : 1.0;
         for (HYPRE_Int s = H->rowptr[r]; s < H->rowptr[r + 1]; s++) {
@@ -383,8 +399,10 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
     hyp_release(H);
     HYPRE_ParCSRMatrix pA, pW;
     HYPRE_ParVector pb, px;
-    if (make_matrix(H, &H->A, H->val) != ESG_OK ||
-        (H->val2 && make_matrix(H, &H->WA, H->val2) != ESG_OK)) {
+    int bad = make_matrix(H, &H->A, H->val) != ESG_OK ||
+              (H->val2 && make_matrix(H, &H->WA, H->val2) != ESG_OK);
+    drop_values(H);
+    if (bad) {
         HYPRE_ClearAllErrors();
         return esg_error_set(err, ESG_EINVAL, "solve: hypre could not assemble the matrix");
     }
