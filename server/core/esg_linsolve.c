@@ -151,6 +151,8 @@ esg_status esg_lin_hypre_solve(void *state, double *x, const double *b, double r
                                esg_error_t *err);
 size_t esg_lin_hypre_nnz(const void *state);
 void esg_lin_hypre_set_scale(void *state, const double *w);
+void esg_lin_hypre_set_blocks(void *state, const size_t *blk, size_t nblk);
+void esg_lin_hypre_set_max_iter(void *state, int max_iter);
 #endif
 
 #ifdef ESG_WITH_PETSC
@@ -306,4 +308,25 @@ void esg_lin_set_scale(esg_lin_t *L, const double *w)
 #endif
     (void)L;
     (void)w;
+}
+
+void esg_lin_set_blocks(esg_lin_t *L, const size_t *blk, size_t nblk)
+{
+#ifdef ESG_WITH_HYPRE
+    if (L->kind == ESG_LINEAR_KRYLOV)
+        esg_lin_hypre_set_blocks(L->iter, blk, nblk);
+#endif
+    (void)L;
+    (void)blk;
+    (void)nblk;
+}
+
+void esg_lin_set_max_iter(esg_lin_t *L, int max_iter)
+{
+#ifdef ESG_WITH_HYPRE
+    if (L->kind == ESG_LINEAR_KRYLOV)
+        esg_lin_hypre_set_max_iter(L->iter, max_iter);
+#endif
+    (void)L;
+    (void)max_iter;
 }

@@ -40,6 +40,20 @@ esg_status esg_lin_solve(esg_lin_t *self, double *x, const double *b, double rto
    so that rtol is measured in the weighted norm of Newton's merit. */
 void esg_lin_set_scale(esg_lin_t *self, const double *w);
 
+/* Point blocks (borrowed; must outlive the solver; set before the first
+   setup): nblk pairs (a, b) naming four unknowns a, a+1, b, b+1 whose four
+   rows (the same indices) form a nonsingular block coupled to the rest only
+   through the rows' other entries (esg_system_blocks: intersection-edge
+   nodes, where three of the rows are constraints with no useful diagonal).
+   The Krylov backend's preconditioner multiplies those rows by the block's
+   inverse before building its multigrid hierarchy; other backends ignore
+   them. */
+void esg_lin_set_blocks(esg_lin_t *self, const size_t *blk, size_t nblk);
+
+/* GMRES iterations before a solve fails (Krylov backend; default 400; set
+   before the first setup). */
+void esg_lin_set_max_iter(esg_lin_t *self, int max_iter);
+
 /* Nonzeros of the matrix (after the first setup). */
 size_t esg_lin_nnz(const esg_lin_t *self);
 

@@ -20,7 +20,17 @@
    in the norm of Newton's merit; measured in the equilibrated norm
    instead, inexact Newton stalls under automatic control (T5: residual
    1e-5 after 50 iterations at rtol 1e-3). The preconditioner of W A is
-   the V-cycle for E A applied to E W^-1 r, exact when the V-cycle is. */
+   the V-cycle for E A applied to E W^-1 r, exact when the V-cycle is.
+
+   Point blocks (esg_lin_set_blocks). An intersection-edge node has four
+   unknowns and four rows, three of them coincidence equations with nothing
+   on the diagonal: BoomerAMG's smoothers cannot use those rows, and GMRES
+   stalled (T1: relative residual 0.27 after 400 iterations). The matrix
+   the V-cycle is built from therefore has each such node's rows multiplied
+   by the inverse of the node's 4x4 block (identity there; the rows share
+   one pattern, the union of their columns), and the preconditioner applies
+   the same inverse to those rows of its input: M^-1 = V(E B^-1 A) E B^-1
+   W^-1, GMRES still on W A. */
 #include "esg_linsolve.h"
 #include "esg_mem.h"
 
@@ -47,6 +57,8 @@ esg_status esg_lin_hypre_solve(void *state, double *x, const double *b, double r
                                esg_error_t *err);
 size_t esg_lin_hypre_nnz(const void *state);
 void esg_lin_hypre_set_scale(void *state, const double *w);
+void esg_lin_hypre_set_blocks(void *state, const size_t *blk, size_t nblk);
+void esg_lin_hypre_set_max_iter(void *state, int max_iter);
 
 /* Krylov and AMG settings, measured (bench_scale; wing 513^2 and saddle
    257^2): HMIS + ext+i with one level of aggressive coarsening and l1-GS
@@ -55,6 +67,7 @@ void esg_lin_hypre_set_scale(void *state, const double *w);
 enum {
     KDIM = 30,          /* GMRES restart                                     */
     MAX_ITS = 400,      /* GMRES iteration limit before the step fails       */
+                        /* (default of esg_lin_set_max_iter)                  */
     COARSEN = 10,       /* HMIS                                              */
     INTERP = 6,         /* extended+i                                        */
     PMAX = 4,           /* interpolation truncation: elements per row        */
@@ -126,6 +139,14 @@ typedef struct {
     size_t *diag;            /* [n] CSR slot of a_rr                         */
     size_t nz;               /* triplets in the pattern                     */
     const double *w;         /* [n] borrowed row weights, or NULL           */
+    int max_its;             /* GMRES iteration limit                       */
+    const size_t *blk;       /* [2 nblk] borrowed point blocks: rows and    */
+    size_t nblk;             /* columns a, a+1, b, b+1 (esg_lin_set_blocks)  */
+    long *xrc;               /* [2 nx] extra pattern entries (row, col): the */
+    size_t nx;               /* rows of a block share their column union     */
+    unsigned char *bon;      /* [nblk] block has its union pattern           */
+    unsigned char *bact;     /* [nblk] and an inverse for the current matrix */
+    double *binv;            /* [16 nblk] those inverses, row-major          */
     HYPRE_IJMatrix A, WA;    /* E A (AMG); W A (GMRES), or NULL: E A        */
     HYPRE_IJVector b, x, t;  /* t: the preconditioner's scaled input        */
     HYPRE_Solver amg, gmres;
@@ -164,6 +185,7 @@ void *esg_lin_hypre_new(long n, esg_error_t *err)
         return NULL;
     }
     H->n = n;
+    H->max_its = MAX_ITS;
     return H;
 }
 
@@ -192,18 +214,110 @@ void esg_lin_hypre_free(void *state)
     free(H->work);
     free(H->map);
     free(H->diag);
+    free(H->xrc);
+    free(H->bon);
+    free(H->bact);
+    free(H->binv);
     free(H);
 }
 
-/* The CSR pattern of the triplets plus every diagonal entry, columns
-   sorted within rows, duplicates merged; map[k] = the slot of triplet k,
-   diag[r] the slot of a_rr. */
-#define ROW(k) ((k) < nz ? T->row[k] : (long)((k) - nz))
-#define COL(k) ((k) < nz ? T->col[k] : (long)((k) - nz))
+/* Row `a` (0..3) of point block g: a, a+1, b, b+1 for the pair (a, b);
+   the block's columns are the same indices. */
+static long block_row(const hyp_t *H, size_t g, int a)
+{
+    return (long)H->blk[2 * g + (size_t)(a >> 1)] + (a & 1);
+}
+
+enum { BLOCK_COLS = 48 };   /* most columns the four rows of a block may have */
+
+/* The extra pattern entries that give every row of a point block the union
+   of the four rows' columns (so that the block's inverse can multiply the
+   rows in place); blocks that overlap, leave the matrix or touch more than
+   BLOCK_COLS columns are left as they are (bon 0). */
+static esg_status block_pattern(hyp_t *H, const esg_triplets_t *T)
+{
+    const long n = H->n;
+    const size_t nb = H->nblk;
+    H->nx = 0;
+    if (!nb)
+        return ESG_OK;
+    int32_t *rg = malloc((size_t)n * sizeof *rg);   /* row -> block, or -1 */
+    long *uc = malloc(nb * BLOCK_COLS * sizeof *uc);
+    int *nu = calloc(nb, sizeof *nu);
+    H->bon = calloc(nb, 1);
+    H->bact = calloc(nb, 1);
+    H->binv = malloc(16 * nb * sizeof *H->binv);
+    esg_status st = ESG_ENOMEM;
+    if (!rg || !uc || !nu || !H->bon || !H->bact || !H->binv)
+        goto done;
+    for (long r = 0; r < n; r++)
+        rg[r] = -1;
+    for (size_t g = 0; g < nb; g++) {
+        int ok = nb < INT32_MAX;
+        for (int a = 0; a < 4 && ok; a++) {
+            long r = block_row(H, g, a);
+            ok = r >= 0 && r < n && rg[r] < 0;
+        }
+        for (int a = 0; a < 4 && ok; a++)
+            rg[block_row(H, g, a)] = (int32_t)g;
+        H->bon[g] = (unsigned char)ok;
+    }
+    /* the union of each block's columns: its own four first, then the rest */
+    for (size_t g = 0; g < nb; g++)
+        for (int b = 0; b < 4 && H->bon[g]; b++)
+            uc[g * BLOCK_COLS + (size_t)nu[g]++] = block_row(H, g, b);
+    for (size_t k = 0; k < T->nz; k++) {
+        int32_t g = rg[T->row[k]];
+        if (g < 0 || !H->bon[g])
+            continue;
+        long c = T->col[k], *u = uc + (size_t)g * BLOCK_COLS;
+        int i = 0;
+        while (i < nu[g] && u[i] != c)
+            i++;
+        if (i < nu[g])
+            continue;
+        if (nu[g] == BLOCK_COLS)
+            H->bon[g] = 0;
+        else
+            u[nu[g]++] = c;
+    }
+    size_t nx = 0;
+    for (size_t g = 0; g < nb; g++)
+        if (H->bon[g])
+            nx += 4 * (size_t)nu[g];
+    if (!(H->xrc = malloc((2 * nx + 1) * sizeof *H->xrc)))
+        goto done;
+    for (size_t g = 0; g < nb; g++)
+        for (int a = 0; a < 4 && H->bon[g]; a++)
+            for (int i = 0; i < nu[g]; i++) {
+                H->xrc[2 * H->nx] = block_row(H, g, a);
+                H->xrc[2 * H->nx + 1] = uc[g * BLOCK_COLS + (size_t)i];
+                H->nx++;
+            }
+    st = ESG_OK;
+done:
+    free(rg);
+    free(uc);
+    free(nu);
+    return st;
+}
+
+/* The CSR pattern of the triplets plus every diagonal entry plus the point
+   blocks' extra entries, columns sorted within rows, duplicates merged;
+   map[k] = the slot of triplet k, diag[r] the slot of a_rr. */
+#define ROW(k)                                                                 \
+    ((k) < nz ? (long)T->row[k]                                                \
+              : (k) < nz + (size_t)n ? (long)((k) - nz) : H->xrc[2 * ((k) - nz - (size_t)n)])
+#define COL(k)                                                                 \
+    ((k) < nz ? (long)T->col[k]                                                \
+              : (k) < nz + (size_t)n ? (long)((k) - nz)                        \
+                                     : H->xrc[2 * ((k) - nz - (size_t)n) + 1])
 static esg_status build_pattern(hyp_t *H, const esg_triplets_t *T, esg_error_t *err)
 {
     const long n = H->n;
-    const size_t nz = T->nz, ne = nz + (size_t)n;
+    if (block_pattern(H, T) != ESG_OK)
+        return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
+    const size_t nz = T->nz, ne = nz + (size_t)n + H->nx;
     size_t *cnt = calloc((size_t)n + 1, sizeof *cnt), *perm = malloc(ne * sizeof *perm);
     H->map = malloc(ne * sizeof *H->map);
     H->diag = malloc((size_t)n * sizeof *H->diag);
@@ -272,6 +386,11 @@ static esg_status build_pattern(hyp_t *H, const esg_triplets_t *T, esg_error_t *
         H->colind[H->map[k]] = (HYPRE_BigInt)COL(k);
     for (long r = 0; r < n; r++)
         H->diag[r] = H->map[nz + (size_t)r];
+    /* a block's four rows now have the same columns */
+    for (size_t g = 0; g < H->nblk; g++)
+        for (int a = 1; a < 4 && H->bon[g]; a++)
+            if (H->ncols[block_row(H, g, a)] != H->ncols[block_row(H, g, 0)])
+                H->bon[g] = 0;
     H->nz = nz;
 done:
     free(cnt);
@@ -308,6 +427,116 @@ static esg_status make_matrix(const hyp_t *H, HYPRE_IJMatrix *A, const double *v
     return bad ? ESG_EINVAL : ESG_OK;
 }
 
+/* In place, A^-1 of a 4x4 row-major matrix by Gauss-Jordan elimination
+   with partial pivoting; 0 when a pivot is below 1e-13 of the largest
+   entry (numerically singular). */
+static int invert4(double A[16])
+{
+    double M[4][8], big = 0;
+    for (int i = 0; i < 4; i++)
+        for (int j = 0; j < 4; j++) {
+            M[i][j] = A[4 * i + j];
+            M[i][4 + j] = i == j;
+            big = fmax(big, fabs(M[i][j]));
+        }
+    if (!(big > 0) || !isfinite(big))
+        return 0;
+    for (int c = 0; c < 4; c++) {
+        int p = c;
+        for (int i = c + 1; i < 4; i++)
+            if (fabs(M[i][c]) > fabs(M[p][c]))
+                p = i;
+        if (fabs(M[p][c]) < 1e-13 * big)
+            return 0;
+        for (int j = 0; j < 8; j++) {
+            double t = M[c][j];
+            M[c][j] = M[p][j];
+            M[p][j] = t;
+        }
+        const double d = 1.0 / M[c][c];
+        for (int j = 0; j < 8; j++)
+            M[c][j] *= d;
+        for (int i = 0; i < 4; i++)
+            if (i != c && M[i][c] != 0) {
+                const double f = M[i][c];
+                for (int j = 0; j < 8; j++)
+                    M[i][j] -= f * M[c][j];
+            }
+    }
+    for (int i = 0; i < 4; i++)
+        for (int j = 0; j < 4; j++)
+            A[4 * i + j] = M[i][4 + j];
+    return 1;
+}
+
+/* The point blocks of the preconditioner's matrix: each block's four rows
+   multiplied by the inverse of the block (its entries in its own four
+   columns), so that those rows have the identity there and BoomerAMG sees
+   a usable diagonal (the coincidence rows of an intersection node have
+   none). The same inverse multiplies those rows of every residual the
+   preconditioner gets (precond_solve). */
+static void invert_blocks(hyp_t *H)
+{
+    for (size_t g = 0; g < H->nblk; g++) {
+        H->bact[g] = 0;
+        if (!H->bon[g])
+            continue;
+        HYPRE_Int s[4], m = H->ncols[block_row(H, g, 0)], pos[4];
+        for (int a = 0; a < 4; a++)
+            s[a] = H->rowptr[block_row(H, g, a)];
+        int found = 1;
+        for (int b = 0; b < 4 && found; b++) {   /* the block's columns in the rows */
+            const HYPRE_BigInt c = (HYPRE_BigInt)block_row(H, g, b);
+            HYPRE_Int lo = 0, hi = m - 1;
+            while (lo < hi) {
+                HYPRE_Int mid = (lo + hi) / 2;
+                if (H->colind[s[0] + mid] < c)
+                    lo = mid + 1;
+                else
+                    hi = mid;
+            }
+            pos[b] = lo;
+            found = m > 0 && H->colind[s[0] + lo] == c;
+        }
+        double *Bi = H->binv + 16 * g;
+        for (int a = 0; a < 4 && found; a++)
+            for (int b = 0; b < 4; b++)
+                Bi[4 * a + b] = H->val[s[a] + pos[b]];
+        if (!found || !invert4(Bi))
+            continue;
+        for (HYPRE_Int u = 0; u < m; u++) {
+            double o[4];
+            for (int a = 0; a < 4; a++)
+                o[a] = H->val[s[a] + u];
+            for (int a = 0; a < 4; a++)
+                H->val[s[a] + u] = Bi[4 * a] * o[0] + Bi[4 * a + 1] * o[1] +
+                                   Bi[4 * a + 2] * o[2] + Bi[4 * a + 3] * o[3];
+        }
+        H->bact[g] = 1;
+    }
+}
+
+/* y[rows of g] = E B_g^-1 (x[rows of g] ./ d[rows of g]) for every active
+   block (d = W, or NULL for 1): what the preconditioner's matrix did to
+   those rows, done to a vector. */
+static void blocks_apply(const hyp_t *H, const double *x, const double *d, double *y)
+{
+    for (size_t g = 0; g < H->nblk; g++) {
+        if (!H->bact[g])
+            continue;
+        const double *Bi = H->binv + 16 * g;
+        long r[4];
+        double o[4];
+        for (int a = 0; a < 4; a++) {
+            r[a] = block_row(H, g, a);
+            o[a] = d ? x[r[a]] / d[r[a]] : x[r[a]];
+        }
+        for (int a = 0; a < 4; a++)
+            y[r[a]] = H->rs[r[a]] * (Bi[4 * a] * o[0] + Bi[4 * a + 1] * o[1] +
+                                     Bi[4 * a + 2] * o[2] + Bi[4 * a + 3] * o[3]);
+    }
+}
+
 /* GMRES' preconditioner for W A: z = V-cycle(E A) applied to E W^-1 r.
    BoomerAMG is set up beforehand on E A, so the setup hook does nothing. */
 static HYPRE_Int precond_setup(HYPRE_Solver s, HYPRE_ParCSRMatrix A, HYPRE_ParVector r,
@@ -330,6 +559,8 @@ static HYPRE_Int precond_solve(HYPRE_Solver s, HYPRE_ParCSRMatrix A, HYPRE_ParVe
     double *tv = hypre_VectorData(hypre_ParVectorLocalVector(pt));
     for (long i = 0; i < H->n; i++)
         tv[i] = rv[i] * H->ew[i];   /* t = E W^-1 r */
+    if (H->w)
+        blocks_apply(H, rv, H->w, tv);   /* their rows: E B^-1 W^-1 r */
     HYPRE_ParVectorSetConstantValues(z, 0.0);
     return HYPRE_BoomerAMGSolve(H->amg, pA, pt, z);
 }
@@ -371,6 +602,11 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
     memset(H->val, 0, nnz * sizeof *H->val);
     for (size_t k = 0; k < T->nz; k++)
         H->val[H->map[k]] += T->val[k];
+    if (H->val2)
+        for (long r = 0; r < n; r++)
+            for (HYPRE_Int s = H->rowptr[r]; s < H->rowptr[r + 1]; s++)
+                H->val2[s] = H->val[s] * H->w[r];
+    invert_blocks(H);
     for (long r = 0; r < n; r++) {
         double m = 0;
         for (HYPRE_Int s = H->rowptr[r]; s < H->rowptr[r + 1]; s++)
@@ -383,11 +619,8 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
         }
         H->rs[r] = 1.0 / m;
         H->ew[r] = H->w ? H->rs[r] / H->w[r] : 1.0;
-        for (HYPRE_Int s = H->rowptr[r]; s < H->rowptr[r + 1]; s++) {
-            if (H->val2)
-                H->val2[s] = H->val[s] * H->w[r];
+        for (HYPRE_Int s = H->rowptr[r]; s < H->rowptr[r + 1]; s++)
             H->val[s] *= H->rs[r];
-        }
         /* constraint rows (intersection and orthogonal edges) can have no
            diagonal, which BoomerAMG's smoothers cannot take: the matrix
            the preconditioner is built from gets 1 there (GMRES still solves
@@ -426,7 +659,7 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
 
     HYPRE_ParCSRGMRESCreate(MPI_COMM_SELF, &H->gmres);
     HYPRE_GMRESSetKDim(H->gmres, KDIM);
-    HYPRE_GMRESSetMaxIter(H->gmres, MAX_ITS);
+    HYPRE_GMRESSetMaxIter(H->gmres, H->max_its);
     HYPRE_GMRESSetPrintLevel(H->gmres, 0);
     HYPRE_GMRESSetLogging(H->gmres, 0);
     HYPRE_GMRESSetPrecond(H->gmres, (HYPRE_PtrToSolverFcn)precond_solve,
@@ -463,6 +696,8 @@ static esg_status solve_locked(hyp_t *H, double *x, const double *b, double rtol
         return esg_error_set(err, ESG_EINVAL, "solve: Krylov solve before setup");
     for (long r = 0; r < n; r++)
         H->work[r] = b[r] * (H->w ? H->w[r] : H->rs[r]);   /* W b (E b without weights) */
+    if (!H->w)
+        blocks_apply(H, b, NULL, H->work);   /* GMRES runs on the AMG matrix then */
     HYPRE_ParCSRMatrix pA;
     HYPRE_ParVector pb, px;
     HYPRE_IJVectorSetValues(H->b, (HYPRE_Int)n, H->rows, H->work);
@@ -511,4 +746,19 @@ size_t esg_lin_hypre_nnz(const void *state)
 void esg_lin_hypre_set_scale(void *state, const double *w)
 {
     ((hyp_t *)state)->w = w;
+}
+
+void esg_lin_hypre_set_blocks(void *state, const size_t *blk, size_t nblk)
+{
+    hyp_t *H = state;
+    if (H->map)
+        return;   /* the pattern is built: too late (esg_linsolve.h) */
+    H->blk = blk;
+    H->nblk = blk ? nblk : 0;
+}
+
+void esg_lin_hypre_set_max_iter(void *state, int max_iter)
+{
+    hyp_t *H = state;
+    H->max_its = max_iter > 0 ? max_iter : MAX_ITS;
 }

@@ -310,8 +310,13 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         goto done;
     }
     int krylov = kind == ESG_LINEAR_KRYLOV;
-    if (krylov)
+    if (krylov) {
+        size_t nblk;
+        const size_t *blk = esg_system_blocks(S, &nblk);
         esg_lin_set_scale(L, S->rscale);   /* rtol in the merit's norm */
+        esg_lin_set_blocks(L, blk, nblk);  /* intersection nodes (esg_linsolve.h) */
+        esg_lin_set_max_iter(L, opt->krylov_max_iter);
+    }
     if (opt->seq_level == 0)
         res->linear = kind;
     double eta = 0.1, merit_prev = 0;   /* Eisenstat-Walker forcing (choice 2) */

@@ -43,6 +43,8 @@ typedef struct {
     int seq_level;       /* set by the driver: 0 on the finest level             */
     esg_linear linear;   /* linear solver (ESG_LINEAR_AUTO)                      */
     size_t krylov_min_unknowns; /* auto threshold for Krylov (200000)            */
+    int krylov_max_iter; /* GMRES iterations before a Krylov step counts as     */
+                         /* failed and is redone by the direct solver (400)     */
     int edges_only;      /* set by the driver: interior nodes held fixed (the    */
                          /* elliptic-edges initial grid, esg_patch_t)            */
 } esg_solve_opts_t;
@@ -130,6 +132,12 @@ void esg_system_destroy(esg_system_t **self_p);
 /* Number of unknowns. */
 size_t esg_system_size(const esg_system_t *self);
 
+/* The nodes with four unknowns (u1, v1 on their patch's surface, u2, v2 on
+   the other surface: intersection edges) and four rows (three coincidence
+   equations and the spacing equation): *nblk pairs (first column of u1, v1;
+   first column of u2, v2), which are also the rows' indices. Owned by the
+   system; the Krylov backend's point blocks (esg_lin_set_blocks). */
+const size_t *esg_system_blocks(const esg_system_t *self, size_t *nblk);
 /* Gather every patch's uv into x[esg_system_size], or scatter x back into
    the patches and re-evaluate their surfaces. */
 void esg_system_get_x(const esg_system_t *self, double *x);

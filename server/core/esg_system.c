@@ -41,6 +41,7 @@ void esg_solve_opts_default(esg_solve_opts_t *opt)
     opt->seq_level = 0;
     opt->linear = ESG_LINEAR_AUTO;
     opt->krylov_min_unknowns = 200000;
+    opt->krylov_max_iter = 400;
     opt->edges_only = 0;
 }
 
@@ -422,6 +423,29 @@ static esg_status check_shared(esg_system_t *S, const esg_shared_t *sh, size_t n
     return ESG_OK;
 }
 
+/* The nodes with four unknowns and four rows (intersection edges): rows
+   and columns u1, v1 (the node's), u2, v2 (x2col); esg_system_blocks. */
+static esg_status find_blocks(esg_system_t *S)
+{
+    for (int pass = 0; pass < 2; pass++) {
+        S->nblk = 0;
+        for (size_t id = 0; id < S->nnode; id++) {
+            unsigned c = S->cls[id];   /* as the row count in build_layout */
+            if (c < NODE_EDGE || S->x2col[id] == SIZE_MAX ||
+                S->patch[patch_of(S, id)]->edge[c - NODE_EDGE].kind != ESG_EDGE_INTERSECT)
+                continue;
+            if (pass) {
+                S->blk[2 * S->nblk] = S->col[id];
+                S->blk[2 * S->nblk + 1] = S->x2col[id];
+            }
+            S->nblk++;
+        }
+        if (!pass && !(S->blk = malloc((2 * S->nblk + 1) * sizeof *S->blk)))
+            return ESG_ENOMEM;
+    }
+    return ESG_OK;
+}
+
 esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
                              const esg_shared_t *shared, size_t nshared,
                              const esg_solve_opts_t *opt, esg_error_t *err)
@@ -497,6 +521,8 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
     if (check_shared(S, shared, nshared, err) != ESG_OK ||
         build_layout(S, shared, nshared, err) != ESG_OK)
         goto fail;
+    if (find_blocks(S) != ESG_OK)
+        goto oom;
     const size_t n = S->n;
     if (n >= (size_t)INT32_MAX) {
         esg_error_set(err, ESG_ELIMIT, "solve: %zu unknowns is more than one system holds (2^31)",
@@ -568,6 +594,7 @@ void esg_system_destroy(esg_system_t **self_p)
     free(S->nbase);
     free(S->col);
     free(S->x2col);
+    free(S->blk);
     free(S->owner);
     free(S->cls);
     esg_mem_free(S->ti);
@@ -582,6 +609,12 @@ void esg_system_destroy(esg_system_t **self_p)
 }
 
 size_t esg_system_size(const esg_system_t *S) { return S->n; }
+
+const size_t *esg_system_blocks(const esg_system_t *S, size_t *nblk)
+{
+    *nblk = S->nblk;
+    return S->blk;
+}
 
 void esg_system_get_x(const esg_system_t *S, double *x)
 {

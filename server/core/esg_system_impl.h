@@ -49,6 +49,8 @@ struct esg_system {
     int32_t *ti, *tj;         /* triplet rows and columns, owned                   */
     double *tx;               /* triplet values                                    */
     size_t nz, cap;           /* triplets used and allocated                       */
+    size_t *blk;              /* [2 nblk] (u1 column, u2 column) of every node with */
+    size_t nblk;              /* four unknowns: esg_system_blocks                  */
 };
 
 #endif
