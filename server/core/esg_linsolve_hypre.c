@@ -129,11 +129,10 @@ typedef struct {
     HYPRE_Int *ncols;        /* [n] entries per row                         */
     HYPRE_BigInt *colind;    /* [nnz] column indices                        */
     HYPRE_BigInt *rows;      /* [n] 0..n-1                                  */
-    double *val;             /* [nnz] values (equilibrated), and            */
+    double *val;             /* [nnz] values: only while the IJ matrices    */
     double *rs;              /* [n] equilibration E: 1 / max_j |a_ij|       */
     double *ew;              /* [n] E / W (1 without weights)               */
-    double *val2;            /* [nnz] values of W A (weights set): both only */
-                             /* while the IJ matrices are built (they copy) */
+                             /* are built (they copy): A, then E B^-1 A     */
     double *work;            /* [n] scaled right-hand side                  */
     uint32_t *map;           /* [nz + n] triplet (then diagonal) -> CSR slot */
     size_t *diag;            /* [n] CSR slot of a_rr                         */
@@ -210,7 +209,6 @@ void esg_lin_hypre_free(void *state)
     esg_mem_free(H->val);
     free(H->rs);
     free(H->ew);
-    esg_mem_free(H->val2);
     free(H->work);
     free(H->map);
     free(H->diag);
@@ -409,21 +407,46 @@ static esg_status make_vector(HYPRE_IJVector *v, long n)
     return ESG_OK;
 }
 
-/* An IJ matrix of the pattern with values val. */
-static esg_status make_matrix(const hyp_t *H, HYPRE_IJMatrix *A, const double *val)
+/* An IJ matrix of the pattern with values val, each row r multiplied by
+   w[r] when w is given: handed over in chunks of rows through a small
+   buffer, so that W A never needs a values array of its own. */
+static esg_status make_matrix(const hyp_t *H, HYPRE_IJMatrix *A, const double *val,
+                              const double *w)
 {
+    enum { CHUNK = 1 << 16 };   /* values per hand-over, at least one row's */
     const long n = H->n;
     HYPRE_Int *offd = calloc((size_t)n, sizeof *offd);
-    if (!offd)
+    double *buf = w ? malloc(CHUNK * sizeof *buf) : NULL;
+    if (!offd || (w && !buf)) {
+        free(offd);
+        free(buf);
         return ESG_ENOMEM;
+    }
     int bad = HYPRE_IJMatrixCreate(MPI_COMM_SELF, 0, (HYPRE_BigInt)(n - 1), 0,
                                    (HYPRE_BigInt)(n - 1), A) ||
               HYPRE_IJMatrixSetObjectType(*A, HYPRE_PARCSR) ||
               HYPRE_IJMatrixSetDiagOffdSizes(*A, H->ncols, offd) ||
-              HYPRE_IJMatrixInitialize(*A) ||
-              HYPRE_IJMatrixSetValues(*A, (HYPRE_Int)n, H->ncols, H->rows, H->colind, val) ||
-              HYPRE_IJMatrixAssemble(*A);
+              HYPRE_IJMatrixInitialize(*A);
+    if (!w && !bad)
+        bad = HYPRE_IJMatrixSetValues(*A, (HYPRE_Int)n, H->ncols, H->rows, H->colind, val);
+    for (long r0 = 0; w && !bad && r0 < n;) {
+        long r1 = r0;
+        while (r1 < n && H->rowptr[r1 + 1] - H->rowptr[r0] <= CHUNK)
+            r1++;
+        if (r1 == r0) {   /* a row longer than the buffer: cannot happen here */
+            bad = 1;
+            break;
+        }
+        for (long r = r0; r < r1; r++)
+            for (HYPRE_Int k = H->rowptr[r]; k < H->rowptr[r + 1]; k++)
+                buf[k - H->rowptr[r0]] = val[k] * w[r];
+        bad = HYPRE_IJMatrixSetValues(*A, (HYPRE_Int)(r1 - r0), H->ncols + r0, H->rows + r0,
+                                      H->colind + H->rowptr[r0], buf);
+        r0 = r1;
+    }
+    bad = bad || HYPRE_IJMatrixAssemble(*A);
     free(offd);
+    free(buf);
     return bad ? ESG_EINVAL : ESG_OK;
 }
 
@@ -568,8 +591,7 @@ static HYPRE_Int precond_solve(HYPRE_Solver s, HYPRE_ParCSRMatrix A, HYPRE_ParVe
 static void drop_values(hyp_t *H)
 {
     esg_mem_free(H->val);
-    esg_mem_free(H->val2);
-    H->val = H->val2 = NULL;
+    H->val = NULL;
 }
 
 static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym, double *t_num,
@@ -590,22 +612,25 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
     } else if (T->nz != H->nz) {
         return esg_error_set(err, ESG_EINVAL, "solve: matrix pattern changed");
     }
-    /* the values live only until hypre has copied them: at a million nodes
-       each array is 300 MB, and the AMG hierarchy is built next */
+    /* fresh IJ matrices, preconditioner and Krylov solver per Newton
+       matrix: the last ones go first, so that they and the values below
+       are never alive together (at 1025^2 that was the peak, 576 MiB more) */
+    hyp_release(H);
+    /* the values live only until hypre has copied them (at a million nodes
+       they are 300 MB, and hypre's freed heap is not the system's again) */
     const size_t nnz = (size_t)H->rowptr[n];
-    if (!(H->val = esg_mem_alloc(nnz * sizeof *H->val)) ||
-        (H->w && !(H->val2 = esg_mem_alloc(nnz * sizeof *H->val2)))) {
-        drop_values(H);
+    if (!(H->val = esg_mem_alloc(nnz * sizeof *H->val)))
         return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
-    }
-    /* values: duplicates summed, then each row divided by its largest entry */
+    /* values: duplicates summed; W A for GMRES straight from them; then the
+       point blocks and each row divided by its largest entry, for AMG */
     memset(H->val, 0, nnz * sizeof *H->val);
     for (size_t k = 0; k < T->nz; k++)
         H->val[H->map[k]] += T->val[k];
-    if (H->val2)
-        for (long r = 0; r < n; r++)
-            for (HYPRE_Int s = H->rowptr[r]; s < H->rowptr[r + 1]; s++)
-                H->val2[s] = H->val[s] * H->w[r];
+    if (H->w && make_matrix(H, &H->WA, H->val, H->w) != ESG_OK) {
+        drop_values(H);
+        HYPRE_ClearAllErrors();
+        return esg_error_set(err, ESG_EINVAL, "solve: hypre could not assemble the matrix");
+    }
     invert_blocks(H);
     for (long r = 0; r < n; r++) {
         double m = 0;
@@ -628,12 +653,9 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
         if (fabs(H->val[H->diag[r]]) < 1e-8)
             H->val[H->diag[r]] = 1.0;
     }
-    /* fresh IJ matrices, preconditioner and Krylov solver per Newton matrix */
-    hyp_release(H);
     HYPRE_ParCSRMatrix pA, pW;
     HYPRE_ParVector pb, px;
-    int bad = make_matrix(H, &H->A, H->val) != ESG_OK ||
-              (H->val2 && make_matrix(H, &H->WA, H->val2) != ESG_OK);
+    int bad = make_matrix(H, &H->A, H->val, NULL) != ESG_OK;
     drop_values(H);
     if (bad) {
         HYPRE_ClearAllErrors();
