@@ -13,10 +13,15 @@
    own); times are medians of 3 runs up to 257^2, single runs above.
    Figures, not a test.
 
-     bench_scale [MAXN [PATHS]]   MAXN: largest N (default 513; 1025 for the
+     bench_scale [MAXN [PATHS [CASES]]]
+                                  MAXN: largest N (default 513; 1025 for the
                                   million-node figure); PATHS: a comma list
                                   of the path names above (default all; the
-                                  direct paths are skipped above 513) */
+                                  direct paths are skipped above 513);
+                                  CASES: wing, saddle or wing,saddle (the
+                                  default)
+   The exponent is fitted over every size, and again from 257^2 up (the
+   issue's range). */
 #include "esg_builtin.h"
 #include "esg_linsolve.h"
 #include "esg_patch.h"
@@ -132,6 +137,7 @@ int main(int argc, char **argv)
             snprintf(key, sizeof key, ",%s,", path_name[k]);
             want[k] = strstr(buf, key) != NULL;
         }
+    const char *cases = argc > 3 ? argv[3] : "wing,saddle";
     const int krylov = esg_lin_available(ESG_LINEAR_KRYLOV);
     printf("scaling of the solver paths; tol 1e-10 (scaled residual); times in s summed over "
            "the run; medians of 3 up to 257^2, 1 run above\n");
@@ -141,6 +147,8 @@ int main(int argc, char **argv)
            "path", "its", "kits", "fb", "eval", "assem", "symb", "setup", "solve", "total",
            "RSS MB");
     for (int wing = 1; wing >= 0; wing--) {
+        if (!strstr(cases, wing ? "wing" : "saddle"))
+            continue;
         double lx[4][4], ly[4][4];
         int nfit[4] = {0};
         for (int z = 0; z < 4 && sizes[z] <= maxn; z++) {
@@ -169,22 +177,26 @@ int main(int argc, char **argv)
                 nfit[path]++;
             }
         }
-        for (int path = 0; path < 4; path++) {
-            const int k = nfit[path];
-            if (k < 2)
-                continue;
-            double mx = 0, my = 0, sxx = 0, sxy = 0;
-            for (int i = 0; i < k; i++) {
-                mx += lx[path][i] / k;
-                my += ly[path][i] / k;
+        for (int path = 0; path < 4; path++)
+            for (int from = 0; from < 2; from++) {
+                /* from 0: every size; 1: from 257^2 (the first size dropped) */
+                const int k = nfit[path] - from;
+                const double *X = lx[path] + from, *Y = ly[path] + from;
+                if (k < 2 || (from && lx[path][0] > log(129.0 * 129.0) + 1e-9))
+                    continue;
+                double mx = 0, my = 0, sxx = 0, sxy = 0;
+                for (int i = 0; i < k; i++) {
+                    mx += X[i] / k;
+                    my += Y[i] / k;
+                }
+                for (int i = 0; i < k; i++) {
+                    sxx += (X[i] - mx) * (X[i] - mx);
+                    sxy += (X[i] - mx) * (Y[i] - my);
+                }
+                printf("%-6s %-10s fitted exponent of total time vs nodes (%d sizes%s): %.2f\n",
+                       wing ? "wing" : "saddle", path_name[path], k,
+                       from ? ", from 257^2" : "", sxy / sxx);
             }
-            for (int i = 0; i < k; i++) {
-                sxx += (lx[path][i] - mx) * (lx[path][i] - mx);
-                sxy += (lx[path][i] - mx) * (ly[path][i] - my);
-            }
-            printf("%-6s %-10s fitted exponent of total time vs nodes (%d sizes): %.2f\n",
-                   wing ? "wing" : "saddle", path_name[path], k, sxy / sxx);
-        }
     }
     printf("targets: 1025x1025 <= 60 s and <= 4 GB; best path N^1.15 or better from 257^2\n");
     return 0;
