@@ -85,7 +85,7 @@ BENCHES  := $(patsubst bench/%.c,$(BUILD)/bench/%,$(BENCH_SRC))
 
 DEPS_STAMP := $(BUILD)/.deps-ok
 
-.PHONY: all deps test test-run test-asan test-petsc bench demo clean install
+.PHONY: all deps test test-run test-asan test-petsc bench bench-petsc demo clean install
 all: $(PROGRAMS) $(LIBS_ALL)
 
 deps: $(DEPS_STAMP)
@@ -143,6 +143,14 @@ test-petsc:
 
 bench: $(BENCHES) $(PROGRAMS)
 	@for b in $(BENCHES); do echo "== $$b"; ESG_BIN=$(abspath $(BIN)) $$b || exit 1; done
+
+# The PETSc rows of the scaling table (bench/bench_petsc.sh): the PETSc build
+# as for test-petsc, mpirun -n 1 and -n 2, beside the release esgd's direct
+# and Krylov paths (not rebuilt here). make bench-petsc [MAXN=1025] [BENCH_PATHS=a,b].
+bench-petsc:
+	$(MAKE) BUILD=build/petsc OUT=build/petsc PETSC=1 all
+	ESG_BIN=$(abspath build/petsc/bin) ESG_RELEASE_BIN=$(abspath $(BIN)) \
+	    sh bench/bench_petsc.sh $(or $(MAXN),513) $(BENCH_PATHS)
 
 demo: $(PROGRAMS)
 	sh scripts/demo.sh

@@ -3,7 +3,8 @@
 # `esgd run --solver petsc` under mpirun -n 1 and -n 2 gives the grid of the
 # direct solver to 1e-9 (max coordinate difference) on T2, T3, T5 and the
 # split saddle, with the default KSP (GMRES + ASM/ILU) and with MUMPS LU, and
-# on T1, whose constraint rows defeat ILU(0) (the backend's switch to LU);
+# on T1, whose constraint rows defeat ILU(0) (the backend's switch to LU,
+# which the report counts);
 # and every other example case under -n 2.
 # ESG_BIN: the directory holding that build's esgd.
 set -eu
@@ -70,6 +71,18 @@ for case in examples/t2-p1.json examples/t3-p1.json examples/t5.json examples/sp
 done
 "$ESGD" run examples/t1.json --out "$OUT/direct-t1" --format ascii --quiet --solver direct
 run "t1-n2-ilu-fails" examples/t1.json 2
+# fallbacks FROM NAME MIN MAX: report.json's solver.krylov_fallbacks of run NAME
+fallbacks() {
+    if n=$(/usr/bin/python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["solver"]["krylov_fallbacks"])' \
+            "$OUT/$1/report.json") && [ "$n" -ge "$2" ] && [ "$n" -le "$3" ]; then
+        echo "ok   $1: the report counts $n switch(es) to MUMPS LU"
+    else
+        echo "FAIL $1: the report counts ${n:-no} switch(es) to MUMPS LU, expected $2..$3"
+        fails=$((fails + 1))
+    fi
+}
+fallbacks t1-n2-ilu-fails 1 99   # ILU(0) fails on T1's constraint rows: reported
+fallbacks t2-p1-n2 0 0
 run "t2-p1-n2-mumps" examples/t2-p1.json 2 -pc_type lu -pc_factor_mat_solver_type mumps
 run "t5-n2-mumps" examples/t5.json 2 -pc_type lu -pc_factor_mat_solver_type mumps
 # Every other example case converges under -n 2 to the direct grid too.

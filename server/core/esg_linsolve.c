@@ -164,6 +164,7 @@ esg_status esg_lin_petsc_setup(void *state, const esg_triplets_t *T, double *t_s
 esg_status esg_lin_petsc_solve(void *state, double *x, const double *b, double rtol, int *its,
                                esg_error_t *err);
 size_t esg_lin_petsc_nnz(const void *state);
+int esg_lin_petsc_fallbacks(const void *state);
 void esg_lin_petsc_set_scale(void *state, const double *w);
 esg_status esg_lin_petsc_begin(int argc, char **argv, int *rank, int *size, esg_error_t *err);
 void esg_lin_petsc_end(void);
@@ -329,4 +330,14 @@ void esg_lin_set_max_iter(esg_lin_t *L, int max_iter)
 #endif
     (void)L;
     (void)max_iter;
+}
+
+int esg_lin_fallbacks(const esg_lin_t *L)
+{
+#ifdef ESG_WITH_PETSC
+    if (L && L->kind == ESG_LINEAR_PETSC)
+        return esg_lin_petsc_fallbacks(L->iter);
+#endif
+    (void)L;
+    return 0;
 }

@@ -54,6 +54,11 @@ void esg_lin_set_blocks(esg_lin_t *self, const size_t *blk, size_t nblk);
    before the first setup). */
 void esg_lin_set_max_iter(esg_lin_t *self, int max_iter);
 
+/* Switches this solver made on its own to an exact factorization after a
+   failed preconditioner or solve (the PETSc backend, which then stays on
+   MUMPS LU; others 0). Newton adds them to esg_solve_result_t.lin_fallbacks. */
+int esg_lin_fallbacks(const esg_lin_t *self);
+
 /* Nonzeros of the matrix (after the first setup). */
 size_t esg_lin_nnz(const esg_lin_t *self);
 

@@ -621,6 +621,8 @@ done:
     anderson_free(&aa);
     free(c_old);
     free(c_new);
+    if (L)
+        res->lin_fallbacks += esg_lin_fallbacks(L);   /* PETSc's own switches to LU */
     esg_lin_destroy(&L);
     free(x);
     free(dx);

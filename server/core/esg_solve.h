@@ -93,7 +93,8 @@ typedef struct {
     long lin_its;        /* Krylov iterations, finest level (0: direct)         */
     int lin_fallbacks;   /* Krylov solves that failed (no convergence) and were */
                          /* redone by the direct solver, which then kept the    */
-                         /* rest of that level; every level counts (0: none)    */
+                         /* rest of that level, plus PETSc solvers that switched */
+                         /* to MUMPS LU; every level counts (0: none)           */
     int control_relaxations; /* halvings of the control-update relaxation     */
     int control_accelerated; /* Anderson acceleration of the control was used */
     double forced_freeze;    /* > 0: the automatic control could not reach     */
