@@ -213,6 +213,34 @@ START_TEST(krylov_fallback_counted)
 }
 END_TEST
 
+/* The automatic choice: Krylov from krylov_min_unknowns, but from 16 times
+   that with automatic control (where GMRES was slower than UMFPACK). */
+START_TEST(auto_choice)
+{
+    const char *path[2] = {"examples/t2-p1.json", "examples/t5.json"};
+    const esg_linear want[2] = {ESG_LINEAR_KRYLOV, ESG_LINEAR_DIRECT};
+    for (int k = 0; k < 2; k++) {
+        esg_case_t *c = NULL;
+        esg_error_t err = {0};
+        ck_assert_msg(esg_case_load(path[k], &c, &err) == ESG_OK, "%s", err.msg);
+        for (size_t q = 0; q < c->npatch; q++)
+            ck_assert_msg(esg_patch_init_tfi(c->patch[q], &err) == ESG_OK, "%s", err.msg);
+        esg_solve_opts_t opt = c->opt;
+        opt.linear = ESG_LINEAR_AUTO;
+        opt.krylov_min_unknowns = 100;   /* T2 33x17: 1122 unknowns; T5 27x27: 1458 < 1600 */
+        esg_solve_result_t r;
+        ck_assert_msg(esg_solve(c->patch, c->npatch, c->shared, c->nshared, &opt, NULL, NULL,
+                                &r, &err) == ESG_OK && r.converged,
+                      "%s: %s", path[k], err.msg);
+        printf("auto: %s, %zu unknowns: %s\n", path[k], r.unknowns,
+               r.linear == ESG_LINEAR_KRYLOV ? "krylov" : "direct");
+        ck_assert_int_eq(r.linear, want[k]);
+        esg_solve_result_free(&r);
+        esg_case_destroy(&c);
+    }
+}
+END_TEST
+
 /* Every example case converges with the direct and the Krylov backend, to
    the same grid; only cases with intersection edges may fall back. */
 START_TEST(examples_each_backend)
@@ -354,6 +382,7 @@ int main(void)
     tcase_add_test(tc, paths_agree);
     tcase_add_test(tc, examples_each_backend);
     tcase_add_test(tc, krylov_fallback_counted);
+    tcase_add_test(tc, auto_choice);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
     srunner_run_all(sr, CK_NORMAL);

@@ -301,10 +301,16 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     }
     res->unknowns = n;
     esg_linear kind = opt->linear;
-    if (kind == ESG_LINEAR_AUTO)
-        kind = esg_lin_available(ESG_LINEAR_KRYLOV) && n >= opt->krylov_min_unknowns
-                   ? ESG_LINEAR_KRYLOV
-                   : ESG_LINEAR_DIRECT;
+    if (kind == ESG_LINEAR_AUTO) {
+        /* with automatic control every step is solved to 1e-9 while the
+           control is recomputed (below), and GMRES lost to UMFPACK about 3x
+           at every size measured (monkey saddle 129^2 to 513^2, make
+           bench-petsc; at 1025^2 UMFPACK's peak was 8.1 GB): Krylov from
+           16 times the threshold there, where the factors outgrow memory */
+        const size_t from = opt->krylov_min_unknowns * (any_auto(S) && !opt->edges_only ? 16 : 1);
+        kind = esg_lin_available(ESG_LINEAR_KRYLOV) && n >= from ? ESG_LINEAR_KRYLOV
+                                                                 : ESG_LINEAR_DIRECT;
+    }
     if (!(L = esg_lin_new(kind, (long)n, err))) {
         st = err ? err->status : ESG_EINVAL;
         goto done;

@@ -42,7 +42,8 @@ typedef struct {
     size_t seq_min_nodes; /* auto threshold (4096)                               */
     int seq_level;       /* set by the driver: 0 on the finest level             */
     esg_linear linear;   /* linear solver (ESG_LINEAR_AUTO)                      */
-    size_t krylov_min_unknowns; /* auto threshold for Krylov (200000)            */
+    size_t krylov_min_unknowns; /* auto threshold for Krylov (200000; 16 times  */
+                                /* that with automatic control)                 */
     int krylov_max_iter; /* GMRES iterations before a Krylov step counts as     */
                          /* failed and is redone by the direct solver (400)     */
     int edges_only;      /* set by the driver: interior nodes held fixed (the    */
