@@ -172,9 +172,12 @@ START_TEST(paths_agree)
 }
 END_TEST
 
-/* One case solved through the case loader with the given options. */
+/* One case solved through the case loader: its own options with `linear`,
+   and krylov_max_iter / krylov_min_unknowns when nonzero; it must converge.
+   *msg (may be NULL) gets the last error text, which a fallback leaves. */
 static esg_case_t *solve_case(const char *path, esg_linear linear, int krylov_max_iter,
-                              esg_solve_result_t *r)
+                              size_t krylov_min_unknowns, esg_solve_result_t *r, char *msg,
+                              size_t msg_len)
 {
     esg_case_t *c = NULL;
     esg_error_t err = {0};
@@ -185,9 +188,14 @@ static esg_case_t *solve_case(const char *path, esg_linear linear, int krylov_ma
     opt.linear = linear;
     if (krylov_max_iter)
         opt.krylov_max_iter = krylov_max_iter;
+    if (krylov_min_unknowns)
+        opt.krylov_min_unknowns = krylov_min_unknowns;
     esg_status st = esg_solve(c->patch, c->npatch, c->shared, c->nshared, &opt, NULL, NULL, r,
                               &err);
-    ck_assert_msg(st == ESG_OK && r->converged, "%s: %s", path, err.msg);
+    ck_assert_msg(st == ESG_OK && r->converged, "%s (%s): %s", path,
+                  linear == ESG_LINEAR_KRYLOV ? "krylov" : "direct", err.msg);
+    if (msg)
+        snprintf(msg, msg_len, "%s", err.msg);
     return c;
 }
 
@@ -197,8 +205,8 @@ static esg_case_t *solve_case(const char *path, esg_linear linear, int krylov_ma
 START_TEST(krylov_fallback_counted)
 {
     esg_solve_result_t rd, rk;
-    esg_case_t *d = solve_case("examples/t1.json", ESG_LINEAR_DIRECT, 0, &rd);
-    esg_case_t *k = solve_case("examples/t1.json", ESG_LINEAR_KRYLOV, 2, &rk);
+    esg_case_t *d = solve_case("examples/t1.json", ESG_LINEAR_DIRECT, 0, 0, &rd, NULL, 0);
+    esg_case_t *k = solve_case("examples/t1.json", ESG_LINEAR_KRYLOV, 2, 0, &rk, NULL, 0);
     double dist = esg_grid_distance(d->patch[0], k->patch[0]);
     printf("fallback: T1 with GMRES capped at 2 iterations: %d fallbacks, %d iterations "
            "(direct %d), distance %.2e\n",
@@ -220,18 +228,9 @@ START_TEST(auto_choice)
     const char *path[2] = {"examples/t2-p1.json", "examples/t5.json"};
     const esg_linear want[2] = {ESG_LINEAR_KRYLOV, ESG_LINEAR_DIRECT};
     for (int k = 0; k < 2; k++) {
-        esg_case_t *c = NULL;
-        esg_error_t err = {0};
-        ck_assert_msg(esg_case_load(path[k], &c, &err) == ESG_OK, "%s", err.msg);
-        for (size_t q = 0; q < c->npatch; q++)
-            ck_assert_msg(esg_patch_init_tfi(c->patch[q], &err) == ESG_OK, "%s", err.msg);
-        esg_solve_opts_t opt = c->opt;
-        opt.linear = ESG_LINEAR_AUTO;
-        opt.krylov_min_unknowns = 100;   /* T2 33x17: 1122 unknowns; T5 27x27: 1458 < 1600 */
+        /* T2 33x17: 1122 unknowns; T5 27x27: 1458, below 16 x 100 */
         esg_solve_result_t r;
-        ck_assert_msg(esg_solve(c->patch, c->npatch, c->shared, c->nshared, &opt, NULL, NULL,
-                                &r, &err) == ESG_OK && r.converged,
-                      "%s: %s", path[k], err.msg);
+        esg_case_t *c = solve_case(path[k], ESG_LINEAR_AUTO, 0, 100, &r, NULL, 0);
         printf("auto: %s, %zu unknowns: %s\n", path[k], r.unknowns,
                r.linear == ESG_LINEAR_KRYLOV ? "krylov" : "direct");
         ck_assert_int_eq(r.linear, want[k]);
@@ -254,26 +253,17 @@ START_TEST(examples_each_backend)
         long lits = 0;
         int fb = 0;
         for (int k = 0; k < 2; k++) {
-            esg_error_t err = {0};
-            ck_assert_msg(esg_case_load(g.gl_pathv[e], &c[k], &err) == ESG_OK, "%s: %s",
-                          g.gl_pathv[e], err.msg);
-            for (size_t q = 0; q < c[k]->npatch; q++)
-                ck_assert_msg(esg_patch_init_tfi(c[k]->patch[q], &err) == ESG_OK, "%s: %s",
-                              g.gl_pathv[e], err.msg);
-            esg_solve_opts_t opt = c[k]->opt;
-            opt.linear = k ? ESG_LINEAR_KRYLOV : ESG_LINEAR_DIRECT;
             esg_solve_result_t r;
-            esg_status st = esg_solve(c[k]->patch, c[k]->npatch, c[k]->shared, c[k]->nshared,
-                                      &opt, NULL, NULL, &r, &err);
-            ck_assert_msg(st == ESG_OK && r.converged, "%s %s: %s", g.gl_pathv[e],
-                          k ? "krylov" : "direct", err.msg);
+            char msg[512];
+            c[k] = solve_case(g.gl_pathv[e], k ? ESG_LINEAR_KRYLOV : ESG_LINEAR_DIRECT, 0, 0, &r,
+                              msg, sizeof msg);
             /* intersection nodes' coincidence rows have no diagonal: the
                preconditioner multiplies each such node's rows by the
                inverse of its 4x4 block (esg_lin_set_blocks); no example
                needs the fallback to direct */
             fb = r.lin_fallbacks;
             if (fb)
-                printf("example %s: fell back to direct: %s\n", g.gl_pathv[e], err.msg);
+                printf("example %s: fell back to direct: %s\n", g.gl_pathv[e], msg);
             ck_assert_int_eq(fb, 0);
             its[k] = r.iterations;
             if (k)
