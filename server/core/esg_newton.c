@@ -300,6 +300,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         goto done;
     }
     res->unknowns = n;
+    const int autoctl = any_auto(S) && !opt->edges_only;
     esg_linear kind = opt->linear;
     if (kind == ESG_LINEAR_AUTO) {
         /* with automatic control every step is solved to 1e-9 while the
@@ -307,7 +308,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
            at every size measured (monkey saddle 129^2 to 513^2, make
            bench-petsc; at 1025^2 UMFPACK's peak was 8.1 GB): Krylov from
            16 times the threshold there, where the factors outgrow memory */
-        const size_t from = opt->krylov_min_unknowns * (any_auto(S) && !opt->edges_only ? 16 : 1);
+        const size_t from = opt->krylov_min_unknowns * (autoctl ? 16 : 1);
         kind = esg_lin_available(ESG_LINEAR_KRYLOV) && n >= from ? ESG_LINEAR_KRYLOV
                                                                  : ESG_LINEAR_DIRECT;
     }
@@ -328,7 +329,6 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     double eta = 0.1, merit_prev = 0;   /* Eisenstat-Walker forcing (choice 2) */
     esg_system_get_x(S, x);
 
-    const int autoctl = any_auto(S) && !opt->edges_only;
     int frozen = !autoctl;
     double omega = 1.0, ctl_gap = 0, best_unfrozen = 0;
     int it_best_age = 0;

@@ -113,6 +113,15 @@ static size_t patch_of(const esg_system_t *S, size_t id)
     return lo;
 }
 
+/* Does node id carry the rows of a sliding node on an intersection side
+   (four unknowns: its own u, v and the other surface's)? */
+static int on_intersection(const esg_system_t *S, size_t id)
+{
+    unsigned c = S->cls[id];
+    return c >= NODE_EDGE &&
+           S->patch[patch_of(S, id)]->edge[c - NODE_EDGE].kind == ESG_EDGE_INTERSECT;
+}
+
 /* The node at index (i,j) of patch q, where i may be -1 or I and j -1 or J:
    beyond a floating side, the partner's node one row in. Returns the id, or
    -1 when there is none; *swap says whether the partner's xi and eta are
@@ -288,17 +297,14 @@ static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t n
         if (c == NODE_SLAVE)
             continue;
         rows += 2;
-        if (c >= NODE_EDGE) {
-            size_t q = patch_of(S, id);
-            if (S->patch[q]->edge[c - NODE_EDGE].kind == ESG_EDGE_INTERSECT) {
-                if (S->x2col[id] == SIZE_MAX)
-                    return esg_error_set(err, ESG_EINVAL,
-                                         "solve: patch '%s' edge %s: an intersection node "
-                                         "without the other surface's parameters",
-                                         S->patch[q]->name,
-                                         esg_edge_side_name((int)(c - NODE_EDGE)));
-                rows += 2;
-            }
+        if (on_intersection(S, id)) {
+            if (S->x2col[id] == SIZE_MAX)
+                return esg_error_set(err, ESG_EINVAL,
+                                     "solve: patch '%s' edge %s: an intersection node "
+                                     "without the other surface's parameters",
+                                     S->patch[patch_of(S, id)]->name,
+                                     esg_edge_side_name((int)(c - NODE_EDGE)));
+            rows += 2;
         }
     }
     if (rows != S->n)
@@ -423,16 +429,15 @@ static esg_status check_shared(esg_system_t *S, const esg_shared_t *sh, size_t n
     return ESG_OK;
 }
 
-/* The nodes with four unknowns and four rows (intersection edges): rows
-   and columns u1, v1 (the node's), u2, v2 (x2col); esg_system_blocks. */
+/* The nodes with four unknowns and four rows (intersection edges, after
+   build_layout): rows and columns u1, v1 (the node's), u2, v2 (x2col);
+   esg_system_blocks. */
 static esg_status find_blocks(esg_system_t *S)
 {
     for (int pass = 0; pass < 2; pass++) {
         S->nblk = 0;
         for (size_t id = 0; id < S->nnode; id++) {
-            unsigned c = S->cls[id];   /* as the row count in build_layout */
-            if (c < NODE_EDGE || S->x2col[id] == SIZE_MAX ||
-                S->patch[patch_of(S, id)]->edge[c - NODE_EDGE].kind != ESG_EDGE_INTERSECT)
+            if (!on_intersection(S, id))
                 continue;
             if (pass) {
                 S->blk[2 * S->nblk] = S->col[id];
