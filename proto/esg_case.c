@@ -575,7 +575,8 @@ esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solv
                                     esg_error_t *err)
 {
     static const char *const keys[] = {"space",    "tol",        "max_iter", "max_backtrack",
-                                       "freeze_tol", "chord", "sequencing", "linear", NULL};
+                                       "freeze_tol", "chord", "sequencing", "linear",
+                                       "untangle",   NULL};
     esg_solve_opts_default(opt);
     if (!obj)
         return ESG_OK;
@@ -607,6 +608,10 @@ esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solv
     if ((st = esg_json_get_bool(obj, "chord", path, 0, &chord, err)) != ESG_OK)
         return st;
     opt->chord = chord;
+    int untangle = opt->untangle;
+    if ((st = esg_json_get_bool(obj, "untangle", path, 0, &untangle, err)) != ESG_OK)
+        return st;
+    opt->untangle = untangle;
     const char *seq = NULL;
     if ((st = esg_json_get_string(obj, "sequencing", path, 0, 32, &seq, err)) != ESG_OK)
         return st;
@@ -1146,6 +1151,17 @@ cJSON *esg_report_json(const char *case_name, esg_patch_t *const *patches, size_
          cJSON_AddBoolToObject(sv, "control_accelerated", res->control_accelerated != 0) &&
          (res->forced_freeze > 0 ? add_num(sv, "control_frozen_at", res->forced_freeze)
                                  : cJSON_AddNullToObject(sv, "control_frozen_at") != NULL);
+    cJSON *un = NULL;
+    if (ok && res->untangled > 0)
+        ok = (un = cJSON_AddObjectToObject(sv, "untangle")) &&
+             cJSON_AddNumberToObject(un, "patches", res->untangled) &&
+             cJSON_AddNumberToObject(un, "folded_before", (double)res->folded_elliptic) &&
+             cJSON_AddNumberToObject(un, "folded_after", (double)res->folded_untangled) &&
+             cJSON_AddNumberToObject(un, "iterations", res->untangle_its) &&
+             cJSON_AddBoolToObject(un, "converged", res->untangle_converged != 0) &&
+             add_num(un, "seconds", res->t_untangle);
+    else if (ok)
+        ok = cJSON_AddNullToObject(sv, "untangle") != NULL;
     for (size_t k = 0; ok && k < res->nhist; k++) {
         const esg_iter_t *it = &res->hist[k];
         cJSON *x = num_or_null(it->residual);

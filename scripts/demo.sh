@@ -183,7 +183,7 @@ fi
 # The thesis compares the parameters before and after; and grid quality.
 [ -f examples/t5.json ] && picture t5-uv "$OUT/t5-builtin" --uv
 [ -f examples/t5.json ] && picture t5-quality "$OUT/t5-builtin" --color quality
-# T4's folds are plainest in the parameter plane.
+# T4 in the parameter plane: the slot and the untangled cells in it.
 [ -f examples/t4.json ] && picture t4-uv "$OUT/t4-builtin" --uv --color quality
 
 kill -TERM "$DPID"

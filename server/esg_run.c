@@ -273,6 +273,14 @@ int esg_run_main(int argc, char **argv)
                 "%.3g, above solver.freeze_tol, and was frozen there (report.json: "
                 "solver.control_frozen_at)\n",
                 case_path, res.forced_freeze);
+    if (res.untangled > 0 && rank == 0 && (!quiet || res.folded_untangled > 0))
+        fprintf(stderr,
+                PROG ": %s: %s%zu folded cells of the elliptic grid on %d patch%s; untangled "
+                "(barrier, %d iterations, %.3fs): %zu left%s\n",
+                case_path, res.folded_untangled > 0 ? "warning: " : "", res.folded_elliptic,
+                res.untangled, res.untangled > 1 ? "es" : "", res.untangle_its, res.t_untangle,
+                res.folded_untangled,
+                res.untangle_converged || res.folded_untangled ? "" : " (not converged to solver.tol)");
     char how[48] = "";
     if (dist)
         snprintf(how, sizeof how, " (PETSc, %d MPI process%s)", nproc, nproc > 1 ? "es" : "");

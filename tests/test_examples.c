@@ -392,9 +392,9 @@ static double off_wavy(const double *r)
 
 /* T4: the wavy intersection edge on the saddle, from TFI and from the
    elliptic-edges start (the same case with "init": "elliptic_edges"):
-   converged with every imax node on the wavy plane. The converged grid
-   still has folded cells (a known open point of issue 4): printed, not
-   asserted away. */
+   converged with every imax node on the wavy plane and no folded cell;
+   the report says that the untangling stage removed the elliptic grid's
+   folds. */
 START_TEST(t4_wavy_edge)
 {
     char dir[512];
@@ -422,11 +422,17 @@ START_TEST(t4_wavy_edge)
         double worst = 0;
         for (int j = 0; j < b.J; j++)
             worst = fmax(worst, off_wavy(node(&b, b.I - 1, j)));
+        const cJSON *un = cJSON_GetObjectItemCaseSensitive(
+            cJSON_GetObjectItemCaseSensitive(reps[q], "solver"), "untangle");
+        ck_assert_msg(cJSON_IsObject(un), "report.solver.untangle missing");
         printf("examples/t4%s: %d iterations, imax nodes off the wavy plane <= %.3g, %.0f "
-               "folded cells (known open point)\n",
+               "folded cells (the elliptic grid's %.0f untangled in %.0f iterations)\n",
                q ? " (elliptic_edges)" : "", (int)num(reps[q], "iterations"), worst,
-               num(b.quality, "folded"));
+               num(b.quality, "folded"), num(un, "folded_before"), num(un, "iterations"));
         ck_assert_double_lt(worst, 1e-12);
+        ck_assert(num(b.quality, "folded") == 0);
+        ck_assert(num(un, "folded_before") > 0 && num(un, "folded_after") == 0);
+        ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(un, "converged")));
         free(b.xyz);
     }
     check_outputs(dir, rep);

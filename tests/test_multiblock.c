@@ -5,6 +5,7 @@
 #include "esg_patch.h"
 #include "esg_quality.h"
 #include "esg_solve.h"
+#include "esg_untangle.h"
 
 #include <check.h>
 #include <math.h>
@@ -232,29 +233,196 @@ static void t4_free(t4_t *t)
     esg_surface_destroy(&t->saddle);
 }
 
+/* Largest |r1 - r2| over T4's imax nodes: on both surfaces. */
+static double t4_edge_gap(const esg_patch_t *p)
+{
+    double worst = 0;
+    for (int j = 0; j < p->J; j++)
+        worst = fmax(worst, dist3(p->xyz + 3 * esg_patch_side_node(p, ESG_IMAX, j, 0),
+                                  p->d2[ESG_IMAX] + 18 * (size_t)j));
+    return worst;
+}
+
 /* T4: the TFI grid folds; the solve converges with every edge node on both
-   surfaces. The issue also asks for no folded cell in the converged grid:
-   that does not hold here (it is printed; see the issue note). */
+   surfaces, and the converged grid has no folded cell. The finite-
+   difference elliptic grid itself still folds here (README, known
+   limits): with untangling off it does, and the untangling stage
+   (esg_untangle.h) is what removes the folds, holding every edge node. */
 START_TEST(t4_wavy_edge)
 {
-    t4_t t = t4_make(41, 21, 0);
-    esg_quality_t q0, q1;
+    t4_t t = t4_make(41, 21, 0), raw = t4_make(41, 21, 0);
+    esg_quality_t q0, q1, qr;
     esg_quality_compute(t.p, &q0);
     esg_solve_result_t res = solve_n(&t.p, 1, NULL, 0);
     esg_quality_compute(t.p, &q1);
-    double worst = 0;
-    for (int j = 0; j < t.p->J; j++) {
-        size_t k = esg_patch_side_node(t.p, ESG_IMAX, j, 0);
-        worst = fmax(worst, dist3(t.p->xyz + 3 * k, t.p->d2[ESG_IMAX] + 18 * (size_t)j));
-    }
-    printf("T4: TFI %zu folded cells, converged %zu folded in %d iterations; edge nodes "
-           "|r1 - r2| <= %.3g\n",
-           q0.folded, q1.folded, res.iterations, worst);
+    esg_solve_opts_t opt;
+    esg_solve_opts_default(&opt);
+    opt.untangle = 0;
+    esg_solve_result_t rr;
+    esg_error_t err = {0};
+    ck_assert_msg(esg_solve(&raw.p, 1, NULL, 0, &opt, NULL, NULL, &rr, &err) == ESG_OK, "%s",
+                  err.msg);
+    esg_quality_compute(raw.p, &qr);
+    /* the edges are the elliptic solve's: untangling moved no edge node */
+    double moved = 0;
+    for (int s = 0; s < 4; s++)
+        for (int k = 0; k < esg_patch_side_nodes(t.p, s); k++) {
+            const size_t n = esg_patch_side_node(t.p, s, k, 0);
+            moved = fmax(moved, dist3(t.p->xyz + 3 * n, raw.p->xyz + 3 * n));
+        }
+    const double worst = t4_edge_gap(t.p);
+    printf("T4: TFI %zu folded cells; elliptic grid %zu folded in %d iterations; untangled "
+           "%zu -> %zu in %d iterations (%.3f s, converged %d); edge nodes |r1 - r2| <= %.3g, "
+           "moved by the stage <= %.3g\n",
+           q0.folded, qr.folded, res.iterations, res.folded_elliptic, q1.folded,
+           res.untangle_its, res.t_untangle, res.untangle_converged, worst, moved);
     ck_assert_uint_gt(q0.folded, 0);
-    ck_assert_uint_lt(q1.folded, q0.folded);
+    ck_assert_uint_eq(q1.folded, 0);
+    ck_assert_int_eq(res.untangled, 1);
+    ck_assert_uint_eq(res.folded_elliptic, qr.folded);
+    ck_assert_uint_gt(qr.folded, 0);
+    ck_assert_uint_eq(res.folded_untangled, 0);
+    ck_assert(res.untangle_converged);
+    ck_assert_int_eq(rr.untangled, 0);
     ck_assert_double_lt(worst, 1e-12);
+    ck_assert_double_eq(moved, 0);
     esg_solve_result_free(&res);
+    esg_solve_result_free(&rr);
     t4_free(&t);
+    t4_free(&raw);
+}
+END_TEST
+
+/* Worst relative difference between the barrier energy's analytic
+   gradient and central differences (step h in u and v) at four interior
+   nodes across p. */
+static double barrier_gradient_error(esg_patch_t *p, double tau, double h)
+{
+    esg_error_t err = {0};
+    const size_t n = 2 * (size_t)p->I * (size_t)p->J;
+    double *g = malloc(n * sizeof *g);
+    ck_assert(isfinite(esg_barrier_energy(p, 1, 0.05, tau, g, NULL)));
+    /* edge nodes carry no gradient */
+    ck_assert(g[0] == 0 && g[2 * (size_t)(p->I - 1) + 1] == 0);
+    const double at[4][2] = {{0.15, 0.25}, {0.5, 0.5}, {0.8, 0.7}, {0.95, 0.9}};
+    double worst = 0;
+    for (int m = 0; m < 4; m++)
+        for (int c = 0; c < 2; c++) {
+            const int i = 1 + (int)(at[m][0] * (p->I - 3)), j = 1 + (int)(at[m][1] * (p->J - 3));
+            const size_t k = (size_t)(i + p->I * j);
+            const double x0 = p->uv[2 * k + c];
+            p->uv[2 * k + c] = x0 + h;
+            ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
+            const double Ep = esg_barrier_energy(p, 1, 0.05, tau, NULL, NULL);
+            p->uv[2 * k + c] = x0 - h;
+            ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
+            const double Em = esg_barrier_energy(p, 1, 0.05, tau, NULL, NULL);
+            p->uv[2 * k + c] = x0;
+            ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
+            const double fd = (Ep - Em) / (2 * h);
+            worst = fmax(worst, fabs(fd - g[2 * k + c]) / fmax(1, fabs(fd)));
+        }
+    free(g);
+    return worst;
+}
+
+/* The barrier energy's analytic gradient against central differences: on
+   T4's folded TFI grid with the regularization (tau > 0; the saddle's
+   normals vary, so their derivatives count), and with the pure barrier on
+   T1's converged grid moved off its minimum by a smooth displacement. */
+START_TEST(barrier_gradient)
+{
+    t4_t t = t4_make(41, 21, 0);
+    const double e4 = barrier_gradient_error(t.p, 0.1, 1e-5);
+    t1_t p = t1_make(21, 17, 0);
+    esg_solve_result_t res = solve_n(&p.p, 1, NULL, 0);
+    for (int j = 1; j + 1 < p.p->J; j++)
+        for (int i = 1; i + 1 < p.p->I; i++) {
+            const size_t k = (size_t)(i + p.p->I * j);
+            p.p->uv[2 * k] += 0.01 * sin(0.3 * i + 0.7 * j);
+            p.p->uv[2 * k + 1] += 0.005 * cos(0.5 * i - 0.2 * j);
+        }
+    esg_error_t err = {0};
+    ck_assert_msg(esg_patch_evaluate(p.p, &err) == ESG_OK, "%s", err.msg);
+    const double e1 = barrier_gradient_error(p.p, 0, 1e-6);
+    printf("barrier gradient against central differences: T4 TFI (tau = 0.1) %.3g, T1 moved "
+           "(tau = 0) %.3g\n",
+           e4, e1);
+    ck_assert_double_lt(e4, 1e-5);
+    ck_assert_double_lt(e1, 1e-6);
+    esg_solve_result_free(&res);
+    t1_free(&p);
+    t4_free(&t);
+}
+END_TEST
+
+/* The untangling stage has an exact answer where the grid equations have
+   one: T1's uniform grid of [0.1, 1]^2 (polar parameterization, edges on
+   the cutting planes) is the barrier's minimizer too, since each of its
+   corners is a right angle. Fold the converged grid by hand (interior
+   nodes pushed across their neighbours) and untangle: the uniform grid
+   must come back, with no edge node moved. */
+START_TEST(untangle_exact)
+{
+    t1_t t = t1_make(21, 17, 0);
+    esg_solve_result_t res = solve_n(&t.p, 1, NULL, 0);
+    ck_assert_int_eq(res.untangled, 0); /* no fold: the stage did not run */
+    esg_solve_result_free(&res);
+    /* polar (u, v) = (radius, angle): push three interior nodes outwards
+       past the next ring, and one past its angular neighbour */
+    const int pushed[4][2] = {{5, 5}, {10, 8}, {15, 12}, {7, 12}};
+    for (int m = 0; m < 4; m++) {
+        const size_t k = (size_t)(pushed[m][0] + t.p->I * pushed[m][1]);
+        t.p->uv[2 * k + (m < 3 ? 0 : 1)] += m < 3 ? 0.12 : 0.08;
+    }
+    esg_error_t err = {0};
+    ck_assert_msg(esg_patch_evaluate(t.p, &err) == ESG_OK, "%s", err.msg);
+    esg_quality_t q;
+    esg_quality_compute(t.p, &q);
+    esg_untangle_result_t u;
+    ck_assert_msg(esg_untangle(t.p, 1e-10, &u, &err) == ESG_OK, "%s", err.msg);
+    const double e = t1_error(t.p);
+    printf("untangle T1: %zu folded -> %zu, %d rounds, %d L-BFGS + %d Newton iterations, "
+           "step %.3g; max node error %.3g\n",
+           u.folded_before, u.folded, u.rounds, u.lbfgs_its, u.newton_its, u.step, e);
+    ck_assert_uint_gt(q.folded, 0);
+    ck_assert_uint_eq(u.folded_before, q.folded);
+    ck_assert_uint_eq(u.folded, 0);
+    ck_assert(u.converged);
+    ck_assert_double_lt(e, 1e-10);
+    t1_free(&t);
+}
+END_TEST
+
+/* A fold that no interior node can undo (an edge node pulled inside, so
+   that its cell's corner there is reflex whatever the interior does):
+   the stage fails softly, restoring the input grid. */
+START_TEST(untangle_impossible)
+{
+    const double o[3] = {0, 0, 0}, ex[3] = {1, 0, 0}, ey[3] = {0, 1, 0};
+    esg_surface_t *pl = plane("pl", o, ex, ey, -1, 2);
+    esg_error_t err = {0};
+    esg_patch_t *p = esg_patch_new("p", pl, 5, 5, &err);
+    ck_assert_msg(p, "%s", err.msg);
+    p->edge[ESG_IMIN] = uline(0);
+    p->edge[ESG_IMAX] = uline(1);
+    p->edge[ESG_JMIN] = vline(0);
+    p->edge[ESG_JMAX] = vline(1);
+    ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
+    p->uv[0] = p->uv[1] = 0.3; /* corner (0,0) inside the (0.25, 0.25) node's cell */
+    ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
+    const size_t n = 2 * 25;
+    double before[2 * 25];
+    memcpy(before, p->uv, n * sizeof *before);
+    esg_untangle_result_t u;
+    ck_assert_msg(esg_untangle(p, 1e-10, &u, &err) == ESG_OK, "%s", err.msg);
+    printf("untangle, impossible: %zu folded -> %zu after %d rounds\n", u.folded_before,
+           u.folded, u.rounds);
+    ck_assert_uint_gt(u.folded_before, 0);
+    ck_assert_uint_eq(u.folded, u.folded_before);
+    ck_assert_int_eq(memcmp(before, p->uv, sizeof before), 0);
+    esg_patch_destroy(&p);
+    esg_surface_destroy(&pl);
 }
 END_TEST
 
@@ -765,6 +933,9 @@ static Suite *suite(void)
     tcase_add_test(tc, t1_polar_plane);
     tcase_add_test(tc, jacobian_intersections);
     tcase_add_test(tc, t4_wavy_edge);
+    tcase_add_test(tc, barrier_gradient);
+    tcase_add_test(tc, untangle_exact);
+    tcase_add_test(tc, untangle_impossible);
     tcase_add_test(tc, parametric_intersections);
     tcase_add_test(tc, elliptic_edges_start);
     tcase_add_test(tc, jacobian_floating);

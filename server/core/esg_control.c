@@ -1,6 +1,7 @@
 /* esg_control.c: normal and principal curvatures, and the automatic control
    functions f, g built from them (METHOD §4). */
 #include "esg_control.h"
+#include "esg_vec3.h"
 
 #include <assert.h>
 #include <math.h>
@@ -16,18 +17,6 @@ typedef struct {
     double e1[3], e2[3];    /* orthonormal tangent frame                    */
     double s11, s12, s22;   /* II in the frame, sign following ru x rv      */
 } frame_t;
-
-static double dot3(const double *a, const double *b)
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-static void cross3(const double *a, const double *b, double *c)
-{
-    c[0] = a[1] * b[2] - a[2] * b[1];
-    c[1] = a[2] * b[0] - a[0] * b[2];
-    c[2] = a[0] * b[1] - a[1] * b[0];
-}
 
 /* a*b - c*d without cancellation (Kahan's fma trick). */
 static double diff_of_products(double a, double b, double c, double d)

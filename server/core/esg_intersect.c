@@ -1,22 +1,11 @@
 /* esg_intersect.c: closest points, intersection corners and intersection
    curves (METHOD §2), by small dense Newton solves. */
 #include "esg_intersect.h"
+#include "esg_vec3.h"
 
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-
-static double dot3(const double *a, const double *b)
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-static void cross3(const double *a, const double *b, double *c)
-{
-    c[0] = a[1] * b[2] - a[2] * b[1];
-    c[1] = a[2] * b[0] - a[0] * b[2];
-    c[2] = a[0] * b[1] - a[1] * b[0];
-}
 
 static void clamp_uv(const esg_surface_t *s, double *uv)
 {

@@ -4,6 +4,7 @@
 #include "esg_control.h"
 #include "esg_linsolve.h"
 #include "esg_system_impl.h"
+#include "esg_untangle.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -816,6 +817,35 @@ static esg_status solve_level(esg_patch_t *const *patches, size_t np, const esg_
     return newton(patches, np, shared, nshared, opt, progress, progress_ctx, t_start, res, err);
 }
 
+/* The untangling stage (esg_untangle.h) on every converged patch that
+   still has folded cells; edge nodes, and so shared edges, stay put. */
+static esg_status untangle_all(esg_patch_t *const *patches, size_t np, double tol,
+                               esg_solve_result_t *res, esg_error_t *err)
+{
+    const double t0 = now();
+    esg_status st = ESG_OK;
+    res->untangle_converged = 1;
+    for (size_t q = 0; q < np && st == ESG_OK; q++) {
+        esg_untangle_result_t u;
+        st = esg_untangle(patches[q], tol, &u, err);
+        if (st != ESG_OK) {
+            esg_error_prefix(err, "untangle patch '%s': ", patches[q]->name);
+            break;
+        }
+        if (u.folded_before == 0)
+            continue;
+        res->untangled++;
+        res->folded_elliptic += u.folded_before;
+        res->folded_untangled += u.folded;
+        res->untangle_its += u.lbfgs_its + u.newton_its;
+        res->untangle_converged &= u.converged && u.folded == 0;
+    }
+    if (res->untangled == 0)
+        res->untangle_converged = 0;
+    res->t_untangle = now() - t0;
+    return st;
+}
+
 esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t *shared,
                      size_t nshared, const esg_solve_opts_t *opt_in, esg_progress_fn progress,
                      void *progress_ctx, esg_solve_result_t *res, esg_error_t *err)
@@ -854,6 +884,8 @@ esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t 
     if (st == ESG_OK)
         st = solve_level(patches, np, shared, nshared, &opt, progress, progress_ctx, t_start,
                          res, err);
+    if (st == ESG_OK && res->converged && opt.untangle && opt.space == ESG_SPACE_PHYSICAL)
+        st = untangle_all(patches, np, opt.tol, res, err);
     res->t_total = now() - t_start;
     return st;
 }

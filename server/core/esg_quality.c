@@ -1,35 +1,12 @@
 /* esg_quality.c: cell quality of one patch and the distance between two grids (METHOD §7). */
 #include "esg_quality.h"
+#include "esg_vec3.h"
 
 #include <assert.h>
 #include <math.h>
 #include <string.h>
 
 static const double RAD2DEG = 57.295779513082320876798154814105;
-
-static void sub3(const double *a, const double *b, double *c)
-{
-    c[0] = a[0] - b[0];
-    c[1] = a[1] - b[1];
-    c[2] = a[2] - b[2];
-}
-
-static void cross3(const double *a, const double *b, double *c)
-{
-    c[0] = a[1] * b[2] - a[2] * b[1];
-    c[1] = a[2] * b[0] - a[0] * b[2];
-    c[2] = a[0] * b[1] - a[1] * b[0];
-}
-
-static double dot3(const double *a, const double *b)
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-static double norm3(const double *a)
-{
-    return sqrt(dot3(a, a));
-}
 
 /* Angle between a and b in degrees, in [0, 180]; atan2 keeps it accurate
    near 0 and 180 where acos loses digits. A zero vector gives 0. */

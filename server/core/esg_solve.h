@@ -46,6 +46,9 @@ typedef struct {
                                 /* that with automatic control)                 */
     int krylov_max_iter; /* GMRES iterations before a Krylov step counts as     */
                          /* failed and is redone by the direct solver (400)     */
+    int untangle;        /* 1: a converged physical-space patch that still has  */
+                         /* folded cells is untangled (esg_untangle.h; its     */
+                         /* interior becomes the barrier minimizer); 0: off    */
     int edges_only;      /* set by the driver: interior nodes held fixed (the    */
                          /* elliptic-edges initial grid, esg_patch_t)            */
 } esg_solve_opts_t;
@@ -102,6 +105,12 @@ typedef struct {
                              /* freeze_tol and was frozen at this residual       */
     int seq_abandoned;   /* coarse levels that did not converge, after which   */
                          /* the next finer level started from its own grid     */
+    int untangled;       /* patches that the untangling stage ran on           */
+    size_t folded_elliptic; /* their folded cells after the elliptic solve      */
+    size_t folded_untangled; /* and after the stage (0: all untangled)          */
+    int untangle_its;    /* L-BFGS + Newton iterations of the stage             */
+    int untangle_converged; /* every stage's Newton met opt.tol                 */
+    double t_untangle;   /* seconds in the stage                                */
     double t_eval, t_assemble, t_symbolic, t_numeric, t_solve, t_total; /* sums */
 } esg_solve_result_t;
 

@@ -3,6 +3,7 @@
    on the tangent plane, sliding edge nodes with their spacing equation,
    fixed corners) and their analytic Jacobian (METHOD §5). */
 #include "esg_system_impl.h"
+#include "esg_vec3.h"
 #include "esg_mem.h"
 
 #include <math.h>
@@ -12,18 +13,6 @@
 #include <string.h>
 
 /* ---- 3-vectors ------------------------------------------------------- */
-
-static inline double dot3(const double *a, const double *b)
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-static inline void cross3(const double *a, const double *b, double *c)
-{
-    c[0] = a[1] * b[2] - a[2] * b[1];
-    c[1] = a[2] * b[0] - a[0] * b[2];
-    c[2] = a[0] * b[1] - a[1] * b[0];
-}
 
 /* ---- layout ---------------------------------------------------------- */
 
@@ -42,6 +31,7 @@ void esg_solve_opts_default(esg_solve_opts_t *opt)
     opt->linear = ESG_LINEAR_AUTO;
     opt->krylov_min_unknowns = 200000;
     opt->krylov_max_iter = 400;
+    opt->untangle = 1;
     opt->edges_only = 0;
 }
 

@@ -1,0 +1,63 @@
+/* esg_untangle.h: untangling a grid that the elliptic solve left folded.
+
+   The finite-difference grid equations (METHOD §3) do not guarantee
+   positive cells: on strongly non-convex patches (T4, the wavy edge) their
+   converged solution can fold. This stage replaces the interior of such a
+   patch by the minimizer of the barrier form of the same equations with
+   f = g = 1 (Ivanenko's harmonic functional; its Euler-Lagrange equations
+   are Winslow's), every edge node held where the elliptic solve put it:
+
+       E = sum over cells, over the cell's four corners c:  (|a|^2 + |b|^2) / J_c
+       J_c = s n_c . (a x b)
+
+   a, b the cell's two sides at corner c (along xi and eta), n_c the surface
+   normal at the corner's node and s = +-1 the patch's orientation. These
+   are the corner Jacobians of the folded-cell count (METHOD §7), so E is
+   finite exactly on the grids with no folded cell, and it only depends on
+   node positions and normals: the result is the same for every
+   parameterization of the surface.
+
+   From a folded grid, J is first replaced by the regularized
+   chi(J) = (J + sqrt(J^2 + 4 tau^2)) / 2 > 0 and tau lowered with the
+   worst corner (Garanzha and Kudryavtseva's untangling), until every
+   corner is positive; then the barrier (tau = 0) is minimized: L-BFGS,
+   then Newton on a finite-difference Hessian of the analytic gradient
+   (nine colors of the 3x3 stencil, two central differences each) solved
+   by UMFPACK. */
+#ifndef ESG_UNTANGLE_H
+#define ESG_UNTANGLE_H
+
+#include "esg_patch.h"
+
+/* What the stage did to one patch. */
+typedef struct {
+    size_t folded_before;  /* folded cells of the elliptic grid                 */
+    size_t folded;         /* after (folded_before when untangling failed)      */
+    int rounds;            /* regularized rounds until every corner was > 0     */
+    int lbfgs_its;         /* L-BFGS iterations, both phases                    */
+    int newton_its;        /* Newton iterations of the barrier phase            */
+    int converged;         /* the last Newton step moved no node more than      */
+                           /* tol x the mean cell size                          */
+    double step;           /* that step's largest node move / mean cell size    */
+    double jmin;           /* smallest corner Jacobian / mean cell area         */
+} esg_untangle_result_t;
+
+/* Untangle patch p in place if it has folded cells (else only fills res).
+   Every edge node stays; interior nodes move. On success p holds a grid
+   with no folded cell; when no untangled grid is found, p is restored to
+   its input grid and res->folded == res->folded_before (not an error). A
+   failing surface evaluation (other than a trial point outside the
+   domain, which is only rejected) returns its error. */
+esg_status esg_untangle(esg_patch_t *p, double tol, esg_untangle_result_t *res,
+                        esg_error_t *err);
+
+/* The barrier energy of p's current grid with regularization tau (0: the
+   pure barrier, +inf when a corner is <= 0), lengths scaled by the mean
+   cell area `area` and orientation `sense` (+-1); the gradient with respect
+   to every node's (u, v) into grad[2 I J] when non-NULL (edge nodes get
+   0), the smallest scaled corner Jacobian into *jmin when non-NULL. For
+   tests and the stage itself. */
+double esg_barrier_energy(const esg_patch_t *p, double sense, double area, double tau,
+                          double *grad, double *jmin);
+
+#endif
