@@ -576,7 +576,7 @@ esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solv
 {
     static const char *const keys[] = {"space",    "tol",        "max_iter", "max_backtrack",
                                        "freeze_tol", "chord", "sequencing", "linear",
-                                       "untangle",   NULL};
+                                       "untangle",   "untangle_size", NULL};
     esg_solve_opts_default(opt);
     if (!obj)
         return ESG_OK;
@@ -600,7 +600,9 @@ esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solv
     if ((st = get_ranged(obj, "tol", path, 0, 0, 1, 1, &opt->tol, err)) != ESG_OK ||
         (st = get_ranged(obj, "freeze_tol", path, 0, 0, 0, 1, &opt->freeze_tol, err)) != ESG_OK ||
         (st = esg_json_get_int(obj, "max_iter", path, 0, 1, 1000, &mi, err)) != ESG_OK ||
-        (st = esg_json_get_int(obj, "max_backtrack", path, 0, 0, 100, &mb, err)) != ESG_OK)
+        (st = esg_json_get_int(obj, "max_backtrack", path, 0, 0, 100, &mb, err)) != ESG_OK ||
+        (st = get_ranged(obj, "untangle_size", path, 0, 0, 0, 100, &opt->untangle_size, err)) !=
+            ESG_OK)
         return st;
     opt->max_iter = (int)mi;
     opt->max_backtrack = (int)mb;

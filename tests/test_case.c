@@ -115,7 +115,8 @@ START_TEST(good_variants)
         CASE_(SURF, PATCH_(""), ", \"shared_edges\": [], \"solver\": {}"),
         CASE_(SURF, PATCH_(""), ", \"solver\": {\"space\": \"parametric\", \"tol\": 1e-8, "
                                 "\"max_iter\": 7, \"max_backtrack\": 3, \"freeze_tol\": 1e-6, "
-                                "\"chord\": false, \"sequencing\": \"off\", \"linear\": \"krylov\"}"),
+                                "\"chord\": false, \"sequencing\": \"off\", \"linear\": \"krylov\", "
+                                "\"untangle\": false, \"untangle_size\": 0.5}"),
         CASE_P(CTRL("{\"boxes\": [{\"i\": [1, 21], \"j\": [17, 17], \"f\": 2}], "
                     "\"auto\": {\"C\": 0.1, \"a_eta\": 0.3}}")),
         /* a patch rotated in parameter space: imin/imax are v-lines */
@@ -144,6 +145,7 @@ START_TEST(good_variants)
     ck_assert_int_eq(c->opt.linear, ESG_LINEAR_KRYLOV);
     ck_assert_int_eq(c->opt.max_iter, 7);
     ck_assert_int_eq(c->opt.max_backtrack, 3);
+    ck_assert(c->opt.untangle == 0 && c->opt.untangle_size == 0.5);
     esg_case_destroy(&c);
     ck_assert_int_eq(decode_text(good[3], &c, &err), ESG_OK);
     const esg_patch_t *p = c->patch[0];
@@ -385,6 +387,10 @@ static const bad_case_t bad[] = {
      ESG_EINVAL, "solver.chord: expected a boolean"},
     {"solver tol 0", CASE_(SURF, PATCH_(""), ", \"solver\": {\"tol\": 0}"), ESG_EINVAL,
      "solver.tol: must be > 0"},
+    {"solver untangle_size < 0", CASE_(SURF, PATCH_(""), ", \"solver\": {\"untangle_size\": -1}"),
+     ESG_EINVAL, "solver.untangle_size: must be >= 0"},
+    {"solver untangle not bool", CASE_(SURF, PATCH_(""), ", \"solver\": {\"untangle\": 1}"),
+     ESG_EINVAL, "solver.untangle"},
     {"solver max_iter 0", CASE_(SURF, PATCH_(""), ", \"solver\": {\"max_iter\": 0}"), ESG_EINVAL,
      "solver.max_iter: must be >= 1"},
     {"box out of range", CASE_P(CTRL("{\"boxes\": [{\"i\": [1, 22], \"j\": [1, 17], \"f\": 2}]}")),

@@ -263,6 +263,16 @@ START_TEST(t4_wavy_edge)
     ck_assert_msg(esg_solve(&raw.p, 1, NULL, 0, &opt, NULL, NULL, &rr, &err) == ESG_OK, "%s",
                   err.msg);
     esg_quality_compute(raw.p, &qr);
+    /* the same without the size term: fold-free too, but a fan of large
+       cells spans the valley (README, known limits) */
+    t4_t shape = t4_make(41, 21, 0);
+    opt.untangle = 1;
+    opt.untangle_size = 0;
+    esg_solve_result_t rs;
+    ck_assert_msg(esg_solve(&shape.p, 1, NULL, 0, &opt, NULL, NULL, &rs, &err) == ESG_OK, "%s",
+                  err.msg);
+    esg_quality_t qs;
+    esg_quality_compute(shape.p, &qs);
     /* the edges are the elliptic solve's: untangling moved no edge node */
     double moved = 0;
     for (int s = 0; s < 4; s++)
@@ -286,22 +296,33 @@ START_TEST(t4_wavy_edge)
     ck_assert_int_eq(rr.untangled, 0);
     ck_assert_double_lt(worst, 1e-12);
     ck_assert_double_eq(moved, 0);
+    printf("T4 largest cell area: untangled %.3g, elliptic (folded) %.3g, untangled without "
+           "the size term %.3g (%zu folded)\n",
+           q1.area_max, qr.area_max, qs.area_max, qs.folded);
+    ck_assert_uint_eq(qs.folded, 0);
+    ck_assert_double_le(q1.area_max, qr.area_max);
+    ck_assert_double_lt(4 * q1.area_max, qs.area_max);
     esg_solve_result_free(&res);
     esg_solve_result_free(&rr);
+    esg_solve_result_free(&rs);
     t4_free(&t);
     t4_free(&raw);
+    t4_free(&shape);
 }
 END_TEST
 
 /* Worst relative difference between the barrier energy's analytic
    gradient and central differences (step h in u and v) at four interior
    nodes across p. */
-static double barrier_gradient_error(esg_patch_t *p, double tau, double h)
+static double barrier_gradient_error(esg_patch_t *p, double tau, double target, double h)
 {
     esg_error_t err = {0};
-    const size_t n = 2 * (size_t)p->I * (size_t)p->J;
-    double *g = malloc(n * sizeof *g);
-    ck_assert(isfinite(esg_barrier_energy(p, 1, 0.05, tau, g, NULL)));
+    const size_t n = 2 * (size_t)p->I * (size_t)p->J, nc = 4 * (size_t)(p->I - 1) * (p->J - 1);
+    double *g = malloc(n * sizeof *g), *J0 = malloc(nc * sizeof *J0);
+    for (size_t c = 0; c < nc; c++)
+        J0[c] = target * (1 + 0.5 * sin((double)c)); /* a varied size target */
+    const double *T = target > 0 ? J0 : NULL, th = target > 0 ? 1 : 0;
+    ck_assert(isfinite(esg_barrier_energy(p, 1, 0.05, tau, T, th, g, NULL)));
     /* edge nodes carry no gradient */
     ck_assert(g[0] == 0 && g[2 * (size_t)(p->I - 1) + 1] == 0);
     const double at[4][2] = {{0.15, 0.25}, {0.5, 0.5}, {0.8, 0.7}, {0.95, 0.9}};
@@ -313,27 +334,29 @@ static double barrier_gradient_error(esg_patch_t *p, double tau, double h)
             const double x0 = p->uv[2 * k + c];
             p->uv[2 * k + c] = x0 + h;
             ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
-            const double Ep = esg_barrier_energy(p, 1, 0.05, tau, NULL, NULL);
+            const double Ep = esg_barrier_energy(p, 1, 0.05, tau, T, th, NULL, NULL);
             p->uv[2 * k + c] = x0 - h;
             ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
-            const double Em = esg_barrier_energy(p, 1, 0.05, tau, NULL, NULL);
+            const double Em = esg_barrier_energy(p, 1, 0.05, tau, T, th, NULL, NULL);
             p->uv[2 * k + c] = x0;
             ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
             const double fd = (Ep - Em) / (2 * h);
             worst = fmax(worst, fabs(fd - g[2 * k + c]) / fmax(1, fabs(fd)));
         }
     free(g);
+    free(J0);
     return worst;
 }
 
 /* The barrier energy's analytic gradient against central differences: on
    T4's folded TFI grid with the regularization (tau > 0; the saddle's
-   normals vary, so their derivatives count), and with the pure barrier on
-   T1's converged grid moved off its minimum by a smooth displacement. */
+   normals vary, so their derivatives count) and the size term, and with
+   the pure barrier, with and without the size term, on T1's converged grid
+   moved off its minimum by a smooth displacement. */
 START_TEST(barrier_gradient)
 {
     t4_t t = t4_make(41, 21, 0);
-    const double e4 = barrier_gradient_error(t.p, 0.1, 1e-5);
+    const double e4 = barrier_gradient_error(t.p, 0.1, 0.5, 1e-5);
     t1_t p = t1_make(21, 17, 0);
     esg_solve_result_t res = solve_n(&p.p, 1, NULL, 0);
     for (int j = 1; j + 1 < p.p->J; j++)
@@ -344,52 +367,79 @@ START_TEST(barrier_gradient)
         }
     esg_error_t err = {0};
     ck_assert_msg(esg_patch_evaluate(p.p, &err) == ESG_OK, "%s", err.msg);
-    const double e1 = barrier_gradient_error(p.p, 0, 1e-6);
-    printf("barrier gradient against central differences: T4 TFI (tau = 0.1) %.3g, T1 moved "
-           "(tau = 0) %.3g\n",
-           e4, e1);
+    const double e1 = barrier_gradient_error(p.p, 0, 0, 1e-6),
+                 e1s = barrier_gradient_error(p.p, 0, 0.7, 1e-6);
+    printf("barrier gradient against central differences: T4 TFI (tau = 0.1, size term) "
+           "%.3g; T1 moved (tau = 0) %.3g, with the size term %.3g\n",
+           e4, e1, e1s);
     ck_assert_double_lt(e4, 1e-5);
     ck_assert_double_lt(e1, 1e-6);
+    ck_assert_double_lt(e1s, 1e-6);
     esg_solve_result_free(&res);
     t1_free(&p);
     t4_free(&t);
 }
 END_TEST
 
+/* Fold T1's converged grid by hand: interior nodes pushed across their
+   neighbours (polar (u, v) = (radius, angle): three outwards past the
+   next ring, one past its angular neighbour). */
+static void t1_fold(esg_patch_t *p)
+{
+    const int pushed[4][2] = {{5, 5}, {10, 8}, {15, 12}, {7, 12}};
+    for (int m = 0; m < 4; m++) {
+        const size_t k = (size_t)(pushed[m][0] + p->I * pushed[m][1]);
+        p->uv[2 * k + (m < 3 ? 0 : 1)] += m < 3 ? 0.12 : 0.08;
+    }
+    esg_error_t err = {0};
+    ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
+}
+
 /* The untangling stage has an exact answer where the grid equations have
-   one: T1's uniform grid of [0.1, 1]^2 (polar parameterization, edges on
-   the cutting planes) is the barrier's minimizer too, since each of its
-   corners is a right angle. Fold the converged grid by hand (interior
-   nodes pushed across their neighbours) and untangle: the uniform grid
-   must come back, with no edge node moved. */
+   one, without the size term: T1's uniform grid of [0.1, 1]^2 (polar
+   parameterization, edges on the cutting planes) is the minimizer of
+   Ivanenko's functional too, every corner a right angle. Folded by hand
+   and untangled, the uniform grid must come back. With the size term
+   (targets from the folded grid) the fold is undone too, and no edge node
+   moves either way. */
 START_TEST(untangle_exact)
 {
     t1_t t = t1_make(21, 17, 0);
     esg_solve_result_t res = solve_n(&t.p, 1, NULL, 0);
     ck_assert_int_eq(res.untangled, 0); /* no fold: the stage did not run */
     esg_solve_result_free(&res);
-    /* polar (u, v) = (radius, angle): push three interior nodes outwards
-       past the next ring, and one past its angular neighbour */
-    const int pushed[4][2] = {{5, 5}, {10, 8}, {15, 12}, {7, 12}};
-    for (int m = 0; m < 4; m++) {
-        const size_t k = (size_t)(pushed[m][0] + t.p->I * pushed[m][1]);
-        t.p->uv[2 * k + (m < 3 ? 0 : 1)] += m < 3 ? 0.12 : 0.08;
+    const size_t n = 2 * (size_t)t.p->I * (size_t)t.p->J;
+    double *uv = malloc(n * sizeof *uv);
+    memcpy(uv, t.p->uv, n * sizeof *uv);
+    for (int pass = 0; pass < 2; pass++) {
+        memcpy(t.p->uv, uv, n * sizeof *uv);
+        t1_fold(t.p);
+        esg_quality_t q;
+        esg_quality_compute(t.p, &q);
+        esg_untangle_result_t u;
+        esg_error_t err = {0};
+        ck_assert_msg(esg_untangle(t.p, 1e-10, pass, &u, &err) == ESG_OK, "%s", err.msg);
+        double moved = 0;
+        for (int s = 0; s < 4; s++)
+            for (int k = 0; k < esg_patch_side_nodes(t.p, s); k++) {
+                const size_t m = esg_patch_side_node(t.p, s, k, 0);
+                moved = fmax(moved, fabs(t.p->uv[2 * m] - uv[2 * m]) +
+                                        fabs(t.p->uv[2 * m + 1] - uv[2 * m + 1]));
+            }
+        const double e = t1_error(t.p);
+        printf("untangle T1 (size weight %d): %zu folded -> %zu, %d rounds, %d L-BFGS + %d "
+               "Newton iterations, step %.3g; max node error %.3g, edge nodes moved %.3g\n",
+               pass, u.folded_before, u.folded, u.rounds, u.lbfgs_its, u.newton_its, u.step, e,
+               moved);
+        ck_assert_uint_gt(q.folded, 0);
+        ck_assert_uint_eq(u.folded_before, q.folded);
+        ck_assert_uint_eq(u.folded, 0);
+        ck_assert(u.converged);
+        ck_assert_double_eq(moved, 0);
+        if (pass == 0)
+            ck_assert_double_lt(e, 1e-10);
     }
-    esg_error_t err = {0};
-    ck_assert_msg(esg_patch_evaluate(t.p, &err) == ESG_OK, "%s", err.msg);
-    esg_quality_t q;
-    esg_quality_compute(t.p, &q);
-    esg_untangle_result_t u;
-    ck_assert_msg(esg_untangle(t.p, 1e-10, &u, &err) == ESG_OK, "%s", err.msg);
-    const double e = t1_error(t.p);
-    printf("untangle T1: %zu folded -> %zu, %d rounds, %d L-BFGS + %d Newton iterations, "
-           "step %.3g; max node error %.3g\n",
-           u.folded_before, u.folded, u.rounds, u.lbfgs_its, u.newton_its, u.step, e);
-    ck_assert_uint_gt(q.folded, 0);
-    ck_assert_uint_eq(u.folded_before, q.folded);
-    ck_assert_uint_eq(u.folded, 0);
-    ck_assert(u.converged);
-    ck_assert_double_lt(e, 1e-10);
+    free(uv);
     t1_free(&t);
 }
 END_TEST
@@ -415,7 +465,7 @@ START_TEST(untangle_impossible)
     double before[2 * 25];
     memcpy(before, p->uv, n * sizeof *before);
     esg_untangle_result_t u;
-    ck_assert_msg(esg_untangle(p, 1e-10, &u, &err) == ESG_OK, "%s", err.msg);
+    ck_assert_msg(esg_untangle(p, 1e-10, 1, &u, &err) == ESG_OK, "%s", err.msg);
     printf("untangle, impossible: %zu folded -> %zu after %d rounds\n", u.folded_before,
            u.folded, u.rounds);
     ck_assert_uint_gt(u.folded_before, 0);

@@ -819,15 +819,16 @@ static esg_status solve_level(esg_patch_t *const *patches, size_t np, const esg_
 
 /* The untangling stage (esg_untangle.h) on every converged patch that
    still has folded cells; edge nodes, and so shared edges, stay put. */
-static esg_status untangle_all(esg_patch_t *const *patches, size_t np, double tol,
-                               esg_solve_result_t *res, esg_error_t *err)
+static esg_status untangle_all(esg_patch_t *const *patches, size_t np,
+                               const esg_solve_opts_t *opt, esg_solve_result_t *res,
+                               esg_error_t *err)
 {
     const double t0 = now();
     esg_status st = ESG_OK;
     res->untangle_converged = 1;
     for (size_t q = 0; q < np && st == ESG_OK; q++) {
         esg_untangle_result_t u;
-        st = esg_untangle(patches[q], tol, &u, err);
+        st = esg_untangle(patches[q], opt->tol, opt->untangle_size, &u, err);
         if (st != ESG_OK) {
             esg_error_prefix(err, "untangle patch '%s': ", patches[q]->name);
             break;
@@ -858,7 +859,8 @@ esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t 
     opt.seq_level = 0;
     memset(res, 0, sizeof *res);
     if (!(opt.tol > 0) || opt.max_iter < 0 || opt.max_backtrack < 0 || !(opt.freeze_tol >= 0) ||
-        !(opt.chord_tol >= 0) || opt.sequencing < -1 || opt.sequencing > 1)
+        !(opt.chord_tol >= 0) || opt.sequencing < -1 || opt.sequencing > 1 ||
+        !(opt.untangle_size >= 0) || !isfinite(opt.untangle_size))
         return esg_error_set(err, ESG_EINVAL, "solve: bad solver options");
     const double t_start = now();
     esg_status st = ESG_OK;
@@ -885,7 +887,7 @@ esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t 
         st = solve_level(patches, np, shared, nshared, &opt, progress, progress_ctx, t_start,
                          res, err);
     if (st == ESG_OK && res->converged && opt.untangle && opt.space == ESG_SPACE_PHYSICAL)
-        st = untangle_all(patches, np, opt.tol, res, err);
+        st = untangle_all(patches, np, &opt, res, err);
     res->t_total = now() - t_start;
     return st;
 }

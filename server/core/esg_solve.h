@@ -49,6 +49,7 @@ typedef struct {
     int untangle;        /* 1: a converged physical-space patch that still has  */
                          /* folded cells is untangled (esg_untangle.h; its     */
                          /* interior becomes the barrier minimizer); 0: off    */
+    double untangle_size; /* weight of the stage's size term (1; 0: shape only) */
     int edges_only;      /* set by the driver: interior nodes held fixed (the    */
                          /* elliptic-edges initial grid, esg_patch_t)            */
 } esg_solve_opts_t;

@@ -32,6 +32,7 @@ void esg_solve_opts_default(esg_solve_opts_t *opt)
     opt->krylov_min_unknowns = 200000;
     opt->krylov_max_iter = 400;
     opt->untangle = 1;
+    opt->untangle_size = 1;
     opt->edges_only = 0;
 }
 

@@ -43,6 +43,10 @@ typedef struct {
     double *gr, *gn; /* [3 I J] each: dE/dr, dE/dn                 */
     int want;        /* this evaluation accumulates gr, gn           */
     double jmin;
+    const double *J0; /* [4 (I-1)(J-1)] target corner areas (scaled), or NULL */
+    double theta;     /* weight of the size term                             */
+    double *rec;      /* non-NULL: record every corner's J here              */
+    size_t tc;        /* corner counter of the current evaluation            */
 } energy_t;
 
 /* The term of corner node c, sides a = rA - rB and b = rC - rD. */
@@ -57,6 +61,10 @@ static double corner(energy_t *w, size_t c, size_t A, size_t B, size_t C, size_t
     const double J = w->sense * dot3(n, ab) / w->area;
     if (J < w->jmin)
         w->jmin = J;
+    if (w->rec)
+        w->rec[w->tc] = J;
+    const double j0 = w->J0 ? w->J0[w->tc] : 1, th = w->J0 ? w->theta : 0;
+    w->tc++;
     const double S = (dot3(a, a) + dot3(b, b)) / w->area;
     double chi, dchi;
     if (w->tau > 0) {
@@ -72,7 +80,7 @@ static double corner(energy_t *w, size_t c, size_t A, size_t B, size_t C, size_t
     }
     if (w->want) {
         /* dJ/da = s (b x n) / area, dJ/db = s (n x a) / area, dJ/dn = s (a x b) / area */
-        const double cS = 2 / (chi * w->area), cJ = -S / (chi * chi) * dchi * w->sense / w->area;
+        const double cS = 2 / (chi * w->area), cJ = (-S / (chi * chi) * dchi + th * (1 / j0 - j0 * dchi / (chi * chi))) * w->sense / w->area;
         double bn[3], na[3];
         cross3(b, n, bn);
         cross3(n, a, na);
@@ -85,7 +93,7 @@ static double corner(energy_t *w, size_t c, size_t A, size_t B, size_t C, size_t
             w->gn[3 * c + t] += cJ * ab[t];
         }
     }
-    return S / chi;
+    return S / chi + th * (J / j0 + j0 / chi);
 }
 
 static int on_edge(const esg_patch_t *p, size_t k)
@@ -105,6 +113,7 @@ static double energy(energy_t *w, double *grad)
     double E = 0;
     w->jmin = INFINITY;
     w->want = grad != NULL;
+    w->tc = 0;
     for (size_t j = 0; j + 1 < J; j++)
         for (size_t i = 0; i + 1 < I; i++) {
             const size_t k00 = i + I * j, k10 = k00 + 1, k01 = k00 + I, k11 = k01 + 1;
@@ -127,11 +136,11 @@ static double energy(energy_t *w, double *grad)
 }
 
 double esg_barrier_energy(const esg_patch_t *p, double sense, double area, double tau,
-                          double *grad, double *jmin)
+                          const double *J0, double size_weight, double *grad, double *jmin)
 {
     assert(p && p->xyz && p->d18 && area > 0);
     const size_t n = (size_t)p->I * (size_t)p->J;
-    energy_t w = {p, sense, area, tau, NULL, NULL, 0, INFINITY};
+    energy_t w = {p, sense, area, tau, NULL, NULL, 0, INFINITY, J0, size_weight, NULL, 0};
     if (grad) {
         w.gr = malloc(3 * n * sizeof *w.gr);
         w.gn = malloc(3 * n * sizeof *w.gn);
@@ -453,10 +462,10 @@ done:
     return st;
 }
 
-esg_status esg_untangle(esg_patch_t *p, double tol, esg_untangle_result_t *res,
-                        esg_error_t *err)
+esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
+                        esg_untangle_result_t *res, esg_error_t *err)
 {
-    assert(p && res && p->xyz && p->d18);
+    assert(p && res && p->xyz && p->d18 && size_weight >= 0);
     memset(res, 0, sizeof *res);
     esg_quality_t q;
     esg_quality_compute(p, &q);
@@ -475,10 +484,12 @@ esg_status esg_untangle(esg_patch_t *p, double tol, esg_untangle_result_t *res,
     S.gt = malloc(n * sizeof *S.gt);
     S.w.gr = malloc(3 * nn * sizeof *S.w.gr);
     S.w.gn = malloc(3 * nn * sizeof *S.w.gn);
-    double *x = malloc(n * sizeof *x), *x0 = malloc(n * sizeof *x0);
+    const size_t ncorner = 4 * (I - 1) * (J - 1);
+    double *x = malloc(n * sizeof *x), *x0 = malloc(n * sizeof *x0),
+           *J0 = malloc(ncorner * sizeof *J0);
     esg_status st = ESG_OK;
     if (!S.s || !S.y || !S.rho || !S.g || !S.d || !S.xt || !S.gt || !S.w.gr || !S.w.gn || !x ||
-        !x0) {
+        !x0 || !J0) {
         st = esg_error_set(err, ESG_ENOMEM, "untangle: out of memory (%zu nodes)", nn);
         goto done;
     }
@@ -502,8 +513,20 @@ esg_status esg_untangle(esg_patch_t *p, double tol, esg_untangle_result_t *res,
     area /= (double)((I - 1) * (J - 1));
     if (!(area > 0))
         goto done; /* a collapsed grid: nothing to scale by */
-    S.w = (energy_t){p, sense < 0 ? -1.0 : 1.0, area, 0, S.w.gr, S.w.gn, 0, INFINITY};
+    S.w = (energy_t){p, sense < 0 ? -1.0 : 1.0, area, 0, S.w.gr, S.w.gn, 0, INFINITY, NULL, 0, NULL, 0};
     S.h = sqrt(area);
+    /* size targets: the input grid's corner areas (used from phase 2) */
+    if (size_weight > 0) {
+        S.w.rec = J0;
+        S.w.tau = 1;
+        (void)eval_at(&S, x, NULL, &st, err);
+        S.w.rec = NULL;
+        if (st != ESG_OK)
+            goto done;
+        for (size_t c = 0; c < ncorner; c++)
+            J0[c] = fmax(fabs(J0[c]), ESG_UNTANGLE_MIN_TARGET);
+        S.w.theta = size_weight;
+    }
 
     /* phase 1: regularized rounds, tau following the worst corner */
     for (int round = 0; round < 200 && st == ESG_OK; round++) {
@@ -522,7 +545,11 @@ esg_status esg_untangle(esg_patch_t *p, double tol, esg_untangle_result_t *res,
     if (st != ESG_OK || !(S.w.jmin > 0))
         goto done; /* not untangled: restore below */
 
-    /* phase 2: the barrier, L-BFGS towards the minimum, Newton to finish */
+    /* phase 2: the barrier, with the size term (untangling without it is
+       more robust: measured on T4, a weight of 3 in phase 1 kept every
+       fold), L-BFGS towards the minimum, Newton to finish */
+    if (size_weight > 0)
+        S.w.J0 = J0;
     (void)lbfgs(&S, x, 500, 0, &st, err);
     if (st == ESG_OK)
         st = newton(&S, x, tol, 50, res, err);
@@ -568,5 +595,6 @@ done:
     free(S.w.gn);
     free(x);
     free(x0);
+    free(J0);
     return st;
 }
