@@ -67,7 +67,7 @@ static int progress_cb(void *ctx, const esg_iter_t *it)
 {
     esg_worker_t *w = ctx;
     esg_job_t *job = w->job;
-    if (job->progress && job->req_id) {
+    if (job->progress && job->req_id && !it->untangle) {
         esg_out_reset(w->out);
         cJSON *p = cJSON_CreateObject();
         if (p && cJSON_AddStringToObject(p, "job", job->id) &&

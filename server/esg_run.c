@@ -70,6 +70,8 @@ static int make_dirs(const char *dir)
 static int progress(void *ctx, const esg_iter_t *it)
 {
     const int *any_auto = ctx;
+    if (it->untangle)
+        return 0;
     fprintf(stderr, "iter %d  residual %.3e  step %.3e  lambda %.3g%s  elapsed %.3fs\n", it->iter,
             it->residual, it->step, it->lambda, *any_auto && it->frozen ? "  frozen" : "",
             it->elapsed);

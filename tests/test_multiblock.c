@@ -418,7 +418,7 @@ START_TEST(untangle_exact)
         esg_quality_compute(t.p, &q);
         esg_untangle_result_t u;
         esg_error_t err = {0};
-        ck_assert_msg(esg_untangle(t.p, 1e-10, pass, &u, &err) == ESG_OK, "%s", err.msg);
+        ck_assert_msg(esg_untangle(t.p, 1e-10, pass, NULL, NULL, &u, &err) == ESG_OK, "%s", err.msg);
         double moved = 0;
         for (int s = 0; s < 4; s++)
             for (int k = 0; k < esg_patch_side_nodes(t.p, s); k++) {
@@ -444,6 +444,60 @@ START_TEST(untangle_exact)
 }
 END_TEST
 
+/* Progress callback: counts Newton iterations and untangling check-ins,
+   and cancels at check-in number *ctx (0: never). */
+typedef struct {
+    int iters, checkins, cancel_at;
+} checkins_t;
+
+static int count_checkins(void *ctx, const esg_iter_t *it)
+{
+    checkins_t *c = ctx;
+    if (!it->untangle) {
+        c->iters++;
+        return 0;
+    }
+    ck_assert_int_eq(it->iter, c->iters); /* the check-in repeats the last iteration */
+    c->checkins++;
+    return c->cancel_at > 0 && c->checkins >= c->cancel_at;
+}
+
+/* The untangling stage asks the progress callback whether to go on (so a
+   daemon's solve timeout and cancel reach it): cancelled at its third
+   check-in, the solve returns ESG_ECANCEL with the elliptic grid, folds
+   and all; left alone, it checks in and finishes. */
+START_TEST(untangle_cancel)
+{
+    esg_solve_opts_t opt;
+    esg_solve_opts_default(&opt);
+    for (int pass = 0; pass < 2; pass++) {
+        t4_t t = t4_make(41, 21, 0);
+        checkins_t c = {0, 0, pass == 0 ? 3 : 0};
+        esg_solve_result_t res;
+        esg_error_t err = {0};
+        const esg_status st = esg_solve(&t.p, 1, NULL, 0, &opt, count_checkins, &c, &res, &err);
+        esg_quality_t q;
+        esg_quality_compute(t.p, &q);
+        printf("untangle %s: %d iterations, %d check-ins, status %s, %zu folded (%s)\n",
+               pass == 0 ? "cancelled" : "left alone", c.iters, c.checkins,
+               esg_strerror(st), q.folded, err.msg);
+        ck_assert_int_eq(c.iters, res.iterations);
+        if (pass == 0) {
+            ck_assert_int_eq(st, ESG_ECANCEL);
+            ck_assert_int_eq(c.checkins, 3);
+            ck_assert_uint_eq(q.folded, 28);
+            ck_assert_ptr_nonnull(strstr(err.msg, "untangle"));
+        } else {
+            ck_assert_int_eq(st, ESG_OK);
+            ck_assert_int_gt(c.checkins, 3);
+            ck_assert_uint_eq(q.folded, 0);
+        }
+        esg_solve_result_free(&res);
+        t4_free(&t);
+    }
+}
+END_TEST
+
 /* A fold that no interior node can undo (an edge node pulled inside, so
    that its cell's corner there is reflex whatever the interior does):
    the stage fails softly, restoring the input grid. */
@@ -465,7 +519,7 @@ START_TEST(untangle_impossible)
     double before[2 * 25];
     memcpy(before, p->uv, n * sizeof *before);
     esg_untangle_result_t u;
-    ck_assert_msg(esg_untangle(p, 1e-10, 1, &u, &err) == ESG_OK, "%s", err.msg);
+    ck_assert_msg(esg_untangle(p, 1e-10, 1, NULL, NULL, &u, &err) == ESG_OK, "%s", err.msg);
     printf("untangle, impossible: %zu folded -> %zu after %d rounds\n", u.folded_before,
            u.folded, u.rounds);
     ck_assert_uint_gt(u.folded_before, 0);
@@ -986,6 +1040,7 @@ static Suite *suite(void)
     tcase_add_test(tc, barrier_gradient);
     tcase_add_test(tc, untangle_exact);
     tcase_add_test(tc, untangle_impossible);
+    tcase_add_test(tc, untangle_cancel);
     tcase_add_test(tc, parametric_intersections);
     tcase_add_test(tc, elliptic_edges_start);
     tcase_add_test(tc, jacobian_floating);

@@ -817,18 +817,40 @@ static esg_status solve_level(esg_patch_t *const *patches, size_t np, const esg_
     return newton(patches, np, shared, nshared, opt, progress, progress_ctx, t_start, res, err);
 }
 
+/* The untangling stage asks the caller's progress callback whether to go
+   on, with the last iteration's record marked as a check-in. */
+typedef struct {
+    esg_progress_fn fn;
+    void *ctx;
+    esg_iter_t it;
+    double t_start;
+} checkin_t;
+
+static int untangle_checkin(void *ctx)
+{
+    checkin_t *c = ctx;
+    c->it.elapsed = now() - c->t_start;
+    return c->fn(c->ctx, &c->it);
+}
+
 /* The untangling stage (esg_untangle.h) on every converged patch that
    still has folded cells; edge nodes, and so shared edges, stay put. */
 static esg_status untangle_all(esg_patch_t *const *patches, size_t np,
-                               const esg_solve_opts_t *opt, esg_solve_result_t *res,
+                               const esg_solve_opts_t *opt, esg_progress_fn progress,
+                               void *progress_ctx, double t_start, esg_solve_result_t *res,
                                esg_error_t *err)
 {
     const double t0 = now();
+    checkin_t chk = {progress, progress_ctx, {0}, t_start};
+    if (res->nhist > 0)
+        chk.it = res->hist[res->nhist - 1];
+    chk.it.untangle = 1;
     esg_status st = ESG_OK;
     res->untangle_converged = 1;
     for (size_t q = 0; q < np && st == ESG_OK; q++) {
         esg_untangle_result_t u;
-        st = esg_untangle(patches[q], opt->tol, opt->untangle_size, &u, err);
+        st = esg_untangle(patches[q], opt->tol, opt->untangle_size,
+                          progress ? untangle_checkin : NULL, &chk, &u, err);
         if (st != ESG_OK) {
             esg_error_prefix(err, "untangle patch '%s': ", patches[q]->name);
             break;
@@ -887,7 +909,7 @@ esg_status esg_solve(esg_patch_t *const *patches, size_t np, const esg_shared_t 
         st = solve_level(patches, np, shared, nshared, &opt, progress, progress_ctx, t_start,
                          res, err);
     if (st == ESG_OK && res->converged && opt.untangle && opt.space == ESG_SPACE_PHYSICAL)
-        st = untangle_all(patches, np, &opt, res, err);
+        st = untangle_all(patches, np, &opt, progress, progress_ctx, t_start, res, err);
     res->t_total = now() - t_start;
     return st;
 }

@@ -75,6 +75,9 @@ typedef struct {
     double t_numeric;    /* seconds: numeric factorization                       */
     double t_solve;      /* seconds: triangular solves                           */
     double elapsed;      /* seconds since the solve began                        */
+    int untangle;        /* 1: a check-in from the untangling stage, after the   */
+                         /* last iteration (whose record this repeats): only the */
+                         /* callback's answer (cancel or not) counts             */
 } esg_iter_t;
 
 /* Called after every iteration; return nonzero to cancel the solve. */

@@ -171,6 +171,9 @@ typedef struct {
     double *g, *d, *xt, *gt; /* gradient, direction, trial point and gradient */
     double h;          /* mean cell size sqrt(area)                         */
     int lbfgs_its;
+    int (*cancel)(void *ctx); /* asked every 64 evaluations; nonzero: stop   */
+    void *cancel_ctx;
+    unsigned evals;
 } stage_t;
 
 /* E at x (every node's uv), with the gradient into g when non-NULL.
@@ -178,6 +181,10 @@ typedef struct {
    failures set *st. */
 static double eval_at(stage_t *S, const double *x, double *g, esg_status *st, esg_error_t *err)
 {
+    if (S->cancel && (++S->evals & 63) == 0 && S->cancel(S->cancel_ctx)) {
+        *st = esg_error_set(err, ESG_ECANCEL, "cancelled");
+        return INFINITY;
+    }
     memcpy(S->p->uv, x, S->n * sizeof *x);
     esg_error_t e2 = {0};
     const esg_status s = esg_patch_evaluate(S->p, &e2);
@@ -463,7 +470,8 @@ done:
 }
 
 esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
-                        esg_untangle_result_t *res, esg_error_t *err)
+                        int (*cancel)(void *ctx), void *cancel_ctx, esg_untangle_result_t *res,
+                        esg_error_t *err)
 {
     assert(p && res && p->xyz && p->d18 && size_weight >= 0);
     memset(res, 0, sizeof *res);
@@ -474,7 +482,7 @@ esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
         return ESG_OK;
 
     const size_t I = (size_t)p->I, J = (size_t)p->J, nn = I * J, n = 2 * nn;
-    stage_t S = {.p = p, .n = n};
+    stage_t S = {.p = p, .n = n, .cancel = cancel, .cancel_ctx = cancel_ctx};
     S.s = malloc(LBFGS_M * n * sizeof *S.s);
     S.y = malloc(LBFGS_M * n * sizeof *S.y);
     S.rho = malloc(LBFGS_M * sizeof *S.rho);

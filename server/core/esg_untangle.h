@@ -54,13 +54,16 @@ typedef struct {
 
 /* Untangle patch p in place if it has folded cells (else only fills res).
    size_weight is theta above (>= 0; 0: Ivanenko's functional alone).
+   cancel (may be NULL) is asked every 64 energy evaluations; nonzero
+   stops the stage with ESG_ECANCEL and the input grid restored.
    Every edge node stays; interior nodes move. On success p holds a grid
    with no folded cell; when no untangled grid is found, p is restored to
    its input grid and res->folded == res->folded_before (not an error). A
    failing surface evaluation (other than a trial point outside the
    domain, which is only rejected) returns its error. */
 esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
-                        esg_untangle_result_t *res, esg_error_t *err);
+                        int (*cancel)(void *ctx), void *cancel_ctx, esg_untangle_result_t *res,
+                        esg_error_t *err);
 
 /* The barrier energy of p's current grid with regularization tau (0: the
    pure barrier, +inf when a corner is <= 0), lengths scaled by the mean
