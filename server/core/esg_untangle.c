@@ -560,7 +560,7 @@ esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
         S.w.J0 = J0;
     (void)lbfgs(&S, x, 500, 0, &st, err);
     if (st == ESG_OK)
-        st = newton(&S, x, tol, 50, res, err);
+        st = newton(&S, x, tol, 200, res, err); /* 81x161 T4: 68 iterations */
     if (st == ESG_OK && !res->converged) {
         /* Newton stopped early (indefinite or singular Hessian): more
            L-BFGS, then Newton once more */
