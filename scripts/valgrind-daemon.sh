@@ -60,3 +60,14 @@ start vg2.log    # restores the lattice session from --state-dir
 "$BIN/esg" --server "$EP" --timeout 60 --session-file "$T/lat.json" status > /dev/null
 echo "== second daemon (restore from --state-dir)"
 stop vg2.log
+
+# T4 in process (esgd run): its elliptic grid folds, so the untangling
+# stage runs too. Not through the daemon: under memcheck a 20 s T4 solve
+# through the daemon went unanswered in 2 of 5 runs here. Afterwards every
+# worker was idle and the client still waited. The likely cause: memcheck
+# runs one thread at a time, so ZeroMQ's heartbeats (6 s) lapse and the
+# connection drops with the answer. Natively the same solve takes 0.5 s.
+$VG --log-file="$T/run-t4.log" "$BIN/esgd" run examples/t4.json --out "$T/t4" --quiet ||
+    { echo "esgd run t4 under valgrind exited $?"; cat "$T/run-t4.log"; exit 1; }
+echo "== esgd run examples/t4.json (untangled)"
+grep -E "definitely lost|indirectly lost|possibly lost|still reachable|ERROR SUMMARY|All heap" "$T/run-t4.log"

@@ -220,6 +220,11 @@ static cJSON *last_json(const esg_solve_result_t *r)
     const double v[] = {r->residual0, r->residual,  r->t_eval, r->t_assemble,
                         r->t_symbolic, r->t_numeric, r->t_solve, r->t_total};
     esg_json_add_array(o, "v", v, sizeof v / sizeof v[0]);
+    if (r->untangled > 0) {
+        const double u[] = {r->untangled,   (double)r->folded_elliptic, (double)r->folded_untangled,
+                            r->untangle_its, r->untangle_converged,     r->t_untangle};
+        esg_json_add_array(o, "untangle", u, sizeof u / sizeof u[0]);
+    }
     for (size_t k = 0; k < r->nhist; k++)
         cJSON_AddItemToArray(h, iter_json(&r->hist[k]));
     cJSON_AddItemToObject(o, "hist", h);
@@ -595,6 +600,23 @@ static void restore_last(esg_session_t *s, const cJSON *l)
     r->t_numeric = d[5];
     r->t_solve = d[6];
     r->t_total = d[7];
+    /* the untangling stage's counts (absent: it did not run, or an older
+       state file); a state file is input, so each value is range-checked */
+    double u[6];
+    const cJSON *uj = cJSON_GetObjectItemCaseSensitive(l, "untangle");
+    if (uj && esg_json_get_doubles(uj, "last.untangle", u, 6, &e) == ESG_OK) {
+        int ok = 1;
+        for (int k = 0; k < 6; k++)
+            ok &= u[k] >= 0 && u[k] <= 1e12;
+        if (ok && u[0] >= 1 && u[4] <= 1) {
+            r->untangled = (int)u[0];
+            r->folded_elliptic = (size_t)u[1];
+            r->folded_untangled = (size_t)u[2];
+            r->untangle_its = (int)u[3];
+            r->untangle_converged = (int)u[4];
+            r->t_untangle = u[5];
+        }
+    }
     const cJSON *h = cJSON_GetObjectItemCaseSensitive(l, "hist");
     int nh = cJSON_IsArray(h) ? cJSON_GetArraySize(h) : 0;
     if (nh > 0 && nh < 100000 && (r->hist = calloc((size_t)nh, sizeof *r->hist))) {

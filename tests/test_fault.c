@@ -818,6 +818,17 @@ START_TEST(kill9_restart_restores_state)
     }
     strcat(rows, "]}");
     cJSON_Delete(call_ok(b, "surface.stream", parse(rows)));
+    /* Session 3: T4, whose folds the untangling stage removed (the report's
+       solver.untangle block must survive the restart too). */
+    cJSON *t4 = read_case("examples/t4.json");
+    esg_client_t *f = connect_to(ep_ipc);
+    char sid4[64], tok4[64];
+    open_session(f, sid4, tok4);
+    send_case(f, t4);
+    cJSON_Delete(call_ok(f, "solve", NULL));
+    cJSON *rep4 = call_ok(f, "grid.get", parse("{\"format\":\"report\"}"));
+    ck_assert(cJSON_IsObject(cJSON_GetObjectItemCaseSensitive(
+        cJSON_GetObjectItemCaseSensitive(rep4, "solver"), "untangle")));
     /* What was acknowledged. */
     cJSON *st1 = session_status(a), *st2 = session_status(b);
     size_t na = 0, nb = 0;
@@ -830,9 +841,10 @@ START_TEST(kill9_restart_restores_state)
     kill_child(eng);
     esg_client_destroy(&a);
     esg_client_destroy(&b);
+    esg_client_destroy(&f);
     start_daemon(extra);
     esg_client_t *c = connect_to(ep_ipc);
-    ck_assert_double_eq(stat_of(c, "sessions_restored"), 2);
+    ck_assert_double_eq(stat_of(c, "sessions_restored"), 3);
     resume_session(c, sid1, tok1);
     cJSON *r1 = session_status(c);
     ck_assert_msg(cJSON_Compare(st1, r1, 1), "session 1 differs after the restart");
@@ -866,6 +878,14 @@ START_TEST(kill9_restart_restores_state)
     ck_assert_uint_eq(n, nb);
     ck_assert_int_eq(memcmp(g, gb, n * sizeof *g), 0);
     free(g);
+    esg_client_t *h = connect_to(ep_ipc);
+    resume_session(h, sid4, tok4);
+    cJSON *rep4b = call_ok(h, "grid.get", parse("{\"format\":\"report\"}"));
+    ck_assert_msg(cJSON_Compare(rep4, rep4b, 1), "T4's report differs after the restart");
+    cJSON_Delete(rep4);
+    cJSON_Delete(rep4b);
+    cJSON_Delete(t4);
+    esg_client_destroy(&h);
     /* The half-streamed lattice: the third row completes it. */
     cJSON_Delete(call_ok(d, "surface.stream",
                          parse("{\"name\":\"lat\",\"j0\":2,\"rows\":["
@@ -883,8 +903,8 @@ START_TEST(kill9_restart_restores_state)
     char gone[700];
     snprintf(gone, sizeof gone, "%s/%s", sdir, sid3);
     ck_assert_int_ne(access(gone, F_OK), 0);
-    fprintf(stderr, "kill -9 + restart: 2 sessions, %zu + %zu grid values, reports and "
-                    "statuses identical\n",
+    fprintf(stderr, "kill -9 + restart: 3 sessions, %zu + %zu grid values, reports (T4's "
+                    "untangle block too) and statuses identical\n",
             na, nb);
     free(ga);
     free(gb);
