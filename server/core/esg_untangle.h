@@ -21,7 +21,9 @@
    T_c, the input (elliptic) grid's |J_c| (at least
    ESG_UNTANGLE_MIN_TARGET): the result stays the elliptic grid's size
    distribution, unfolded. Both depend only on node positions and normals,
-   so the result is the same for every parameterization of the surface.
+   so the minima are the same for every parameterization of the surface;
+   which one is reached where there are several (T4 has) depends on the
+   start and on the path, which runs in (u, v).
 
    From a folded grid, J is first replaced by the regularized
    chi(J) = (J + sqrt(J^2 + 4 tau^2)) / 2 > 0 and tau lowered with the
