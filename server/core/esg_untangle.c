@@ -523,7 +523,7 @@ esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
         goto done; /* a collapsed grid: nothing to scale by */
     S.w = (energy_t){p, sense < 0 ? -1.0 : 1.0, area, 0, S.w.gr, S.w.gn, 0, INFINITY, NULL, 0, NULL, 0};
     S.h = sqrt(area);
-    /* size targets: the input grid's corner areas (used from phase 2) */
+    /* size targets from the input grid (used from phase 2) */
     if (size_weight > 0) {
         S.w.rec = J0;
         S.w.tau = 1;
@@ -531,8 +531,14 @@ esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
         S.w.rec = NULL;
         if (st != ESG_OK)
             goto done;
-        for (size_t c = 0; c < ncorner; c++)
-            J0[c] = fmax(fabs(J0[c]), ESG_UNTANGLE_MIN_TARGET);
+        /* one target per cell, the mean of its corners' |J|: per-corner
+           targets, which a fold makes erratic, stretched T4 41x21 28x
+           between neighbours against 12.8x */
+        for (size_t c = 0; c < ncorner; c += 4) {
+            const double m = 0.25 * (fabs(J0[c]) + fabs(J0[c + 1]) + fabs(J0[c + 2]) +
+                                     fabs(J0[c + 3]));
+            J0[c] = J0[c + 1] = J0[c + 2] = J0[c + 3] = fmax(m, ESG_UNTANGLE_MIN_TARGET);
+        }
         S.w.theta = size_weight;
     }
 

@@ -18,9 +18,9 @@
    Winslow's (the grid equations with f = g = 1); it measures shape only,
    and on its own lets a few very large cells balance many small ones. The
    second, weighted by theta (`size_weight`), holds each corner's area near
-   T_c, the input (elliptic) grid's |J_c| (at least
-   ESG_UNTANGLE_MIN_TARGET): the result stays the elliptic grid's size
-   distribution, unfolded. Both depend only on node positions and normals,
+   T_c, the mean |J| over the four corners of its cell in the input
+   (elliptic) grid (at least ESG_UNTANGLE_MIN_TARGET): the result keeps the
+   elliptic grid's size distribution, unfolded. Both depend only on node positions and normals,
    so the minima are the same for every parameterization of the surface;
    which one is reached where there are several (T4 has) depends on the
    start and on the path, which runs in (u, v).
