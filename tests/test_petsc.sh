@@ -86,15 +86,14 @@ fallbacks t2-p1-n2 0 0
 run "t2-p1-n2-mumps" examples/t2-p1.json 2 -pc_type lu -pc_factor_mat_solver_type mumps
 run "t5-n2-mumps" examples/t5.json 2 -pc_type lu -pc_factor_mat_solver_type mumps
 # Every other example case converges under -n 2 to the direct grid too.
-# T4 is compared with untangling off: the elliptic grids agree to
-# round-off, but the untangling stage (the same UMFPACK code on every rank,
-# not the PETSc backend) is a non-convex minimization with several minima,
-# and a 1e-15 difference in its start leads it to another one.
+# T4 also with untangling off: the untangling stage (the same UMFPACK code
+# on every rank, not the PETSc backend) is a non-convex minimization with
+# several minima. With the default size term both runs reach the same one
+# (7e-15); without it (untangle_size 0) they ended 6.6 apart.
 sed 's/"solver": {/"solver": {"untangle": false, /' examples/t4.json >"$OUT/t4-elliptic.json"
 grep -q '"untangle": false' "$OUT/t4-elliptic.json" || { echo "FAIL t4-elliptic: no solver object"; exit 1; }
 for case in examples/*.json "$OUT/t4-elliptic.json"; do
     base=$(basename "$case" .json)
-    [ "$base" = t4 ] && continue
     [ -d "$OUT/direct-$base" ] && continue
     "$ESGD" run "$case" --out "$OUT/direct-$base" --format ascii --quiet --solver direct
     run "$base-n2" "$case" 2
