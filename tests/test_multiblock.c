@@ -498,6 +498,59 @@ START_TEST(untangle_cancel)
 }
 END_TEST
 
+/* The untangled grid does not depend on the parameterization where the
+   minimum is unique: the monkey saddle in (u, v) and through
+   u = (p+p^3)/2, v = (3q+q^3)/4, each converged (f = g = 1), then folded
+   by hand at different nodes, in its own parameters. Untangled with
+   Ivanenko's functional alone (no size targets, which would come from
+   the two different folded grids), both must reach the same grid. */
+START_TEST(untangle_parameterization)
+{
+    const char *names[2] = {"monkey_saddle", "monkey_saddle_reparam"};
+    esg_surface_t *surf[2];
+    esg_patch_t *p[2];
+    esg_error_t err = {0};
+    size_t folded[2];
+    esg_untangle_result_t u[2];
+    for (int m = 0; m < 2; m++) {
+        surf[m] = builtin(names[m], NULL, NULL, 0);
+        p[m] = esg_patch_new("saddle", surf[m], 21, 21, &err);
+        ck_assert_msg(p[m], "%s", err.msg);
+        p[m]->edge[ESG_IMIN] = uline(-1);
+        p[m]->edge[ESG_IMAX] = uline(1);
+        p[m]->edge[ESG_JMIN] = vline(-1);
+        p[m]->edge[ESG_JMAX] = vline(1);
+        ck_assert_msg(esg_patch_init_tfi(p[m], &err) == ESG_OK, "%s", err.msg);
+        esg_solve_result_t res = solve_n(&p[m], 1, NULL, 0);
+        esg_solve_result_free(&res);
+        /* fold: push nodes past a neighbour, different ones in each */
+        const int at[2][3][2] = {{{4, 4}, {10, 12}, {15, 6}}, {{6, 14}, {12, 9}, {16, 16}}};
+        for (int k = 0; k < 3; k++) {
+            const size_t n = (size_t)(at[m][k][0] + 21 * at[m][k][1]);
+            p[m]->uv[2 * n + (k & 1)] += 0.15;
+        }
+        ck_assert_msg(esg_patch_evaluate(p[m], &err) == ESG_OK, "%s", err.msg);
+        esg_quality_t q;
+        esg_quality_compute(p[m], &q);
+        folded[m] = q.folded;
+        ck_assert_msg(esg_untangle(p[m], 1e-12, 0, NULL, NULL, &u[m], &err) == ESG_OK, "%s",
+                      err.msg);
+    }
+    const double d = esg_grid_distance(p[0], p[1]);
+    printf("untangle, two parameterizations of the monkey saddle: %zu and %zu folded -> %zu "
+           "and %zu (%d and %d Newton iterations); grids %.3g apart\n",
+           folded[0], folded[1], u[0].folded, u[1].folded, u[0].newton_its, u[1].newton_its, d);
+    ck_assert(folded[0] > 0 && folded[1] > 0);
+    ck_assert(u[0].folded == 0 && u[1].folded == 0);
+    ck_assert(u[0].converged && u[1].converged);
+    ck_assert_double_lt(d, 1e-9);
+    for (int m = 0; m < 2; m++) {
+        esg_patch_destroy(&p[m]);
+        esg_surface_destroy(&surf[m]);
+    }
+}
+END_TEST
+
 /* A fold that no interior node can undo (an edge node pulled inside, so
    that its cell's corner there is reflex whatever the interior does):
    the stage fails softly, restoring the input grid. */
@@ -1041,6 +1094,7 @@ static Suite *suite(void)
     tcase_add_test(tc, untangle_exact);
     tcase_add_test(tc, untangle_impossible);
     tcase_add_test(tc, untangle_cancel);
+    tcase_add_test(tc, untangle_parameterization);
     tcase_add_test(tc, parametric_intersections);
     tcase_add_test(tc, elliptic_edges_start);
     tcase_add_test(tc, jacobian_floating);
