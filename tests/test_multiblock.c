@@ -418,7 +418,8 @@ START_TEST(untangle_exact)
         esg_quality_compute(t.p, &q);
         esg_untangle_result_t u;
         esg_error_t err = {0};
-        ck_assert_msg(esg_untangle(t.p, 1e-10, pass, NULL, NULL, &u, &err) == ESG_OK, "%s", err.msg);
+        ck_assert_msg(esg_untangle(t.p, 1e-10, pass, NULL, NULL, &u, &err) == ESG_OK, "%s",
+                      err.msg);
         double moved = 0;
         for (int s = 0; s < 4; s++)
             for (int k = 0; k < esg_patch_side_nodes(t.p, s); k++) {

@@ -80,7 +80,9 @@ static double corner(energy_t *w, size_t c, size_t A, size_t B, size_t C, size_t
     }
     if (w->want) {
         /* dJ/da = s (b x n) / area, dJ/db = s (n x a) / area, dJ/dn = s (a x b) / area */
-        const double cS = 2 / (chi * w->area), cJ = (-S / (chi * chi) * dchi + th * (1 / j0 - j0 * dchi / (chi * chi))) * w->sense / w->area;
+        /* dF/dJ = -S chi'/chi^2 + theta (1/T - T chi'/chi^2) */
+        const double dFdJ = -S / (chi * chi) * dchi + th * (1 / j0 - j0 * dchi / (chi * chi));
+        const double cS = 2 / (chi * w->area), cJ = dFdJ * w->sense / w->area;
         double bn[3], na[3];
         cross3(b, n, bn);
         cross3(n, a, na);
@@ -482,7 +484,8 @@ esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
         return ESG_OK;
 
     const size_t I = (size_t)p->I, J = (size_t)p->J, nn = I * J, n = 2 * nn;
-    stage_t S = {.p = p, .n = n, .cancel = cancel, .cancel_ctx = cancel_ctx};
+    stage_t S = {.p = p, .n = n, .cancel = cancel, .cancel_ctx = cancel_ctx,
+                 .w = {.p = p, .jmin = INFINITY}};
     S.s = malloc(LBFGS_M * n * sizeof *S.s);
     S.y = malloc(LBFGS_M * n * sizeof *S.y);
     S.rho = malloc(LBFGS_M * sizeof *S.rho);
@@ -521,7 +524,8 @@ esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
     area /= (double)((I - 1) * (J - 1));
     if (!(area > 0))
         goto done; /* a collapsed grid: nothing to scale by */
-    S.w = (energy_t){p, sense < 0 ? -1.0 : 1.0, area, 0, S.w.gr, S.w.gn, 0, INFINITY, NULL, 0, NULL, 0};
+    S.w.sense = sense < 0 ? -1.0 : 1.0;
+    S.w.area = area;
     S.h = sqrt(area);
     /* size targets from the input grid (used from phase 2) */
     if (size_weight > 0) {
