@@ -184,6 +184,18 @@ static void send_case(esg_client_t *cl, const cJSON *root)
     ck_assert_msg(rc == 0, "send case: %d %s", rc, f.msg);
 }
 
+/* A new client on endpoint ep with its own session (id and token into
+   sid, tok), the case sent and solved. */
+static esg_client_t *solved_session(const char *ep, const cJSON *root, char sid[64],
+                                    char tok[64])
+{
+    esg_client_t *cl = connect_to(ep);
+    open_session(cl, sid, tok);
+    send_case(cl, root);
+    cJSON_Delete(call_ok(cl, "solve", NULL));
+    return cl;
+}
+
 /* The session object of status, duplicated. */
 static cJSON *session_status(esg_client_t *cl)
 {
@@ -593,11 +605,8 @@ START_TEST(session_resume_after_reconnect)
 {
     start_daemon(NULL);
     cJSON *root = read_case("examples/t0.json");
-    esg_client_t *a = connect_to(ep_ipc);
     char sid[64], tok[64];
-    open_session(a, sid, tok);
-    send_case(a, root);
-    cJSON_Delete(call_ok(a, "solve", NULL));
+    esg_client_t *a = solved_session(ep_ipc, root, sid, tok);
     size_t n1 = 0;
     double *g1 = get_grid(a, "plane", &n1);
     cJSON *s1 = session_status(a);
@@ -632,11 +641,8 @@ START_TEST(session_isolation_without_token)
 {
     start_daemon(NULL);
     cJSON *root = read_case("examples/t0.json");
-    esg_client_t *a = connect_to(ep_ipc);
     char sid[64], tok[64];
-    open_session(a, sid, tok);
-    send_case(a, root);
-    cJSON_Delete(call_ok(a, "solve", NULL));
+    esg_client_t *a = solved_session(ep_ipc, root, sid, tok);
     esg_client_t *b = connect_to(ep_tcp);
     /* No session: nothing of a's can be read or changed. */
     call_err(b, "grid.get", parse("{\"patch\":\"plane\"}"), ESG_RPC_NO_SESSION, NULL);
@@ -790,11 +796,8 @@ START_TEST(kill9_restart_restores_state)
     /* Session 2: builtin, two patches, a shared edge (accepted after the
        solve), and a lattice still being streamed (two rows of three). */
     cJSON *t0 = read_case("examples/t0.json");
-    esg_client_t *b = connect_to(ep_tcp);
     char sid2[64], tok2[64];
-    open_session(b, sid2, tok2);
-    send_case(b, t0);
-    cJSON_Delete(call_ok(b, "solve", NULL));
+    esg_client_t *b = solved_session(ep_tcp, t0, sid2, tok2);
     cJSON *p2 = cJSON_Duplicate(
         cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(t0, "patches"), 0), 1);
     cJSON_ReplaceItemInObjectCaseSensitive(p2, "name", cJSON_CreateString("plane2"));
@@ -821,11 +824,8 @@ START_TEST(kill9_restart_restores_state)
     /* Session 3: T4, whose folds the untangling stage removed (the report's
        solver.untangle block must survive the restart too). */
     cJSON *t4 = read_case("examples/t4.json");
-    esg_client_t *f = connect_to(ep_ipc);
     char sid4[64], tok4[64];
-    open_session(f, sid4, tok4);
-    send_case(f, t4);
-    cJSON_Delete(call_ok(f, "solve", NULL));
+    esg_client_t *f = solved_session(ep_ipc, t4, sid4, tok4);
     cJSON *rep4 = call_ok(f, "grid.get", parse("{\"format\":\"report\"}"));
     ck_assert(cJSON_IsObject(cJSON_GetObjectItemCaseSensitive(
         cJSON_GetObjectItemCaseSensitive(rep4, "solver"), "untangle")));
