@@ -22,6 +22,7 @@
                                   default)
    The exponent is fitted over every size, and again from 257^2 up (the
    issue's range). */
+#include "bench_child.h"
 #include "esg_builtin.h"
 #include "esg_linsolve.h"
 #include "esg_patch.h"
@@ -32,8 +33,6 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/resource.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 typedef struct {
     int iters, coarse, levels, facs, fallbacks;
@@ -95,26 +94,22 @@ static sample_t run_once(int wing, int N, int path)
     return s;
 }
 
-/* Run in a child; the sample comes back through a pipe. */
+typedef struct {
+    int wing, N, path;
+} sample_arg_t;
+
+static void sample_in_child(const void *arg, void *out)
+{
+    const sample_arg_t *x = arg;
+    *(sample_t *)out = run_once(x->wing, x->N, x->path);
+}
+
+/* One run in a child process (bench_child.h): its peak RSS is its own. */
 static sample_t run_child(int wing, int N, int path)
 {
-    sample_t s = {0};
-    int fd[2];
-    if (pipe(fd) != 0)
-        return s;
-    fflush(stdout);
-    pid_t pid = fork();
-    if (pid == 0) {
-        close(fd[0]);
-        sample_t c = run_once(wing, N, path);
-        ssize_t w = write(fd[1], &c, sizeof c);
-        _exit(w == (ssize_t)sizeof c ? 0 : 1);
-    }
-    close(fd[1]);
-    if (read(fd[0], &s, sizeof s) != (ssize_t)sizeof s)
-        s.ok = 0;
-    close(fd[0]);
-    waitpid(pid, NULL, 0);
+    const sample_arg_t a = {wing, N, path};
+    sample_t s;
+    bench_in_child(sample_in_child, &a, &s, sizeof s);
     return s;
 }
 

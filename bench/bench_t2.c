@@ -8,6 +8,7 @@
               sequencing above esg_solve_opts_t.seq_min_nodes.
    Each run is its own child process so that its peak RSS is its own; the
    time is the median of several runs, the two paths interleaved. */
+#include "bench_child.h"
 #include "esg_builtin.h"
 #include "esg_patch.h"
 #include "esg_solve.h"
@@ -17,8 +18,6 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/resource.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 typedef struct {
     int iters, coarse, levels, facs;
@@ -72,25 +71,22 @@ static sample_t run_once(int I, int J, int exact)
     return s;
 }
 
-/* Run in a child; the sample comes back through a pipe. */
+typedef struct {
+    int I, J, exact;
+} sample_arg_t;
+
+static void sample_in_child(const void *arg, void *out)
+{
+    const sample_arg_t *x = arg;
+    *(sample_t *)out = run_once(x->I, x->J, x->exact);
+}
+
+/* One run in a child process (bench_child.h): its peak RSS is its own. */
 static sample_t run_child(int I, int J, int exact)
 {
-    sample_t s = {0};
-    int fd[2];
-    if (pipe(fd) != 0)
-        return s;
-    pid_t pid = fork();
-    if (pid == 0) {
-        close(fd[0]);
-        sample_t c = run_once(I, J, exact);
-        ssize_t w = write(fd[1], &c, sizeof c);
-        _exit(w == (ssize_t)sizeof c ? 0 : 1);
-    }
-    close(fd[1]);
-    if (read(fd[0], &s, sizeof s) != (ssize_t)sizeof s)
-        s.ok = 0;
-    close(fd[0]);
-    waitpid(pid, NULL, 0);
+    const sample_arg_t a = {I, J, exact};
+    sample_t s;
+    bench_in_child(sample_in_child, &a, &s, sizeof s);
     return s;
 }
 

@@ -3,6 +3,7 @@
    the stage, side by side (interleaved runs, each its own child process so
    that its peak RSS is its own); medians. Figures, not a test.
    Usage: bench_untangle [RUNS]   (default 3; the largest size runs once) */
+#include "bench_child.h"
 #include "esg_builtin.h"
 #include "esg_patch.h"
 #include "esg_quality.h"
@@ -11,8 +12,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <sys/resource.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 typedef struct {
     int ok, iters, untangle_its, converged;
@@ -68,25 +67,22 @@ out:
     return s;
 }
 
-/* One run in a child process; the sample comes back through a pipe. */
-static sample_t in_child(int I, int J, int untangle)
+typedef struct {
+    int I, J, untangle;
+} sample_arg_t;
+
+static void sample_in_child(const void *arg, void *out)
 {
-    sample_t s = {0};
-    int fd[2];
-    if (pipe(fd) != 0)
-        return s;
-    const pid_t pid = fork();
-    if (pid == 0) {
-        close(fd[0]);
-        const sample_t c = run_once(I, J, untangle);
-        _exit(write(fd[1], &c, sizeof c) == (ssize_t)sizeof c ? 0 : 1);
-    }
-    close(fd[1]);
-    if (pid < 0 || read(fd[0], &s, sizeof s) != (ssize_t)sizeof s)
-        s.ok = 0;
-    close(fd[0]);
-    if (pid > 0)
-        waitpid(pid, NULL, 0);
+    const sample_arg_t *x = arg;
+    *(sample_t *)out = run_once(x->I, x->J, x->untangle);
+}
+
+/* One run in a child process (bench_child.h): its peak RSS is its own. */
+static sample_t run_child(int I, int J, int untangle)
+{
+    const sample_arg_t a = {I, J, untangle};
+    sample_t s;
+    bench_in_child(sample_in_child, &a, &s, sizeof s);
     return s;
 }
 
@@ -113,7 +109,7 @@ int main(int argc, char **argv)
         sample_t s[2][15];
         for (int r = 0; r < nr; r++)
             for (int u = 0; u < 2; u++)
-                s[u][r] = in_child(I, J, u);
+                s[u][r] = run_child(I, J, u);
         sample_t m[2];
         for (int u = 0; u < 2; u++) {
             qsort(s[u], (size_t)nr, sizeof s[u][0], by_total);
