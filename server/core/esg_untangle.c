@@ -41,6 +41,7 @@ typedef struct {
     const esg_patch_t *p;
     double sense, area, tau;
     double *gr, *gn; /* [3 I J] each: dE/dr, dE/dn                 */
+    double *nrm;     /* [9 I J] per node n, dn/du, dn/dv (energy())  */
     int want;        /* this evaluation accumulates gr, gn           */
     double jmin;
     const double *J0; /* [4 (I-1)(J-1)] target corner areas (scaled), or NULL */
@@ -53,10 +54,10 @@ typedef struct {
 static double corner(energy_t *w, size_t c, size_t A, size_t B, size_t C, size_t D)
 {
     const double *X = w->p->xyz;
-    double a[3], b[3], ab[3], n[3], nu[3], nv[3];
+    const double *n = w->nrm + 9 * c;
+    double a[3], b[3], ab[3];
     sub3(X + 3 * A, X + 3 * B, a);
     sub3(X + 3 * C, X + 3 * D, b);
-    normal(w->p->d18 + ESG_EVAL_STRIDE * c, n, nu, nv);
     cross3(a, b, ab);
     const double J = w->sense * dot3(n, ab) / w->area;
     if (J < w->jmin)
@@ -112,6 +113,10 @@ static double energy(energy_t *w, double *grad)
         memset(w->gr, 0, 3 * n * sizeof *w->gr);
         memset(w->gn, 0, 3 * n * sizeof *w->gn);
     }
+    for (size_t k = 0; k < n; k++) {
+        double *m = w->nrm + 9 * k;
+        normal(p->d18 + ESG_EVAL_STRIDE * k, m, m + 3, m + 6);
+    }
     double E = 0;
     w->jmin = INFINITY;
     w->want = grad != NULL;
@@ -128,11 +133,9 @@ static double energy(energy_t *w, double *grad)
                 grad[2 * k] = grad[2 * k + 1] = 0;
                 continue;
             }
-            const double *d = p->d18 + ESG_EVAL_STRIDE * k;
-            double nn[3], nu[3], nv[3];
-            normal(d, nn, nu, nv);
-            grad[2 * k] = dot3(w->gr + 3 * k, d + ESG_RU) + dot3(w->gn + 3 * k, nu);
-            grad[2 * k + 1] = dot3(w->gr + 3 * k, d + ESG_RV) + dot3(w->gn + 3 * k, nv);
+            const double *d = p->d18 + ESG_EVAL_STRIDE * k, *m = w->nrm + 9 * k;
+            grad[2 * k] = dot3(w->gr + 3 * k, d + ESG_RU) + dot3(w->gn + 3 * k, m + 3);
+            grad[2 * k + 1] = dot3(w->gr + 3 * k, d + ESG_RV) + dot3(w->gn + 3 * k, m + 6);
         }
     return E;
 }
@@ -142,21 +145,19 @@ double esg_barrier_energy(const esg_patch_t *p, double sense, double area, doubl
 {
     assert(p && p->xyz && p->d18 && area > 0);
     const size_t n = (size_t)p->I * (size_t)p->J;
-    energy_t w = {p, sense, area, tau, NULL, NULL, 0, INFINITY, J0, size_weight, NULL, 0};
+    energy_t w = {.p = p, .sense = sense, .area = area, .tau = tau, .jmin = INFINITY,
+                  .J0 = J0, .theta = size_weight};
+    w.nrm = malloc(9 * n * sizeof *w.nrm);
     if (grad) {
         w.gr = malloc(3 * n * sizeof *w.gr);
         w.gn = malloc(3 * n * sizeof *w.gn);
-        if (!w.gr || !w.gn) {
-            free(w.gr);
-            free(w.gn);
-            return NAN;
-        }
     }
-    const double E = energy(&w, grad);
+    const double E = w.nrm && (!grad || (w.gr && w.gn)) ? energy(&w, grad) : NAN;
     if (jmin)
         *jmin = w.jmin;
     free(w.gr);
     free(w.gn);
+    free(w.nrm);
     return E;
 }
 
@@ -495,11 +496,12 @@ esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
     S.gt = malloc(n * sizeof *S.gt);
     S.w.gr = malloc(3 * nn * sizeof *S.w.gr);
     S.w.gn = malloc(3 * nn * sizeof *S.w.gn);
+    S.w.nrm = malloc(9 * nn * sizeof *S.w.nrm);
     const size_t ncorner = 4 * (I - 1) * (J - 1);
     double *x = malloc(n * sizeof *x), *x0 = malloc(n * sizeof *x0),
            *J0 = malloc(ncorner * sizeof *J0);
     esg_status st = ESG_OK;
-    if (!S.s || !S.y || !S.rho || !S.g || !S.d || !S.xt || !S.gt || !S.w.gr || !S.w.gn || !x ||
+    if (!S.s || !S.y || !S.rho || !S.g || !S.d || !S.xt || !S.gt || !S.w.gr || !S.w.gn || !S.w.nrm || !x ||
         !x0 || !J0) {
         st = esg_error_set(err, ESG_ENOMEM, "untangle: out of memory (%zu nodes)", nn);
         goto done;
@@ -611,6 +613,7 @@ done:
     free(S.gt);
     free(S.w.gr);
     free(S.w.gn);
+    free(S.w.nrm);
     free(x);
     free(x0);
     free(J0);
