@@ -125,6 +125,7 @@ $(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIBS_ALL)
 # Every test binary runs from the top directory with ESG_BIN pointing at the
 # programs under test; the run fails if any test fails.
 test-run: $(TESTS) $(PROGRAMS)
+	@sh scripts/check-method-refs.sh
 	@ESG_BIN=$(abspath $(BIN)) sh scripts/run-tests.sh $(TESTS)
 
 test: test-run
