@@ -1,7 +1,10 @@
-/* test_lattice.c: the bicubic Hermite lattice surface: node reproduction,
-   exactness on bicubics, O(h^4) convergence, batches, and its errors. */
+/* test_lattice.c: the biquintic Hermite lattice surface: node reproduction,
+   exactness on bicubics, r ~ h^6 and r'' ~ h^4, T3 with automatic control
+   through a lattice at fourth order, batches, and its errors. */
 #include "esg_builtin.h"
 #include "esg_lattice.h"
+#include "esg_quality.h"
+#include "esg_solve.h"
 
 #include <check.h>
 #include <math.h>
@@ -253,8 +256,7 @@ static void errors(const esg_surface_t *s, exact_fn f, const void *ctx, const do
     free(out);
 }
 
-/* (c) Observed orders on 2x refinements: r ~ h^4, first derivatives ~ h^3,
-   second ~ h^2. */
+/* (c) Observed orders on 2x refinements. */
 static void convergence(const char *name, const esg_param_t *p, size_t np, size_t n0u,
                         size_t n0v)
 {
@@ -279,9 +281,12 @@ static void convergence(const char *name, const esg_param_t *p, size_t np, size_
                     "lattice %s %zux%zu cells: max error r %.3e, r' %.3e, r'' %.3e; "
                     "observed orders %.3f %.3f %.3f\n",
                     name, cu, cv, e[0], e[1], e[2], o[0], o[1], o[2]);
-            ck_assert_msg(o[0] > 3.5, "%s: order of r %.3f", name, o[0]);
-            ck_assert_msg(o[1] > 2.5, "%s: order of r' %.3f", name, o[1]);
-            ck_assert_msg(o[2] > 1.5, "%s: order of r'' %.3f", name, o[2]);
+            /* biquintic Hermite on reconstructed second derivatives:
+               r ~ h^6, r' ~ h^5, r'' ~ h^4 (the coarsest pair is short of
+               the asymptote on the torus) */
+            ck_assert_msg(o[0] > 4.5, "%s: order of r %.3f", name, o[0]);
+            ck_assert_msg(o[1] > 3.5, "%s: order of r' %.3f", name, o[1]);
+            ck_assert_msg(o[2] > (level == 2 ? 3.8 : 3.2), "%s: order of r'' %.3f", name, o[2]);
         }
         memcpy(prev, e, sizeof prev);
         free(u);
@@ -302,6 +307,66 @@ START_TEST(test_order_torus)
 {
     esg_param_t dom[4] = {{"umin", 0}, {"umax", 3}, {"vmin", -1}, {"vmax", 2}};
     convergence("torus", dom, 4, 6, 6);
+}
+END_TEST
+
+/* T3 (the swept wing, METHOD §8) 33x17 with automatic control, C = 0.2,
+   a = 0.5, solved on surface s with the edges of parameterization 1. */
+static esg_patch_t *t3_solved(const esg_surface_t *s)
+{
+    esg_error_t err = {0};
+    esg_patch_t *p = esg_patch_new("p", s, 33, 17, &err);
+    ck_assert_msg(p, "%s", err.msg);
+    p->edge[ESG_IMIN] = (esg_edge_t){ESG_EDGE_ULINE, 0.1, 0, NULL};
+    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_ULINE, 1, 0, NULL};
+    p->edge[ESG_JMIN] = (esg_edge_t){ESG_EDGE_VLINE, 0, 0, NULL};
+    p->edge[ESG_JMAX] = (esg_edge_t){ESG_EDGE_VLINE, 1, 0, NULL};
+    p->autoctl = (esg_autoctl_t){1, 0.2, 0.5, 0.2, 0.5};
+    ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
+    esg_solve_opts_t opt;
+    esg_solve_opts_default(&opt);
+    opt.tol = 1e-12;   /* solver error well below the lattice's */
+    opt.freeze_tol = 1e-12;
+    esg_solve_result_t res;
+    esg_status st = esg_solve(&p, 1, NULL, 0, &opt, NULL, NULL, &res, &err);
+    ck_assert_msg(st == ESG_OK && res.converged, "T3 on %s: %s", esg_surface_name(s), err.msg);
+    esg_solve_result_free(&res);
+    return p;
+}
+
+/* (d) Through the lattice route, T3 with automatic control converges to the
+   builtin surface's grid at order >= 3.5 in the lattice spacing: the
+   curvature comes from reconstructed second derivatives, O(h^4). */
+START_TEST(test_order_t3_auto)
+{
+    esg_param_t par[] = {{"sweep", 1}, {"p", 2}, {"t", 0.12}, {"span", 2}};
+    esg_surface_t *ex = builtin("wing_p1", par, 4);
+    esg_patch_t *ref = t3_solved(ex);
+    static const size_t nu[3] = {81, 161, 321}, nv[3] = {41, 81, 161};
+    double e[3];
+    for (int l = 0; l < 3; l++) {
+        double *u = malloc(nu[l] * sizeof *u), *v = malloc(nv[l] * sizeof *v);
+        ck_assert(u && v);
+        for (size_t i = 0; i < nu[l]; i++)
+            u[i] = 0.1 + 0.9 * (double)i / (double)(nu[l] - 1);
+        for (size_t j = 0; j < nv[l]; j++)
+            v[j] = (double)j / (double)(nv[l] - 1);
+        esg_surface_t *s = build(nu[l], nv[l], u, v, from_surface, ex);
+        esg_patch_t *p = t3_solved(s);
+        e[l] = esg_grid_distance(p, ref);
+        fprintf(stderr, "lattice T3 auto, lattice %zux%zu: max node distance to builtin %.3e%s",
+                nu[l], nv[l], e[l], l ? "" : "\n");
+        if (l)
+            fprintf(stderr, ", order %.2f\n", log2(e[l - 1] / e[l]));
+        esg_patch_destroy(&p);
+        esg_surface_destroy(&s);
+        free(u);
+        free(v);
+    }
+    ck_assert_msg(e[2] < e[1] && log2(e[0] / e[1]) >= 3.5 && log2(e[1] / e[2]) >= 3.5,
+                  "orders %.2f %.2f", log2(e[0] / e[1]), log2(e[1] / e[2]));
+    esg_patch_destroy(&ref);
+    esg_surface_destroy(&ex);
 }
 END_TEST
 
@@ -438,6 +503,7 @@ static Suite *lattice_suite(void)
     tcase_add_test(tc, test_bicubic_exact);
     tcase_add_test(tc, test_order_wing);
     tcase_add_test(tc, test_order_torus);
+    tcase_add_test(tc, test_order_t3_auto);
     tcase_add_test(tc, test_batch_order_and_c1);
     tcase_add_test(tc, test_errors);
     suite_add_tcase(s, tc);

@@ -1,6 +1,8 @@
-/* esg_lattice.h: a C1 bicubic Hermite surface (Ferguson/Coons data) built
-   from r, ru, rv, ruv given on a (u,v) lattice of any spacing; it supplies
-   ruu, ruv, rvv wherever they are needed. */
+/* esg_lattice.h: a C2 biquintic Hermite surface built from r, ru, rv, ruv
+   given on a (u,v) lattice of any spacing. The other five mixed derivatives
+   a biquintic needs at a node (ruu, rvv, ruuv, ruvv, ruuvv) are
+   reconstructed from the streamed data of the neighbouring nodes, so that
+   r is O(h^6), ru, rv O(h^5) and ruu, ruv, rvv (the curvature) O(h^4). */
 #ifndef ESG_LATTICE_H
 #define ESG_LATTICE_H
 
