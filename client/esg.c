@@ -77,7 +77,7 @@ static int fail(const char *what, const esg_rpc_fault_t *f, int rc)
 
 static void print_json(const cJSON *x)
 {
-    char *t = cJSON_Print(x);
+    char *t = esg_json_print_fmt(x, 1);
     if (t)
         printf("%s\n", t);
     free(t);

@@ -168,7 +168,8 @@ esg_status esg_surface_from_json(const cJSON *obj, const char *path, esg_surface
         return st;
     if (strcmp(kind, "builtin") != 0)
         return esg_error_set(err, ESG_EINVAL,
-                             "%s.kind: '%s' is not supported here (case files take \"builtin\")",
+                             "%s.kind: '%s' is not supported here (\"builtin\", \"remote\" or "
+                             "\"lattice\")",
                              path, kind);
     if ((st = esg_json_get_string(obj, "builtin", path, 1, ESG_NAME_MAX, &builtin, err)) != ESG_OK)
         return st;
@@ -218,6 +219,80 @@ esg_status esg_surface_from_json(const cJSON *obj, const char *path, esg_surface
         *out = NULL;
     }
     return st;
+}
+
+/* ---- surfaces an engine evaluates (remote, lattice) ----------------------- */
+
+/* A case file may declare a surface that an engine defines in the daemon
+   session ("remote" or "lattice"): the case gives its name and domain, so
+   that edges are checked against it; evaluating it here is an error. */
+static esg_status declared_eval(void *ctx, size_t n, const double *uv, double *out,
+                                esg_error_t *err)
+{
+    (void)n, (void)uv, (void)out;
+    const char *what = ctx;
+    return esg_error_set(err, ESG_EEVAL,
+                         "a %s surface is evaluated by its engine through the daemon "
+                         "(esg solve CASE --session-file FILE), not in process",
+                         what);
+}
+
+static const esg_surface_ops_t declared_ops = {declared_eval, NULL};
+
+static esg_status declared_from_json(const cJSON *obj, const char *path, const char *name,
+                                     int lattice, esg_surface_t **out, esg_error_t *err)
+{
+    static const char *const rkeys[] = {"name", "kind", "domain", "transport", NULL};
+    static const char *const lkeys[] = {"name", "kind", "domain", NULL};
+    esg_status st = esg_json_check_keys(obj, path, lattice ? lkeys : rkeys, err);
+    if (st != ESG_OK)
+        return st;
+    const cJSON *d = cJSON_GetObjectItemCaseSensitive(obj, "domain");
+    char dpath[PATH_MAX_LEN + 16];
+    snprintf(dpath, sizeof dpath, "%s.domain", path);
+    if (!d)
+        return esg_error_set(err, ESG_EINVAL, "%s: required (umin, umax, vmin, vmax)", dpath);
+    double dom[4];
+    if ((st = esg_json_get_doubles(d, dpath, dom, 4, err)) != ESG_OK)
+        return st;
+    if (!(dom[0] < dom[1]) || !(dom[2] < dom[3]))
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s: [%.17g, %.17g, %.17g, %.17g] is empty (need umin < umax, "
+                             "vmin < vmax)", dpath, dom[0], dom[1], dom[2], dom[3]);
+    if (!lattice) {
+        const char *tr = "binary";
+        if ((st = esg_json_get_string(obj, "transport", path, 0, 16, &tr, err)) != ESG_OK)
+            return st;
+        if (strcmp(tr, "binary") && strcmp(tr, "json"))
+            return esg_error_set(err, ESG_EINVAL, "%s.transport: must be \"binary\" or \"json\"",
+                                 path);
+    }
+    /* ctx is a static string: no destroy. */
+    *out = esg_surface_new(name, &declared_ops, (void *)(lattice ? "lattice" : "remote"), dom,
+                           err);
+    if (!*out) {
+        esg_error_prefix(err, "%s: ", path);
+        return err && err->status ? err->status : ESG_ENOMEM;
+    }
+    return ESG_OK;
+}
+
+esg_status esg_case_surface_from_json(const cJSON *obj, const char *path, esg_surface_t **out,
+                                      esg_case_kind *kind, esg_error_t *err)
+{
+    *kind = ESG_CASE_BUILTIN;
+    const cJSON *kj = cJSON_GetObjectItemCaseSensitive(obj, "kind");
+    const char *k = cJSON_IsString(kj) ? kj->valuestring : "";
+    int remote = strcmp(k, "remote") == 0, lattice = strcmp(k, "lattice") == 0;
+    if (!remote && !lattice)
+        return esg_surface_from_json(obj, path, out, err);
+    *out = NULL;
+    const char *name = NULL;
+    esg_status st = get_name(obj, "name", path, &name, err);
+    if (st != ESG_OK)
+        return st;
+    *kind = lattice ? ESG_CASE_LATTICE : ESG_CASE_REMOTE;
+    return declared_from_json(obj, path, name, lattice, out, err);
 }
 
 /* ---- patches ----------------------------------------------------------- */
@@ -849,9 +924,10 @@ esg_status esg_case_from_json(const cJSON *root, esg_case_t **out, esg_error_t *
         return oom(err, "case");
     memcpy(c->name, name, strlen(name) + 1);
     c->surf = calloc(ns, sizeof *c->surf);
+    c->surf_kind = calloc(ns, sizeof *c->surf_kind);
     c->patch = calloc(np, sizeof *c->patch);
     c->shared = calloc(nsh ? nsh : 1, sizeof *c->shared);
-    if (!c->surf || !c->patch || !c->shared) {
+    if (!c->surf || !c->surf_kind || !c->patch || !c->shared) {
         st = oom(err, "case");
         goto fail;
     }
@@ -859,7 +935,8 @@ esg_status esg_case_from_json(const cJSON *root, esg_case_t **out, esg_error_t *
     size_t k = 0;
     for (const cJSON *x = sarr->child; x; x = x->next, k++) {
         snprintf(path, sizeof path, "surfaces[%zu]", k);
-        if ((st = esg_surface_from_json(x, path, &c->surf[k], err)) != ESG_OK)
+        if ((st = esg_case_surface_from_json(x, path, &c->surf[k], &c->surf_kind[k], err)) !=
+            ESG_OK)
             goto fail;
         c->nsurf++;
         for (size_t q = 0; q < k; q++)
@@ -983,6 +1060,7 @@ void esg_case_destroy(esg_case_t **self_p)
         esg_surface_destroy(&c->surf[k]);
     free(c->patch);
     free(c->surf);
+    free(c->surf_kind);
     free(c->shared);
     free(c);
     *self_p = NULL;

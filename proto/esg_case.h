@@ -21,6 +21,17 @@ typedef const esg_surface_t *(*esg_surface_lookup_fn)(void *ctx, const char *nam
 esg_status esg_surface_from_json(const cJSON *obj, const char *path, esg_surface_t **out,
                                  esg_error_t *err);
 
+/* How a case file's surface is evaluated: a builtin formula in process, or
+   an engine through the daemon (declared with its domain only). */
+typedef enum { ESG_CASE_BUILTIN, ESG_CASE_REMOTE, ESG_CASE_LATTICE } esg_case_kind;
+
+/* Decode one surface object of a case file: a builtin as above, or a
+   declared "remote" / "lattice" surface {name, kind, domain[, transport]}
+   whose *out has that domain and fails every evaluation (ESG_EEVAL: its
+   engine evaluates it in the daemon). *kind says which. Caller owns *out. */
+esg_status esg_case_surface_from_json(const cJSON *obj, const char *path, esg_surface_t **out,
+                                      esg_case_kind *kind, esg_error_t *err);
+
 /* Decode one patch object; its surface (and intersection surfaces) are
    resolved through `lookup`. Does not run TFI. Caller owns *out. */
 esg_status esg_patch_from_json(const cJSON *obj, const char *path, esg_surface_lookup_fn lookup,
@@ -35,6 +46,7 @@ typedef struct {
     char name[ESG_NAME_MAX + 1];   /* case name ("t2-p1")                    */
     size_t nsurf;                  /* surfaces                               */
     esg_surface_t **surf;          /* [nsurf], owned                         */
+    esg_case_kind *surf_kind;      /* [nsurf], owned: builtin or declared    */
     size_t npatch;                 /* patches                                */
     esg_patch_t **patch;           /* [npatch], owned                        */
     size_t nshared;                /* shared edges                           */

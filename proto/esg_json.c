@@ -248,16 +248,34 @@ static int numbers_to_raw(cJSON *item)
     return 1;
 }
 
-char *esg_json_print(const cJSON *item)
+char *esg_json_print_fmt(const cJSON *item, int formatted)
 {
     if (!item)
         return NULL;
     cJSON *copy = cJSON_Duplicate(item, 1);
     if (!copy)
         return NULL;
-    char *out = numbers_to_raw(copy) ? cJSON_PrintUnformatted(copy) : NULL;
+    char *out = NULL;
+    if (numbers_to_raw(copy))
+        out = formatted ? cJSON_Print(copy) : cJSON_PrintUnformatted(copy);
     cJSON_Delete(copy);
     return out;
+}
+
+char *esg_json_print(const cJSON *item)
+{
+    return esg_json_print_fmt(item, 0);
+}
+
+char *esg_json_print_take(cJSON *item)
+{
+    if (!item)
+        return NULL;
+    cJSON *next = item->next;
+    item->next = NULL; /* convert this node and its children, never its siblings */
+    int ok = numbers_to_raw(item);
+    item->next = next;
+    return ok ? cJSON_PrintUnformatted(item) : NULL;
 }
 
 /* The numeric value of a Number node, or of a Raw node made by

@@ -28,8 +28,14 @@ cJSON *esg_json_array(const double *v, size_t n);
 int esg_json_add_number(cJSON *obj, const char *key, double v);
 int esg_json_add_array(cJSON *obj, const char *key, const double *v, size_t n);
 
-/* Unformatted text of `item`; caller frees with free(). */
+/* Unformatted text of `item`, every number in %.17g (cJSON's own printer
+   rounds to 15 digits); caller frees with free(). */
 char *esg_json_print(const cJSON *item);
+/* The same, indented when `formatted`. */
+char *esg_json_print_fmt(const cJSON *item, int formatted);
+/* As esg_json_print without the copy: the number nodes of `item` become Raw
+   %.17g text in place (the tree stays readable). Caller frees with free(). */
+char *esg_json_print_take(cJSON *item);
 
 /* Typed getters. `path` names `obj` in messages (e.g. "patches[0]"); the
    field is reported as "<path>.<key>". A missing key is an error only when

@@ -476,7 +476,7 @@ cJSON *esg_out_array(esg_out_t *self, const double *v, size_t n, size_t cols, in
 static int set_json(esg_out_t *self, cJSON *root)
 {
     free(self->json);
-    self->json = root ? cJSON_PrintUnformatted(root) : NULL;
+    self->json = esg_json_print_take(root);
     cJSON_Delete(root);
     if (!self->json) {
         self->json_len = 0;

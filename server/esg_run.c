@@ -212,6 +212,14 @@ int esg_run_main(int argc, char **argv)
         fprintf(stderr, PROG ": %s: %s\n", case_path, err.msg);
         goto done;
     }
+    for (size_t k = 0; k < c->nsurf; k++)
+        if (c->surf_kind[k] != ESG_CASE_BUILTIN) {
+            fprintf(stderr, PROG ": %s: surfaces[%zu]: '%s' is a %s surface: its engine "
+                    "evaluates it through the daemon (esg solve %s --session-file FILE)\n",
+                    case_path, k, esg_surface_name(c->surf[k]),
+                    c->surf_kind[k] == ESG_CASE_REMOTE ? "remote" : "lattice", case_path);
+            goto done;
+        }
     if (solver)
         c->opt.linear = linear;
     if (c->opt.linear == ESG_LINEAR_PETSC) {

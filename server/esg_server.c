@@ -443,9 +443,12 @@ static int define_remote(call_t *c, const cJSON *obj, const char *name, long exi
         }
         esg_log(ESG_LOG_INFO, "session %s: remote surface '%s' re-registered", c->sess->id,
                 name);
+        /* The same reply as a first definition, plus rebound. */
         cJSON *r = new_result(c);
         if (!r || !cJSON_AddStringToObject(r, "name", name) ||
             !cJSON_AddStringToObject(r, "kind", "remote") ||
+            !cJSON_AddBoolToObject(r, "ready", 1) ||
+            !cJSON_AddItemToObject(r, "domain", domain_json(o->surf)) ||
             !cJSON_AddBoolToObject(r, "rebound", 1))
             return oom(c);
         return 0;
@@ -1539,6 +1542,8 @@ static cJSON *session_json(const esg_session_t *s)
         cJSON_AddStringToObject(x, "name", s->surf[k].name);
         cJSON_AddStringToObject(x, "kind", kind_name(s->surf[k].kind));
         cJSON_AddBoolToObject(x, "ready", s->surf[k].surf != NULL);
+        if (s->surf[k].surf)
+            cJSON_AddItemToObject(x, "domain", domain_json(s->surf[k].surf));
         if (s->surf[k].lat)
             cJSON_AddNumberToObject(x, "rows_received",
                                     (double)esg_lattice_rows_received(s->surf[k].lat));

@@ -128,6 +128,11 @@ START_TEST(good_variants)
               ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"jmax\"}, "
               "\"b\": {\"patch\": \"q\", \"edge\": \"jmin\"}, \"weights\": [0.2, 0.8], "
               "\"kind\": \"floating\", \"reversed\": true}]"),
+        /* engine surfaces, declared with their domain */
+        CASE_("{\"name\": \"s\", \"kind\": \"remote\", \"domain\": [0, 1, 0, 1], "
+              "\"transport\": \"json\"}", PATCH_(""), ""),
+        CASE_("{\"name\": \"s\", \"kind\": \"lattice\", \"domain\": [0, 1, 0, 1]}", PATCH_(""),
+              ""),
     };
     for (size_t k = 0; k < sizeof good / sizeof good[0]; k++) {
         esg_error_t err = {0};
@@ -137,6 +142,22 @@ START_TEST(good_variants)
     }
     esg_error_t err = {0};
     esg_case_t *c = NULL;
+    /* A declared surface keeps its domain and refuses to be evaluated here. */
+    size_t nd = sizeof good / sizeof good[0];
+    ck_assert_int_eq(decode_text(good[nd - 1], &c, &err), ESG_OK);
+    ck_assert_int_eq(c->surf_kind[0], ESG_CASE_LATTICE);
+    double dom[4], uv[2] = {0.5, 0.5}, out[ESG_EVAL_STRIDE];
+    esg_surface_domain(c->surf[0], dom);
+    ck_assert(dom[0] == 0 && dom[1] == 1 && dom[2] == 0 && dom[3] == 1);
+    ck_assert_int_eq(esg_surface_eval(c->surf[0], 1, uv, out, &err), ESG_EEVAL);
+    ck_assert_msg(strstr(err.msg, "--session-file") != NULL, "%s", err.msg);
+    esg_case_destroy(&c);
+    ck_assert_int_eq(decode_text(good[nd - 2], &c, &err), ESG_OK);
+    ck_assert_int_eq(c->surf_kind[0], ESG_CASE_REMOTE);
+    esg_case_destroy(&c);
+    ck_assert_int_eq(decode_text(good[0], &c, &err), ESG_OK);
+    ck_assert_int_eq(c->surf_kind[0], ESG_CASE_BUILTIN);
+    esg_case_destroy(&c);
     ck_assert_int_eq(decode_text(good[2], &c, &err), ESG_OK);
     ck_assert_int_eq(c->opt.space, ESG_SPACE_PARAMETRIC);
     ck_assert(c->opt.tol == 1e-8 && c->opt.freeze_tol == 1e-6);
@@ -268,8 +289,27 @@ static const bad_case_t bad[] = {
            ""),
      ESG_EINVAL, "surfaces[0].builtin: unknown builtin surface 'klein_bottle'"},
     {"unknown kind",
-     CASE_("{\"name\": \"s\", \"kind\": \"lattice\", \"builtin\": \"plane\"}", PATCH_(""), ""),
+     CASE_("{\"name\": \"s\", \"kind\": \"nurbs\", \"builtin\": \"plane\"}", PATCH_(""), ""),
      ESG_EINVAL, "surfaces[0].kind"},
+    {"lattice with a builtin",
+     CASE_("{\"name\": \"s\", \"kind\": \"lattice\", \"builtin\": \"plane\"}", PATCH_(""), ""),
+     ESG_EINVAL, "surfaces[0].builtin: unknown key"},
+    {"remote without a domain", CASE_("{\"name\": \"s\", \"kind\": \"remote\"}", PATCH_(""), ""),
+     ESG_EINVAL, "surfaces[0].domain: required"},
+    {"remote, empty domain",
+     CASE_("{\"name\": \"s\", \"kind\": \"remote\", \"domain\": [0, 1, 1, 1]}", PATCH_(""), ""),
+     ESG_EINVAL, "surfaces[0].domain: [0, 1, 1, 1] is empty"},
+    {"remote, short domain",
+     CASE_("{\"name\": \"s\", \"kind\": \"remote\", \"domain\": [0, 1, 1]}", PATCH_(""), ""),
+     ESG_EINVAL, "surfaces[0].domain"},
+    {"remote, bad transport",
+     CASE_("{\"name\": \"s\", \"kind\": \"remote\", \"domain\": [0, 1, 0, 1], "
+           "\"transport\": \"smoke\"}", PATCH_(""), ""),
+     ESG_EINVAL, "surfaces[0].transport"},
+    {"edge outside a declared domain",
+     CASE_("{\"name\": \"s\", \"kind\": \"lattice\", \"domain\": [0.08280305893450601, 1, 0, 1]}",
+           PATCH_(""), ""),
+     ESG_EDOMAIN, "patches[0].edges.imin.u: 0 is outside the domain u in [0.082803058934506013, 1]"},
     {"unknown builtin parameter",
      CASE_("{\"name\": \"s\", \"kind\": \"builtin\", \"builtin\": \"distorted_plane\", "
            "\"params\": {\"ampp\": 0.1}}",

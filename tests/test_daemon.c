@@ -1166,6 +1166,91 @@ START_TEST(cli_and_engine_programs)
 }
 END_TEST
 
+static void write_text(const char *path, const char *text)
+{
+    FILE *fp = fopen(path, "w");
+    ck_assert_msg(fp != NULL, "%s: %s", path, strerror(errno));
+    fputs(text, fp);
+    fclose(fp);
+}
+
+/* The wing whose u domain starts at 0.08280305893450601, a double that 15
+   digits do not carry (0.082803058934506 is below it). */
+#define UMIN_TEXT "0.08280305893450601"
+#define EDGE_CASE(KIND_SURFACE) \
+    "{\"name\":\"bound\",\"surfaces\":[" KIND_SURFACE "],\"patches\":[{\"name\":\"wing\"," \
+    "\"surface\":\"wing\",\"dims\":[17,9],\"edges\":{\"imin\":{\"u\":" UMIN_TEXT "}," \
+    "\"imax\":{\"u\":1},\"jmin\":{\"v\":0},\"jmax\":{\"v\":1}}}]}"
+
+START_TEST(case_files_name_engine_surfaces)
+{
+    /* The engine serves a builtin wing whose domain starts at UMIN; the case
+       given to esg solve declares that surface remote, with its domain, and
+       puts imin exactly on the bound. Every double must cross the wire
+       exactly for the edge to stay inside the domain. */
+    char eng_case[512], rem_case[512], lat_case[512], bad_case[512], sfile[512], lfile[512];
+    tmp_path(eng_case, sizeof eng_case, "engine.json");
+    tmp_path(rem_case, sizeof rem_case, "remote.json");
+    tmp_path(lat_case, sizeof lat_case, "lattice.json");
+    tmp_path(bad_case, sizeof bad_case, "baddomain.json");
+    tmp_path(sfile, sizeof sfile, "remote.session");
+    tmp_path(lfile, sizeof lfile, "lattice.session");
+    write_text(eng_case, EDGE_CASE("{\"name\":\"wing\",\"kind\":\"builtin\",\"builtin\":"
+                                   "\"wing_p1\",\"params\":{\"umin\":" UMIN_TEXT "}}"));
+    write_text(rem_case, EDGE_CASE("{\"name\":\"wing\",\"kind\":\"remote\",\"domain\":["
+                                   UMIN_TEXT ",1,0,1]}"));
+    write_text(lat_case, EDGE_CASE("{\"name\":\"wing\",\"kind\":\"lattice\",\"domain\":["
+                                   UMIN_TEXT ",1,0,1]}"));
+    write_text(bad_case, EDGE_CASE("{\"name\":\"wing\",\"kind\":\"remote\",\"domain\":["
+                                   "0.082803058934506,1,0,1]}"));
+    const char *eng[] = {eng_case, "--server", ep_ipc, "--as", "remote", "--session-file", sfile,
+                         "-q", NULL};
+    spawn("esg-engine", eng, "engine.log");
+    ck_assert_msg(wait_file(sfile, 20) == 0, "esg-engine wrote no session file");
+
+    char out[512], run[512], a[600], b[600];
+    tmp_path(out, sizeof out, "declared-remote");
+    tmp_path(run, sizeof run, "declared-run");
+    const char *solve[] = {"--server", ep_ipc, "solve", rem_case, "--session-file", sfile,
+                           "--out", out, "-q", NULL};
+    ck_assert_int_eq(run_prog("esg", solve, 60), 0);
+    /* The remote solve is the in-process builtin solve, bit for bit. */
+    const char *rr[] = {"run", eng_case, "--out", run, "--quiet", NULL};
+    ck_assert_int_eq(run_prog("esgd", rr, 60), 0);
+    snprintf(a, sizeof a, "%s/grid.xyz", out);
+    snprintf(b, sizeof b, "%s/grid.xyz", run);
+    ck_assert_msg(same_file(a, b), "the remote grid differs from the builtin one");
+    /* A declared domain that is not the engine's, to the last bit: refused. */
+    const char *bad[] = {"--server", ep_ipc, "solve", bad_case, "--session-file", sfile,
+                         "--out", out, "-q", NULL};
+    ck_assert_int_eq(run_prog("esg", bad, 30), 1);
+    /* No engine surface of that name in a fresh session: refused. */
+    const char *none[] = {"--server", ep_ipc, "solve", rem_case, "--out", out, "-q", NULL};
+    ck_assert_int_eq(run_prog("esg", none, 30), 1);
+    /* esgd run cannot evaluate an engine's surface: exit 1, not a crash. */
+    const char *rrem[] = {"run", rem_case, "--out", run, "--quiet", NULL};
+    ck_assert_int_eq(run_prog("esgd", rrem, 30), 1);
+
+    /* The same through a lattice: an engine streams it and exits. */
+    const char *leng[] = {eng_case, "--server", ep_ipc, "--as", "lattice", "--lattice", "101x51",
+                          "--session-file", lfile, "-q", NULL};
+    ck_assert_int_eq(run_prog("esg-engine", leng, 60), 0);
+    char lout[512];
+    tmp_path(lout, sizeof lout, "declared-lattice");
+    const char *lsolve[] = {"--server", ep_ipc, "solve", lat_case, "--session-file", lfile,
+                            "--out", lout, "-q", NULL};
+    ck_assert_int_eq(run_prog("esg", lsolve, 60), 0);
+    snprintf(a, sizeof a, "%s/report.json", lout);
+    cJSON *rep = read_json_file(a);
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(rep, "converged")));
+    /* The first node sits on the bound itself. */
+    const cJSON *uv = cJSON_GetObjectItemCaseSensitive(
+        cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(rep, "blocks"), 0), "uv");
+    ck_assert_double_eq(cJSON_GetArrayItem(uv, 0)->valuedouble, 0.08280305893450601);
+    cJSON_Delete(rep);
+}
+END_TEST
+
 START_TEST(clean_shutdown_mid_solve)
 {
     /* A solve waiting on an engine that never answers, then SIGTERM: the
@@ -1211,6 +1296,7 @@ static Suite *daemon_suite(void)
     tcase_add_test(tc, warm_resolve);
     tcase_add_test(tc, export_confined);
     tcase_add_test(tc, cli_and_engine_programs);
+    tcase_add_test(tc, case_files_name_engine_surfaces);
     tcase_add_test(tc, clean_shutdown_mid_solve);
     suite_add_tcase(s, tc);
     return s;

@@ -3,6 +3,7 @@
    checks, splitting into 1 MB frames, bit-exact round trips), JSON arrays
    with 17-digit doubles, error replies, and multipart send/receive with the
    frame limit over an inproc pair. */
+#include "esg_json.h"
 #include "esg_rpc.h"
 
 #include <check.h>
@@ -458,6 +459,39 @@ START_TEST(send_receive_limit)
 }
 END_TEST
 
+/* A request built from a parsed case (cJSON number nodes) carries every
+   double exactly: cJSON's own printer would send 0.082803058934506, a
+   different double, below the domain bound it came from. */
+START_TEST(request_numbers_exact)
+{
+    const char *in = "{\"patch\":{\"edges\":{\"imin\":{\"u\":0.08280305893450601}}},\"w\":[0.1,"
+                     "0.30000000000000004,-2.5e-310]}";
+    esg_error_t err = {0};
+    cJSON *params = esg_json_parse(in, strlen(in), &err);
+    ck_assert_msg(params, "%s", err.msg);
+    esg_out_t *o = esg_out_new();
+    cJSON *id = cJSON_CreateNumber(7);
+    ck_assert_int_eq(esg_out_request(o, id, "patch.define", params), 0);
+    esg_frame_t fr = esg_out_frame(o, 0);
+    esg_msg_t m;
+    esg_rpc_fault_t f = {0};
+    ck_assert_msg(esg_msg_decode(&fr, 1, &m, &f) == 0, "%s", f.msg);
+    const cJSON *p = cJSON_GetObjectItemCaseSensitive(m.root, "params");
+    const cJSON *u = cJSON_GetObjectItemCaseSensitive(
+        cJSON_GetObjectItemCaseSensitive(
+            cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(p, "patch"), "edges"),
+            "imin"),
+        "u");
+    ck_assert(u && u->valuedouble == 0.08280305893450601);
+    const cJSON *w = cJSON_GetObjectItemCaseSensitive(p, "w");
+    ck_assert(cJSON_GetArrayItem(w, 1)->valuedouble == 0.30000000000000004);
+    ck_assert(cJSON_GetArrayItem(w, 2)->valuedouble == -2.5e-310);
+    esg_msg_clear(&m);
+    cJSON_Delete(id);
+    esg_out_destroy(&o);
+}
+END_TEST
+
 static Suite *rpc_suite(void)
 {
     Suite *s = suite_create("rpc");
@@ -475,6 +509,7 @@ static Suite *rpc_suite(void)
     tcase_add_test(tc, error_reply);
     tcase_add_test(tc, helpers);
     tcase_add_test(tc, send_receive_limit);
+    tcase_add_test(tc, request_numbers_exact);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -35,6 +35,8 @@ enum {
     ESG_CLIENT_EPROTO = 3,     /* the daemon's answer is not what the protocol */
                                /* promises (e.g. hello without "protocol")    */
     ESG_CLIENT_ENOMEM = 4,     /* an allocation failed                        */
+    ESG_CLIENT_ECASE = 5,      /* a case does not fit the session (a declared */
+                               /* engine surface missing or another domain)   */
 };
 
 typedef struct esg_client esg_client_t;

@@ -86,13 +86,53 @@ static int session_names(esg_client_t *cl, double timeout, cJSON **surfaces, cJS
     return 0;
 }
 
-static int has_name(const cJSON *list, const char *name)
+static const cJSON *find_name(const cJSON *list, const char *name)
 {
     for (const cJSON *x = list ? list->child : NULL; x; x = x->next) {
         const char *n = esg_client_str(x, "name");
         if (n && strcmp(n, name) == 0)
-            return 1;
+            return x;
     }
+    return NULL;
+}
+
+static int has_name(const cJSON *list, const char *name)
+{
+    return find_name(list, name) != NULL;
+}
+
+/* A case's remote or lattice surface is the engine's: the session must hold
+   an engine surface (remote or lattice) of that name, with the same domain
+   to the last bit. */
+static int check_declared(const cJSON *s, const char *name, const cJSON *have, const char *what,
+                          esg_rpc_fault_t *f)
+{
+    const cJSON *h = find_name(have, name);
+    const char *kind = esg_client_str(s, "kind");
+    if (!h)
+        return esg_rpc_fault(f, ESG_CLIENT_ECASE,
+                             "%s: the case declares %s surface '%s', which the session does not "
+                             "hold: start its engine first and pass its --session-file",
+                             what, kind, name);
+    const char *hk = esg_client_str(h, "kind");
+    if (!hk || strcmp(hk, "builtin") == 0)
+        return esg_rpc_fault(f, ESG_CLIENT_ECASE,
+                             "%s.kind: the case declares '%s' %s, but the session's is %s", what,
+                             name, kind, hk ? hk : "unknown");
+    double a[4], b[4];
+    esg_error_t e = {0};
+    if (esg_json_get_doubles(cJSON_GetObjectItemCaseSensitive(s, "domain"), what, a, 4, &e))
+        return esg_rpc_fault(f, ESG_CLIENT_ECASE, "%s", e.msg);
+    const cJSON *hd = cJSON_GetObjectItemCaseSensitive(h, "domain");
+    if (!hd)   /* a lattice not committed yet: patch.define says so */
+        return 0;
+    if (esg_json_get_doubles(hd, "status.session.surfaces.domain", b, 4, &e))
+        return esg_rpc_fault(f, ESG_CLIENT_ECASE, "%s", e.msg);
+    for (int k = 0; k < 4; k++)
+        if (a[k] != b[k])
+            return esg_rpc_fault(f, ESG_CLIENT_ECASE,
+                                 "%s.domain[%d]: the case says %.17g, the session's %s surface "
+                                 "'%s' has %.17g", what, k, a[k], hk, name, b[k]);
     return 0;
 }
 
@@ -138,9 +178,14 @@ int esg_client_send_case(esg_client_t *cl, const cJSON *root, double timeout,
     const cJSON *arr = cJSON_GetObjectItemCaseSensitive(root, "surfaces");
     for (const cJSON *s = arr ? arr->child : NULL; !rc && s; s = s->next, k++) {
         const char *name = esg_client_str(s, "name");
+        const char *kind = esg_client_str(s, "kind");
+        snprintf(what, sizeof what, "surfaces[%zu]", k);
+        if (name && kind && (strcmp(kind, "remote") == 0 || strcmp(kind, "lattice") == 0)) {
+            rc = check_declared(s, name, have_s, what, f);
+            continue;
+        }
         if (name && has_name(have_s, name))
             continue;
-        snprintf(what, sizeof what, "surfaces[%zu]", k);
         cJSON *p = wrap("surface", s);
         rc = p ? call_simple(cl, "surface.define", p, timeout, what, f)
                : esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory");
