@@ -7,6 +7,7 @@
    that cannot meet its tolerance says so instead of returning a bad step. */
 #include "esg_builtin.h"
 #include "esg_case.h"
+#include "esg_csr.h"
 #include "esg_linsolve.h"
 #include "esg_patch.h"
 #include "esg_quality.h"
@@ -363,11 +364,75 @@ START_TEST(backend_direct_checks)
 }
 END_TEST
 
+/* The one triplet-to-CSR (esg_csr.h): a row range of a random triplet
+   matrix with duplicates, plus diagonals and extra pairs, against a dense
+   sum: every slot sorted and unique, every diagonal and extra pair found,
+   every value the sum of its duplicates; rows outside the range unmapped;
+   a column out of range refused. */
+START_TEST(csr_pattern)
+{
+    enum { N = 37, NZ = 400 };
+    int32_t row[NZ], col[NZ];
+    double val[NZ];
+    unsigned s = 12345;
+    for (int k = 0; k < NZ; k++) {
+        s = s * 1103515245u + 12345u;
+        row[k] = (int32_t)((s >> 8) % N);
+        s = s * 1103515245u + 12345u;
+        col[k] = (int32_t)((s >> 8) % N);
+        val[k] = (double)(k % 7) - 3.0;
+    }
+    esg_triplets_t T = {NZ, row, col, val};
+    const long lo = 5, hi = 30, xrc[4] = {7, 36, 29, 0};
+    esg_csr_t C;
+    esg_error_t err = {0};
+    ck_assert_msg(esg_csr_build(&C, &T, N, lo, hi, xrc, 2, &err) == ESG_OK, "%s", err.msg);
+    static double dense[N][N];
+    static int present[N][N];
+    memset(dense, 0, sizeof dense);
+    memset(present, 0, sizeof present);
+    for (int k = 0; k < NZ; k++) {
+        dense[row[k]][col[k]] += val[k];
+        present[row[k]][col[k]] = 1;
+    }
+    for (long r = lo; r < hi; r++)
+        present[r][r] = 1;
+    present[7][36] = present[29][0] = 1;
+    double *v = malloc((esg_csr_nnz(&C) + 1) * sizeof *v);
+    esg_csr_values(&C, &T, v);
+    size_t want = 0;
+    for (long r = lo; r < hi; r++) {
+        int32_t a = C.rowptr[r - lo], e = C.rowptr[r - lo + 1];
+        for (int32_t q = a + 1; q < e; q++)
+            ck_assert_int_lt(C.colind[q - 1], C.colind[q]);   /* sorted, unique */
+        for (int c = 0; c < N; c++)
+            want += present[r][c];
+        for (int32_t q = a; q < e; q++) {
+            ck_assert(present[r][C.colind[q]]);
+            ck_assert_double_eq_tol(v[q], dense[r][C.colind[q]], 1e-15);
+        }
+        ck_assert_int_eq(C.colind[C.diag[r - lo]], r);
+    }
+    ck_assert_uint_eq(esg_csr_nnz(&C), want);
+    for (int k = 0; k < NZ; k++)
+        ck_assert((row[k] >= lo && row[k] < hi) == (C.map[k] != ESG_CSR_NONE));
+    ck_assert_int_eq(C.colind[C.map[NZ + (hi - lo)]], 36);
+    ck_assert_int_eq(C.colind[C.map[NZ + (hi - lo) + 1]], 0);
+    esg_csr_free(&C);
+    esg_csr_free(&C);   /* safe twice */
+    free(v);
+    col[3] = N;   /* out of range */
+    ck_assert_int_eq(esg_csr_build(&C, &T, N, 0, N, NULL, 0, &err), ESG_EINVAL);
+    ck_assert(strstr(err.msg, "out of range"));
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("krylov");
     TCase *tc = tcase_create("core");
     tcase_set_timeout(tc, 300);
+    tcase_add_test(tc, csr_pattern);
     tcase_add_test(tc, backend_direct_checks);
     tcase_add_test(tc, paths_agree);
     tcase_add_test(tc, examples_each_backend);

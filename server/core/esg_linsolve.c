@@ -2,7 +2,7 @@
    UMFPACK's 64-bit dl API, the CSC pattern built once from the triplets
    (the triplet sequence is the same every iteration), the symbolic analysis
    once, AMD ordering, no iterative refinement (Newton does not need it). */
-#include "esg_linsolve.h"
+#include "esg_linsolve_impl.h"
 #include "esg_mem.h"
 
 #include <pthread.h>
@@ -44,9 +44,8 @@ typedef struct {
 } lin_t;
 
 struct esg_lin {
-    esg_linear kind;     /* backend                                      */
-    lin_t direct;        /* ESG_LINEAR_DIRECT                            */
-    void *iter;          /* an iterative backend's state (esg_lin_*_iter) */
+    const esg_lin_ops_t *ops;   /* backend                                  */
+    void *state;                /* its state                                */
 };
 
 static void lin_free(lin_t *L)
@@ -141,72 +140,97 @@ static esg_status lin_solve(lin_t *L, double *x, const double *b, esg_error_t *e
 }
 
 
-#ifdef ESG_WITH_HYPRE
-/* The iterative backend (esg_linsolve_hypre.c). */
-void *esg_lin_hypre_new(long n, esg_error_t *err);
-void esg_lin_hypre_free(void *state);
-esg_status esg_lin_hypre_setup(void *state, const esg_triplets_t *T, double *t_sym,
-                               double *t_num, esg_error_t *err);
-esg_status esg_lin_hypre_solve(void *state, double *x, const double *b, double rtol, int *its,
-                               esg_error_t *err);
-size_t esg_lin_hypre_nnz(const void *state);
-void esg_lin_hypre_set_scale(void *state, const double *w);
-void esg_lin_hypre_set_blocks(void *state, const size_t *blk, size_t nblk);
-void esg_lin_hypre_set_max_iter(void *state, int max_iter);
-#endif
-
-#ifdef ESG_WITH_PETSC
-/* The distributed backend (esg_linsolve_petsc.c). */
-void *esg_lin_petsc_new(long n, esg_error_t *err);
-void esg_lin_petsc_free(void *state);
-esg_status esg_lin_petsc_setup(void *state, const esg_triplets_t *T, double *t_sym,
-                               double *t_num, esg_error_t *err);
-esg_status esg_lin_petsc_solve(void *state, double *x, const double *b, double rtol, int *its,
-                               esg_error_t *err);
-size_t esg_lin_petsc_nnz(const void *state);
-int esg_lin_petsc_fallbacks(const void *state);
-void esg_lin_petsc_set_scale(void *state, const double *w);
-esg_status esg_lin_petsc_begin(int argc, char **argv, int *rank, int *size, esg_error_t *err);
-void esg_lin_petsc_end(void);
-#endif
-
-int esg_lin_available(esg_linear kind)
+static void *direct_create(long n, esg_error_t *err)
 {
-    if (kind == ESG_LINEAR_DIRECT)
-        return 1;
+    lin_t *L = calloc(1, sizeof *L);
+    if (!L)
+        esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
+    else
+        L->n = n;
+    return L;
+}
+
+static void direct_destroy(void *state)
+{
+    lin_free(state);
+    free(state);
+}
+
+static esg_status direct_setup(void *state, const esg_triplets_t *T, double *t_sym,
+                               double *t_num, esg_error_t *err)
+{
+    lin_t *L = state;
+    return lin_factor(L, L->n, T, t_sym, t_num, err);
+}
+
+/* the direct solve ignores rtol and reports no iterations */
+static esg_status direct_solve(void *state, double *x, const double *b, double rtol, int *its,
+                               esg_error_t *err)
+{
+    (void)rtol;
+    if (its)
+        *its = 0;
+    return lin_solve(state, x, b, err);
+}
+
+static size_t direct_nnz(const void *state)
+{
+    const lin_t *L = state;
+    return L->Ap ? (size_t)L->Ap[L->n] : 0;
+}
+
+const esg_lin_ops_t esg_lin_direct_ops = {
+    .name = "direct",
+    .create = direct_create,
+    .destroy = direct_destroy,
+    .setup = direct_setup,
+    .solve = direct_solve,
+    .nnz = direct_nnz,
+};
+
+/* The backends by esg_linear; NULL where not built in. */
+static const esg_lin_ops_t *backend(esg_linear kind)
+{
+    switch (kind) {
+    case ESG_LINEAR_DIRECT:
+        return &esg_lin_direct_ops;
 #ifdef ESG_WITH_HYPRE
-    if (kind == ESG_LINEAR_KRYLOV)
-        return 1;
+    case ESG_LINEAR_KRYLOV:
+        return &esg_lin_hypre_ops;
 #endif
 #ifdef ESG_WITH_PETSC
-    if (kind == ESG_LINEAR_PETSC)
-        return 1;
+    case ESG_LINEAR_PETSC:
+        return &esg_lin_petsc_ops;
 #endif
-    return 0;
+    default:
+        return NULL;
+    }
 }
+
+int esg_lin_available(esg_linear kind) { return backend(kind) != NULL; }
 
 esg_status esg_lin_dist_begin(int argc, char **argv, int *rank, int *size, esg_error_t *err)
 {
-#ifdef ESG_WITH_PETSC
-    return esg_lin_petsc_begin(argc, argv, rank, size, err);
-#else
-    (void)argc, (void)argv;
+    const esg_lin_ops_t *ops = backend(ESG_LINEAR_PETSC);
     *rank = 0;
     *size = 1;
-    return esg_error_set(err, ESG_EINVAL, "PETSc is not built into this program (make PETSC=1)");
-#endif
+    if (!ops || !ops->begin)
+        return esg_error_set(err, ESG_EINVAL,
+                             "PETSc is not built into this program (make PETSC=1)");
+    return ops->begin(argc, argv, rank, size, err);
 }
 
 void esg_lin_dist_end(void)
 {
-#ifdef ESG_WITH_PETSC
-    esg_lin_petsc_end();
-#endif
+    const esg_lin_ops_t *ops = backend(ESG_LINEAR_PETSC);
+    if (ops && ops->end)
+        ops->end();
 }
 
 esg_lin_t *esg_lin_new(esg_linear kind, long n, esg_error_t *err)
 {
-    if (!esg_lin_available(kind)) {
+    const esg_lin_ops_t *ops = backend(kind);
+    if (!ops) {
         esg_error_set(err, ESG_EINVAL,
                       "solve: linear solver %d is not built into this program", (int)kind);
         return NULL;
@@ -218,20 +242,11 @@ esg_lin_t *esg_lin_new(esg_linear kind, long n, esg_error_t *err)
         esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
         return NULL;
     }
-    L->kind = kind;
-    L->direct.n = n;
-#ifdef ESG_WITH_HYPRE
-    if (kind == ESG_LINEAR_KRYLOV && !(L->iter = esg_lin_hypre_new(n, err))) {
+    L->ops = ops;
+    if (!(L->state = ops->create(n, err))) {
         free(L);
         return NULL;
     }
-#endif
-#ifdef ESG_WITH_PETSC
-    if (kind == ESG_LINEAR_PETSC && !(L->iter = esg_lin_petsc_new(n, err))) {
-        free(L);
-        return NULL;
-    }
-#endif
     return L;
 }
 
@@ -240,15 +255,7 @@ void esg_lin_destroy(esg_lin_t **self_p)
     if (!self_p || !*self_p)
         return;
     esg_lin_t *L = *self_p;
-    lin_free(&L->direct);
-#ifdef ESG_WITH_HYPRE
-    if (L->iter && L->kind == ESG_LINEAR_KRYLOV)
-        esg_lin_hypre_free(L->iter);
-#endif
-#ifdef ESG_WITH_PETSC
-    if (L->iter && L->kind == ESG_LINEAR_PETSC)
-        esg_lin_petsc_free(L->iter);
-#endif
+    L->ops->destroy(L->state);
     free(L);
     *self_p = NULL;
 }
@@ -256,88 +263,36 @@ void esg_lin_destroy(esg_lin_t **self_p)
 esg_status esg_lin_setup(esg_lin_t *L, const esg_triplets_t *T, double *t_sym, double *t_num,
                          esg_error_t *err)
 {
-#ifdef ESG_WITH_HYPRE
-    if (L->kind == ESG_LINEAR_KRYLOV)
-        return esg_lin_hypre_setup(L->iter, T, t_sym, t_num, err);
-#endif
-#ifdef ESG_WITH_PETSC
-    if (L->kind == ESG_LINEAR_PETSC)
-        return esg_lin_petsc_setup(L->iter, T, t_sym, t_num, err);
-#endif
-    return lin_factor(&L->direct, L->direct.n, T, t_sym, t_num, err);
+    return L->ops->setup(L->state, T, t_sym, t_num, err);
 }
 
 esg_status esg_lin_solve(esg_lin_t *L, double *x, const double *b, double rtol, int *its,
                          esg_error_t *err)
 {
-#ifdef ESG_WITH_HYPRE
-    if (L->kind == ESG_LINEAR_KRYLOV)
-        return esg_lin_hypre_solve(L->iter, x, b, rtol, its, err);
-#endif
-#ifdef ESG_WITH_PETSC
-    if (L->kind == ESG_LINEAR_PETSC)
-        return esg_lin_petsc_solve(L->iter, x, b, rtol, its, err);
-#endif
-    (void)rtol;
-    if (its)
-        *its = 0;
-    return lin_solve(&L->direct, x, b, err);
+    return L->ops->solve(L->state, x, b, rtol, its, err);
 }
 
-size_t esg_lin_nnz(const esg_lin_t *L)
-{
-#ifdef ESG_WITH_HYPRE
-    if (L->kind == ESG_LINEAR_KRYLOV)
-        return esg_lin_hypre_nnz(L->iter);
-#endif
-#ifdef ESG_WITH_PETSC
-    if (L->kind == ESG_LINEAR_PETSC)
-        return esg_lin_petsc_nnz(L->iter);
-#endif
-    return L->direct.Ap ? (size_t)L->direct.Ap[L->direct.n] : 0;
-}
+size_t esg_lin_nnz(const esg_lin_t *L) { return L->ops->nnz(L->state); }
 
 void esg_lin_set_scale(esg_lin_t *L, const double *w)
 {
-#ifdef ESG_WITH_HYPRE
-    if (L->kind == ESG_LINEAR_KRYLOV)
-        esg_lin_hypre_set_scale(L->iter, w);
-#endif
-#ifdef ESG_WITH_PETSC
-    if (L->kind == ESG_LINEAR_PETSC)
-        esg_lin_petsc_set_scale(L->iter, w);
-#endif
-    (void)L;
-    (void)w;
+    if (L->ops->set_scale)
+        L->ops->set_scale(L->state, w);
 }
 
 void esg_lin_set_blocks(esg_lin_t *L, const size_t *blk, size_t nblk)
 {
-#ifdef ESG_WITH_HYPRE
-    if (L->kind == ESG_LINEAR_KRYLOV)
-        esg_lin_hypre_set_blocks(L->iter, blk, nblk);
-#endif
-    (void)L;
-    (void)blk;
-    (void)nblk;
+    if (L->ops->set_blocks)
+        L->ops->set_blocks(L->state, blk, nblk);
 }
 
 void esg_lin_set_max_iter(esg_lin_t *L, int max_iter)
 {
-#ifdef ESG_WITH_HYPRE
-    if (L->kind == ESG_LINEAR_KRYLOV)
-        esg_lin_hypre_set_max_iter(L->iter, max_iter);
-#endif
-    (void)L;
-    (void)max_iter;
+    if (L->ops->set_max_iter)
+        L->ops->set_max_iter(L->state, max_iter);
 }
 
 int esg_lin_fallbacks(const esg_lin_t *L)
 {
-#ifdef ESG_WITH_PETSC
-    if (L && L->kind == ESG_LINEAR_PETSC)
-        return esg_lin_petsc_fallbacks(L->iter);
-#endif
-    (void)L;
-    return 0;
+    return L && L->ops->fallbacks ? L->ops->fallbacks(L->state) : 0;
 }

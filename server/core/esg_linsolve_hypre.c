@@ -31,7 +31,8 @@
    one pattern, the union of their columns), and the preconditioner applies
    the same inverse to those rows of its input: M^-1 = V(E B^-1 A) E B^-1
    W^-1, GMRES still on W A. */
-#include "esg_linsolve.h"
+#include "esg_csr.h"
+#include "esg_linsolve_impl.h"
 #include "esg_mem.h"
 
 #include <math.h>
@@ -48,17 +49,9 @@
 #include <HYPRE_parcsr_ls.h>
 #include <_hypre_parcsr_mv.h>   /* hypre_ParVectorLocalVector, hypre_VectorData */
 
-/* The declarations esg_linsolve.c calls (not a public header: only it). */
-void *esg_lin_hypre_new(long n, esg_error_t *err);
-void esg_lin_hypre_free(void *state);
-esg_status esg_lin_hypre_setup(void *state, const esg_triplets_t *T, double *t_sym,
-                               double *t_num, esg_error_t *err);
-esg_status esg_lin_hypre_solve(void *state, double *x, const double *b, double rtol, int *its,
-                               esg_error_t *err);
-size_t esg_lin_hypre_nnz(const void *state);
-void esg_lin_hypre_set_scale(void *state, const double *w);
-void esg_lin_hypre_set_blocks(void *state, const size_t *blk, size_t nblk);
-void esg_lin_hypre_set_max_iter(void *state, int max_iter);
+/* esg_csr_t's indices go to hypre as they are */
+_Static_assert(sizeof(HYPRE_Int) == sizeof(int32_t) && sizeof(HYPRE_BigInt) == sizeof(int32_t),
+               "hypre built with 32-bit indices");
 
 /* Krylov and AMG settings, measured (bench_scale; wing 513^2 and saddle
    257^2): HMIS + ext+i with one level of aggressive coarsening and l1-GS
@@ -125,18 +118,14 @@ static void hypre_start(void)
    (the triplet sequence is the same every Newton iteration). */
 typedef struct {
     long n;                  /* order                                       */
-    HYPRE_Int *rowptr;       /* [n+1] CSR row pointers                      */
+    esg_csr_t C;             /* the CSR pattern (+ diagonals, block entries) */
     HYPRE_Int *ncols;        /* [n] entries per row                         */
-    HYPRE_BigInt *colind;    /* [nnz] column indices                        */
     HYPRE_BigInt *rows;      /* [n] 0..n-1                                  */
     double *val;             /* [nnz] values: only while the IJ matrices    */
     double *rs;              /* [n] equilibration E: 1 / max_j |a_ij|       */
     double *ew;              /* [n] E / W (1 without weights)               */
                              /* are built (they copy): A, then E B^-1 A     */
     double *work;            /* [n] scaled right-hand side                  */
-    uint32_t *map;           /* [nz + n] triplet (then diagonal) -> CSR slot */
-    size_t *diag;            /* [n] CSR slot of a_rr                         */
-    size_t nz;               /* triplets in the pattern                     */
     const double *w;         /* [n] borrowed row weights, or NULL           */
     int max_its;             /* GMRES iteration limit                       */
     const size_t *blk;       /* [2 nblk] borrowed point blocks: rows and    */
@@ -165,7 +154,7 @@ static void hyp_release(hyp_t *H)
     H->A = H->WA = NULL;
 }
 
-void *esg_lin_hypre_new(long n, esg_error_t *err)
+static void *hyp_new(long n, esg_error_t *err)
 {
     pthread_once(&hypre_once, hypre_start);
     if (!hypre_ready) {
@@ -188,7 +177,7 @@ void *esg_lin_hypre_new(long n, esg_error_t *err)
     return H;
 }
 
-void esg_lin_hypre_free(void *state)
+static void hyp_free(void *state)
 {
     hyp_t *H = state;
     if (!H)
@@ -202,16 +191,13 @@ void esg_lin_hypre_free(void *state)
     if (H->t)
         HYPRE_IJVectorDestroy(H->t);
     pthread_mutex_unlock(&hypre_lock);
-    free(H->rowptr);
+    esg_csr_free(&H->C);
     free(H->ncols);
-    free(H->colind);
     free(H->rows);
     esg_mem_free(H->val);
     free(H->rs);
     free(H->ew);
     free(H->work);
-    free(H->map);
-    free(H->diag);
     free(H->xrc);
     free(H->bon);
     free(H->bact);
@@ -300,103 +286,34 @@ done:
     return st;
 }
 
-/* The CSR pattern of the triplets plus every diagonal entry plus the point
-   blocks' extra entries, columns sorted within rows, duplicates merged;
-   map[k] = the slot of triplet k, diag[r] the slot of a_rr. */
-#define ROW(k)                                                                 \
-    ((k) < nz ? (long)T->row[k]                                                \
-              : (k) < nz + (size_t)n ? (long)((k) - nz) : H->xrc[2 * ((k) - nz - (size_t)n)])
-#define COL(k)                                                                 \
-    ((k) < nz ? (long)T->col[k]                                                \
-              : (k) < nz + (size_t)n ? (long)((k) - nz)                        \
-                                     : H->xrc[2 * ((k) - nz - (size_t)n) + 1])
+/* The CSR pattern (esg_csr.h) of the triplets, every diagonal and the
+   point blocks' extra entries. */
 static esg_status build_pattern(hyp_t *H, const esg_triplets_t *T, esg_error_t *err)
 {
     const long n = H->n;
     if (block_pattern(H, T) != ESG_OK)
         return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
-    const size_t nz = T->nz, ne = nz + (size_t)n + H->nx;
-    size_t *cnt = calloc((size_t)n + 1, sizeof *cnt), *perm = malloc(ne * sizeof *perm);
-    H->map = malloc(ne * sizeof *H->map);
-    H->diag = malloc((size_t)n * sizeof *H->diag);
-    H->rowptr = malloc(((size_t)n + 1) * sizeof *H->rowptr);
+    esg_status st = esg_csr_build(&H->C, T, n, 0, n, H->xrc, H->nx, err);
+    if (st != ESG_OK)
+        return st;
     H->ncols = malloc((size_t)n * sizeof *H->ncols);
     H->rows = malloc((size_t)n * sizeof *H->rows);
     H->rs = malloc((size_t)n * sizeof *H->rs);
     H->ew = malloc((size_t)n * sizeof *H->ew);
     H->work = malloc((size_t)n * sizeof *H->work);
-    esg_status st = ESG_OK;
-    if (!cnt || !perm || !H->map || !H->diag || !H->rowptr || !H->ncols || !H->rows || !H->rs ||
-        !H->ew || !H->work) {
-        st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
-        goto done;
-    }
-    for (size_t k = 0; k < ne; k++) {
-        if (ROW(k) < 0 || ROW(k) >= n || COL(k) < 0 || COL(k) >= n) {
-            st = esg_error_set(err, ESG_EINVAL, "solve: matrix entry out of range");
-            goto done;
-        }
-        cnt[ROW(k) + 1]++;
-    }
-    for (long r = 0; r < n; r++)
-        cnt[r + 1] += cnt[r];
-    /* bucket the entries by row, then insertion-sort each row by column */
-    {
-        size_t *next = malloc((size_t)n * sizeof *next);
-        if (!next) {
-            st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
-            goto done;
-        }
-        memcpy(next, cnt, (size_t)n * sizeof *next);
-        for (size_t k = 0; k < ne; k++)
-            perm[next[ROW(k)]++] = k;
-        free(next);
-    }
-    size_t slots = 0;
+    if (!H->ncols || !H->rows || !H->rs || !H->ew || !H->work)
+        return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
     for (long r = 0; r < n; r++) {
-        size_t a = cnt[r], e = cnt[r + 1];
-        for (size_t i = a + 1; i < e; i++) {
-            size_t k = perm[i], j = i;
-            for (; j > a && COL(perm[j - 1]) > COL(k); j--)
-                perm[j] = perm[j - 1];
-            perm[j] = k;
-        }
-        H->rowptr[r] = (HYPRE_Int)slots;
-        for (size_t i = a; i < e; i++) {
-            if (i == a || COL(perm[i]) != COL(perm[i - 1]))
-                slots++;
-            H->map[perm[i]] = (uint32_t)(slots - 1);   /* slots < 2^31: checked below */
-        }
-        if (slots > 0x7fffffff) {
-            st = esg_error_set(err, ESG_EINVAL, "solve: too many nonzeros for hypre");
-            goto done;
-        }
-        H->ncols[r] = (HYPRE_Int)(slots - H->rowptr[r]);
+        H->ncols[r] = H->C.rowptr[r + 1] - H->C.rowptr[r];
         H->rows[r] = (HYPRE_BigInt)r;
     }
-    H->rowptr[n] = (HYPRE_Int)slots;
-    H->colind = malloc(slots * sizeof *H->colind);
-    if (!H->colind) {
-        st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
-        goto done;
-    }
-    for (size_t k = 0; k < ne; k++)
-        H->colind[H->map[k]] = (HYPRE_BigInt)COL(k);
-    for (long r = 0; r < n; r++)
-        H->diag[r] = H->map[nz + (size_t)r];
     /* a block's four rows now have the same columns */
     for (size_t g = 0; g < H->nblk; g++)
         for (int a = 1; a < 4 && H->bon[g]; a++)
             if (H->ncols[block_row(H, g, a)] != H->ncols[block_row(H, g, 0)])
                 H->bon[g] = 0;
-    H->nz = nz;
-done:
-    free(cnt);
-    free(perm);
-    return st;
+    return ESG_OK;
 }
-#undef ROW
-#undef COL
 
 static esg_status make_vector(HYPRE_IJVector *v, long n)
 {
@@ -428,20 +345,20 @@ static esg_status make_matrix(const hyp_t *H, HYPRE_IJMatrix *A, const double *v
               HYPRE_IJMatrixSetDiagOffdSizes(*A, H->ncols, offd) ||
               HYPRE_IJMatrixInitialize(*A);
     if (!w && !bad)
-        bad = HYPRE_IJMatrixSetValues(*A, (HYPRE_Int)n, H->ncols, H->rows, H->colind, val);
+        bad = HYPRE_IJMatrixSetValues(*A, (HYPRE_Int)n, H->ncols, H->rows, H->C.colind, val);
     for (long r0 = 0; w && !bad && r0 < n;) {
         long r1 = r0;
-        while (r1 < n && H->rowptr[r1 + 1] - H->rowptr[r0] <= CHUNK)
+        while (r1 < n && H->C.rowptr[r1 + 1] - H->C.rowptr[r0] <= CHUNK)
             r1++;
         if (r1 == r0) {   /* a row longer than the buffer: cannot happen here */
             bad = 1;
             break;
         }
         for (long r = r0; r < r1; r++)
-            for (HYPRE_Int k = H->rowptr[r]; k < H->rowptr[r + 1]; k++)
-                buf[k - H->rowptr[r0]] = val[k] * w[r];
+            for (HYPRE_Int k = H->C.rowptr[r]; k < H->C.rowptr[r + 1]; k++)
+                buf[k - H->C.rowptr[r0]] = val[k] * w[r];
         bad = HYPRE_IJMatrixSetValues(*A, (HYPRE_Int)(r1 - r0), H->ncols + r0, H->rows + r0,
-                                      H->colind + H->rowptr[r0], buf);
+                                      H->C.colind + H->C.rowptr[r0], buf);
         r0 = r1;
     }
     bad = bad || HYPRE_IJMatrixAssemble(*A);
@@ -506,20 +423,20 @@ static void invert_blocks(hyp_t *H)
             continue;
         HYPRE_Int s[4], m = H->ncols[block_row(H, g, 0)], pos[4];
         for (int a = 0; a < 4; a++)
-            s[a] = H->rowptr[block_row(H, g, a)];
+            s[a] = H->C.rowptr[block_row(H, g, a)];
         int found = 1;
         for (int b = 0; b < 4 && found; b++) {   /* the block's columns in the rows */
             const HYPRE_BigInt c = (HYPRE_BigInt)block_row(H, g, b);
             HYPRE_Int lo = 0, hi = m - 1;
             while (lo < hi) {
                 HYPRE_Int mid = (lo + hi) / 2;
-                if (H->colind[s[0] + mid] < c)
+                if (H->C.colind[s[0] + mid] < c)
                     lo = mid + 1;
                 else
                     hi = mid;
             }
             pos[b] = lo;
-            found = m > 0 && H->colind[s[0] + lo] == c;
+            found = m > 0 && H->C.colind[s[0] + lo] == c;
         }
         double *Bi = H->binv + 16 * g;
         for (int a = 0; a < 4 && found; a++)
@@ -601,7 +518,7 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
     double t0 = now();
     esg_status st;
     *t_sym = 0;
-    if (!H->map) {
+    if (!H->C.rowptr) {
         if ((st = build_pattern(H, T, err)) != ESG_OK)
             return st;
         if (make_vector(&H->b, n) != ESG_OK || make_vector(&H->x, n) != ESG_OK ||
@@ -609,7 +526,7 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
             return esg_error_set(err, ESG_ENOMEM, "solve: hypre could not make its vectors");
         *t_sym = now() - t0;
         t0 = now();
-    } else if (T->nz != H->nz) {
+    } else if (T->nz != H->C.nz) {
         return esg_error_set(err, ESG_EINVAL, "solve: matrix pattern changed");
     }
     /* fresh IJ matrices, preconditioner and Krylov solver per Newton
@@ -618,14 +535,12 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
     hyp_release(H);
     /* the values live only until hypre has copied them (at a million nodes
        they are 300 MB, and hypre's freed heap is not the system's again) */
-    const size_t nnz = (size_t)H->rowptr[n];
+    const size_t nnz = (size_t)H->C.rowptr[n];
     if (!(H->val = esg_mem_alloc(nnz * sizeof *H->val)))
         return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
     /* values: duplicates summed; W A for GMRES straight from them; then the
        point blocks and each row divided by its largest entry, for AMG */
-    memset(H->val, 0, nnz * sizeof *H->val);
-    for (size_t k = 0; k < T->nz; k++)
-        H->val[H->map[k]] += T->val[k];
+    esg_csr_values(&H->C, T, H->val);
     if (H->w && make_matrix(H, &H->WA, H->val, H->w) != ESG_OK) {
         drop_values(H);
         HYPRE_ClearAllErrors();
@@ -634,7 +549,7 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
     invert_blocks(H);
     for (long r = 0; r < n; r++) {
         double m = 0;
-        for (HYPRE_Int s = H->rowptr[r]; s < H->rowptr[r + 1]; s++)
+        for (HYPRE_Int s = H->C.rowptr[r]; s < H->C.rowptr[r + 1]; s++)
             m = fmax(m, fabs(H->val[s]));
         if (!(m > 0) || !isfinite(m)) {
             drop_values(H);
@@ -644,14 +559,14 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
         }
         H->rs[r] = 1.0 / m;
         H->ew[r] = H->w ? H->rs[r] / H->w[r] : 1.0;
-        for (HYPRE_Int s = H->rowptr[r]; s < H->rowptr[r + 1]; s++)
+        for (HYPRE_Int s = H->C.rowptr[r]; s < H->C.rowptr[r + 1]; s++)
             H->val[s] *= H->rs[r];
         /* constraint rows (intersection and orthogonal edges) can have no
            diagonal, which BoomerAMG's smoothers cannot take: the matrix
            the preconditioner is built from gets 1 there (GMRES still solves
            the true system) */
-        if (fabs(H->val[H->diag[r]]) < 1e-8)
-            H->val[H->diag[r]] = 1.0;
+        if (fabs(H->val[H->C.diag[r]]) < 1e-8)
+            H->val[H->C.diag[r]] = 1.0;
     }
     HYPRE_ParCSRMatrix pA, pW;
     HYPRE_ParVector pb, px;
@@ -700,7 +615,7 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
     return ESG_OK;
 }
 
-esg_status esg_lin_hypre_setup(void *state, const esg_triplets_t *T, double *t_sym,
+static esg_status hyp_setup(void *state, const esg_triplets_t *T, double *t_sym,
                                double *t_num, esg_error_t *err)
 {
     hyp_t *H = state;
@@ -749,7 +664,7 @@ static esg_status solve_locked(hyp_t *H, double *x, const double *b, double rtol
     return ESG_OK;
 }
 
-esg_status esg_lin_hypre_solve(void *state, double *x, const double *b, double rtol, int *its,
+static esg_status hyp_solve(void *state, double *x, const double *b, double rtol, int *its,
                                esg_error_t *err)
 {
     hyp_t *H = state;
@@ -759,28 +674,40 @@ esg_status esg_lin_hypre_solve(void *state, double *x, const double *b, double r
     return st;
 }
 
-size_t esg_lin_hypre_nnz(const void *state)
+static size_t hyp_nnz(const void *state)
 {
     const hyp_t *H = state;
-    return H->rowptr ? (size_t)H->rowptr[H->n] : 0;
+    return H->C.rowptr ? (size_t)H->C.rowptr[H->n] : 0;
 }
 
-void esg_lin_hypre_set_scale(void *state, const double *w)
+static void hyp_set_scale(void *state, const double *w)
 {
     ((hyp_t *)state)->w = w;
 }
 
-void esg_lin_hypre_set_blocks(void *state, const size_t *blk, size_t nblk)
+static void hyp_set_blocks(void *state, const size_t *blk, size_t nblk)
 {
     hyp_t *H = state;
-    if (H->map)
+    if (H->C.rowptr)
         return;   /* the pattern is built: too late (esg_linsolve.h) */
     H->blk = blk;
     H->nblk = blk ? nblk : 0;
 }
 
-void esg_lin_hypre_set_max_iter(void *state, int max_iter)
+static void hyp_set_max_iter(void *state, int max_iter)
 {
     hyp_t *H = state;
     H->max_its = max_iter > 0 ? max_iter : MAX_ITS;
 }
+
+const esg_lin_ops_t esg_lin_hypre_ops = {
+    .name = "krylov",
+    .create = hyp_new,
+    .destroy = hyp_free,
+    .setup = hyp_setup,
+    .solve = hyp_solve,
+    .nnz = hyp_nnz,
+    .set_scale = hyp_set_scale,
+    .set_blocks = hyp_set_blocks,
+    .set_max_iter = hyp_set_max_iter,
+};

@@ -20,7 +20,7 @@
    fails (ILU(0) meets a zero pivot on the constraint rows of examples/t1,
    even with the patched diagonal) or a solve that misses rtol switches
    that solver to MUMPS LU on the true operator for the rest of its life
-   (esg_lin_petsc_fallbacks): the caller may treat this backend as a
+   (pet_fallbacks): the caller may treat this backend as a
    direct solver, with no fallback of its own. Scalings as in the hypre
    backend: the operator is W A (W Newton's residual weights,
    esg_lin_set_scale) or, without weights, E A (E: each row divided by its
@@ -33,7 +33,8 @@
    rtol is honoured; one that does not treats the backend as a direct
    solver (and passes no meaningful rtol): the solve then goes to
    DIRECT_RTOL. */
-#include "esg_linsolve.h"
+#include "esg_csr.h"
+#include "esg_linsolve_impl.h"
 
 #include <math.h>
 #include <pthread.h>
@@ -44,18 +45,8 @@
 #include <mpi.h>
 #include <petscksp.h>
 
-/* The declarations esg_linsolve.c calls (not a public header: only it). */
-void *esg_lin_petsc_new(long n, esg_error_t *err);
-void esg_lin_petsc_free(void *state);
-esg_status esg_lin_petsc_setup(void *state, const esg_triplets_t *T, double *t_sym,
-                               double *t_num, esg_error_t *err);
-esg_status esg_lin_petsc_solve(void *state, double *x, const double *b, double rtol, int *its,
-                               esg_error_t *err);
-size_t esg_lin_petsc_nnz(const void *state);
-int esg_lin_petsc_fallbacks(const void *state);
-void esg_lin_petsc_set_scale(void *state, const double *w);
-esg_status esg_lin_petsc_begin(int argc, char **argv, int *rank, int *size, esg_error_t *err);
-void esg_lin_petsc_end(void);
+/* esg_csr_t's indices go to PETSc as they are */
+_Static_assert(sizeof(PetscInt) == sizeof(int32_t), "PETSc built with 32-bit indices");
 
 enum {
     KDIM = 50,          /* GMRES restart                                     */
@@ -72,7 +63,7 @@ static double now(void)
 
 static pthread_mutex_t petsc_lock = PTHREAD_MUTEX_INITIALIZER;
 static int petsc_ours;       /* PETSc started on first use (finalized at exit) */
-static int petsc_dist;       /* esg_lin_petsc_begin: solves on PETSC_COMM_WORLD */
+static int petsc_dist;       /* pet_begin: solves on PETSC_COMM_WORLD */
 
 /* An error code from PETSc: to `fail` (single exit). */
 #define TRY(call)                                                                          \
@@ -87,13 +78,7 @@ typedef struct {
     long n;                  /* order                                         */
     MPI_Comm comm;           /* PETSC_COMM_WORLD or PETSC_COMM_SELF           */
     PetscInt lo, hi;         /* owned rows [lo, hi)                           */
-    size_t nz;               /* triplets in the pattern                       */
-    PetscInt *rowptr;        /* [hi-lo+1] local CSR row pointers              */
-    PetscInt *colind;        /* [nnz_loc] global columns, sorted within rows  */
-    size_t *own;             /* [nown] triplets (then owned diagonals) in rows */
-    size_t *map;             /* [nown] -> CSR slot                             */
-    size_t nown;             /* owned triplets + hi - lo diagonals             */
-    size_t *diag;            /* [hi-lo] CSR slot of a_rr                       */
+    esg_csr_t C;             /* the owned rows' CSR pattern (+ diagonals)     */
     double *va, *vp;         /* [nnz_loc] operator / preconditioner values     */
     double *rs;              /* [hi-lo] the scaling of the operator's rows     */
     size_t nnz;              /* global nonzeros (sum over ranks)               */
@@ -117,7 +102,7 @@ static void petsc_finish(void)
     pthread_mutex_unlock(&petsc_lock);
 }
 
-/* PETSc up (under petsc_lock): started here unless esg_lin_petsc_begin or
+/* PETSc up (under petsc_lock): started here unless pet_begin or
    the program did it. MPI first, thread-serialized (hypre may share it). */
 static int petsc_up(void)
 {
@@ -138,7 +123,7 @@ static int petsc_up(void)
     return 1;
 }
 
-esg_status esg_lin_petsc_begin(int argc, char **argv, int *rank, int *size, esg_error_t *err)
+static esg_status pet_begin(int argc, char **argv, int *rank, int *size, esg_error_t *err)
 {
     pthread_mutex_lock(&petsc_lock);
     esg_status st = ESG_OK;
@@ -165,7 +150,7 @@ done:
     return st;
 }
 
-void esg_lin_petsc_end(void)
+static void pet_end(void)
 {
     pthread_mutex_lock(&petsc_lock);
     PetscBool init = PETSC_FALSE, fin = PETSC_FALSE;
@@ -182,7 +167,7 @@ void esg_lin_petsc_end(void)
     pthread_mutex_unlock(&petsc_lock);
 }
 
-void *esg_lin_petsc_new(long n, esg_error_t *err)
+static void *pet_new(long n, esg_error_t *err)
 {
     if (n <= 0 || n > 0x7fffffffL) {
         esg_error_set(err, ESG_EINVAL, "solve: %ld unknowns is out of range for PETSc", n);
@@ -231,7 +216,7 @@ static void pet_release(pet_t *P)
         VecDestroy(&P->x);
 }
 
-void esg_lin_petsc_free(void *state)
+static void pet_free(void *state)
 {
     pet_t *P = state;
     if (!P)
@@ -239,108 +224,31 @@ void esg_lin_petsc_free(void *state)
     pthread_mutex_lock(&petsc_lock);
     pet_release(P);
     pthread_mutex_unlock(&petsc_lock);
-    free(P->rowptr);
-    free(P->colind);
-    free(P->own);
-    free(P->map);
-    free(P->diag);
+    esg_csr_free(&P->C);
     free(P->va);
     free(P->vp);
     free(P->rs);
     free(P);
 }
 
-/* The local CSR pattern of the owned rows: the owned triplets plus every
-   owned diagonal, columns sorted within rows, duplicates merged. */
+/* The local CSR pattern of the owned rows (esg_csr.h) and the global
+   nonzero count. */
 static esg_status build_pattern(pet_t *P, const esg_triplets_t *T, esg_error_t *err)
 {
-    const long n = P->n;
-    const PetscInt lo = P->lo, m = P->hi - P->lo;
-    esg_status st = ESG_OK;
-    size_t nown = (size_t)m, *cnt = NULL, *perm = NULL;
-    for (size_t k = 0; k < T->nz; k++) {
-        if (T->row[k] < 0 || T->row[k] >= n || T->col[k] < 0 || T->col[k] >= n)
-            return esg_error_set(err, ESG_EINVAL, "solve: matrix entry out of range");
-        nown += T->row[k] >= lo && T->row[k] < P->hi;
-    }
-    P->own = malloc(nown * sizeof *P->own);
-    P->map = malloc(nown * sizeof *P->map);
-    P->diag = malloc(((size_t)m + 1) * sizeof *P->diag);
-    P->rowptr = malloc(((size_t)m + 1) * sizeof *P->rowptr);
-    P->rs = malloc(((size_t)m + 1) * sizeof *P->rs);
-    cnt = calloc((size_t)m + 1, sizeof *cnt);
-    perm = malloc(nown * sizeof *perm);
-    if (!P->own || !P->map || !P->diag || !P->rowptr || !P->rs || !cnt || !perm) {
-        st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
-        goto done;
-    }
-    /* own[i]: a triplet index (< nz) or nz + local row (its diagonal) */
-    size_t q = 0;
-    for (size_t k = 0; k < T->nz; k++)
-        if (T->row[k] >= lo && T->row[k] < P->hi)
-            P->own[q++] = k;
-    for (PetscInt r = 0; r < m; r++)
-        P->own[q++] = T->nz + (size_t)r;
-#define LROW(i) (P->own[i] < T->nz ? T->row[P->own[i]] - lo : (long)(P->own[i] - T->nz))
-#define GCOL(i) (P->own[i] < T->nz ? T->col[P->own[i]] : (long)(P->own[i] - T->nz) + lo)
-    for (size_t i = 0; i < nown; i++)
-        cnt[LROW(i) + 1]++;
-    for (PetscInt r = 0; r < m; r++)
-        cnt[r + 1] += cnt[r];
-    {
-        size_t *next = malloc(((size_t)m + 1) * sizeof *next);
-        if (!next) {
-            st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
-            goto done;
-        }
-        memcpy(next, cnt, ((size_t)m + 1) * sizeof *next);
-        for (size_t i = 0; i < nown; i++)
-            perm[next[LROW(i)]++] = i;
-        free(next);
-    }
-    size_t slots = 0;
-    for (PetscInt r = 0; r < m; r++) {
-        size_t a = cnt[r], e = cnt[r + 1];
-        for (size_t i = a + 1; i < e; i++) {   /* insertion sort by column */
-            size_t k = perm[i], j = i;
-            for (; j > a && GCOL(perm[j - 1]) > GCOL(k); j--)
-                perm[j] = perm[j - 1];
-            perm[j] = k;
-        }
-        P->rowptr[r] = (PetscInt)slots;
-        for (size_t i = a; i < e; i++) {
-            if (i == a || GCOL(perm[i]) != GCOL(perm[i - 1]))
-                slots++;
-            P->map[perm[i]] = slots - 1;
-        }
-        if (slots > 0x7fffffff) {
-            st = esg_error_set(err, ESG_EINVAL, "solve: too many nonzeros for PETSc");
-            goto done;
-        }
-    }
-    P->rowptr[m] = (PetscInt)slots;
-    P->colind = malloc((slots + 1) * sizeof *P->colind);
+    const size_t m = (size_t)(P->hi - P->lo);
+    esg_status st = esg_csr_build(&P->C, T, P->n, P->lo, P->hi, NULL, 0, err);
+    if (st != ESG_OK)
+        return st;
+    const size_t slots = esg_csr_nnz(&P->C);
+    P->rs = malloc((m + 1) * sizeof *P->rs);
     P->va = malloc((slots + 1) * sizeof *P->va);
     P->vp = malloc((slots + 1) * sizeof *P->vp);
-    if (!P->colind || !P->va || !P->vp) {
-        st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
-        goto done;
-    }
-    for (size_t i = 0; i < nown; i++)
-        P->colind[P->map[i]] = (PetscInt)GCOL(i);
-    for (PetscInt r = 0; r < m; r++)
-        P->diag[r] = P->map[nown - (size_t)m + (size_t)r];
-#undef LROW
-#undef GCOL
-    P->nown = nown;
-    P->nz = T->nz;
+    if (!P->rs || !P->va || !P->vp)
+        return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
     unsigned long loc = slots, glob = 0;
     MPI_Allreduce(&loc, &glob, 1, MPI_UNSIGNED_LONG, MPI_SUM, P->comm);
     P->nnz = glob;
-done:
-    free(cnt);
-    free(perm);
-    return st;
+    return ESG_OK;
 }
 
 /* A MatMPIAIJ of block size 2 on the owned rows, preallocated exactly. */
@@ -353,7 +261,7 @@ static PetscErrorCode make_matrix(const pet_t *P, Mat *A, const double *val)
     if (P->n % 2 == 0)
         PetscCall(MatSetBlockSize(*A, 2));
     PetscCall(MatSetType(*A, MATMPIAIJ));
-    PetscCall(MatMPIAIJSetPreallocationCSR(*A, P->rowptr, P->colind, val));
+    PetscCall(MatMPIAIJSetPreallocationCSR(*A, P->C.rowptr, P->C.colind, val));
     PetscCall(MatSetOption(*A, MAT_NO_OFF_PROC_ENTRIES, PETSC_TRUE));
     PetscCall(MatSetOption(*A, MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
     PetscFunctionReturn(0);
@@ -365,8 +273,8 @@ static PetscErrorCode set_values(const pet_t *P, Mat A, const double *val)
     const PetscInt m = P->hi - P->lo;
     PetscFunctionBeginUser;
     for (PetscInt r = 0; r < m; r++) {
-        PetscInt row = P->lo + r, a = P->rowptr[r];
-        PetscCall(MatSetValues(A, 1, &row, P->rowptr[r + 1] - a, P->colind + a, val + a,
+        PetscInt row = P->lo + r, a = P->C.rowptr[r];
+        PetscCall(MatSetValues(A, 1, &row, P->C.rowptr[r + 1] - a, P->C.colind + a, val + a,
                                INSERT_VALUES));
     }
     PetscCall(MatAssemblyBegin(A, MAT_FINAL_ASSEMBLY));
@@ -424,24 +332,20 @@ static esg_status setup_locked(pet_t *P, const esg_triplets_t *T, double *t_sym,
     const char *what = NULL;
     double t0 = now();
     esg_status st;
-    int first = !P->map;
+    int first = !P->C.rowptr;
     *t_sym = 0;
     if (first) {
         if ((st = build_pattern(P, T, err)) != ESG_OK)
             return st;
-    } else if (T->nz != P->nz) {
+    } else if (T->nz != P->C.nz) {
         return esg_error_set(err, ESG_EINVAL, "solve: matrix pattern changed");
     }
     /* values: duplicates summed, then the row scalings */
-    const size_t nnz = (size_t)P->rowptr[m];
-    memset(P->va, 0, nnz * sizeof *P->va);
-    for (size_t i = 0; i < P->nown; i++)
-        if (P->own[i] < T->nz)
-            P->va[P->map[i]] += T->val[P->own[i]];
+    esg_csr_values(&P->C, T, P->va);
     int bad = 0;   /* a zero or non-finite row anywhere stops every rank */
     for (PetscInt r = 0; r < m && !bad; r++) {
         double mx = 0;
-        for (PetscInt s = P->rowptr[r]; s < P->rowptr[r + 1]; s++)
+        for (PetscInt s = P->C.rowptr[r]; s < P->C.rowptr[r + 1]; s++)
             mx = fmax(mx, fabs(P->va[s]));
         if (!(mx > 0) || !isfinite(mx)) {
             bad = mx > 0 ? 2 : 1;
@@ -449,12 +353,12 @@ static esg_status setup_locked(pet_t *P, const esg_triplets_t *T, double *t_sym,
         }
         const double e = 1.0 / mx, wr = P->w ? P->w[P->lo + r] : e;
         P->rs[r] = wr;
-        for (PetscInt s = P->rowptr[r]; s < P->rowptr[r + 1]; s++) {
+        for (PetscInt s = P->C.rowptr[r]; s < P->C.rowptr[r + 1]; s++) {
             P->vp[s] = P->va[s] * e;
             P->va[s] *= wr;
         }
-        if (fabs(P->vp[P->diag[r]]) < 1e-8)
-            P->vp[P->diag[r]] = 1.0;
+        if (fabs(P->vp[P->C.diag[r]]) < 1e-8)
+            P->vp[P->C.diag[r]] = 1.0;
     }
     int gbad = 0;
     MPI_Allreduce(&bad, &gbad, 1, MPI_INT, MPI_MAX, P->comm);
@@ -487,7 +391,7 @@ fail:
     return esg_error_set(err, ESG_ENOCONV, "solve: PETSc: %s failed", what);
 }
 
-esg_status esg_lin_petsc_setup(void *state, const esg_triplets_t *T, double *t_sym,
+static esg_status pet_setup(void *state, const esg_triplets_t *T, double *t_sym,
                                double *t_num, esg_error_t *err)
 {
     pthread_mutex_lock(&petsc_lock);
@@ -548,7 +452,7 @@ fail:
     return esg_error_set(err, ESG_ENOCONV, "solve: PETSc: %s failed", what);
 }
 
-esg_status esg_lin_petsc_solve(void *state, double *x, const double *b, double rtol, int *its,
+static esg_status pet_solve(void *state, double *x, const double *b, double rtol, int *its,
                                esg_error_t *err)
 {
     pthread_mutex_lock(&petsc_lock);
@@ -557,17 +461,30 @@ esg_status esg_lin_petsc_solve(void *state, double *x, const double *b, double r
     return st;
 }
 
-int esg_lin_petsc_fallbacks(const void *state)
+static int pet_fallbacks(const void *state)
 {
     return ((const pet_t *)state)->fallbacks;
 }
 
-size_t esg_lin_petsc_nnz(const void *state)
+static size_t pet_nnz(const void *state)
 {
     return ((const pet_t *)state)->nnz;
 }
 
-void esg_lin_petsc_set_scale(void *state, const double *w)
+static void pet_set_scale(void *state, const double *w)
 {
     ((pet_t *)state)->w = w;
 }
+
+const esg_lin_ops_t esg_lin_petsc_ops = {
+    .name = "petsc",
+    .create = pet_new,
+    .destroy = pet_free,
+    .setup = pet_setup,
+    .solve = pet_solve,
+    .nnz = pet_nnz,
+    .set_scale = pet_set_scale,
+    .fallbacks = pet_fallbacks,
+    .begin = pet_begin,
+    .end = pet_end,
+};
