@@ -804,6 +804,15 @@ static esg_status decode_shared(const cJSON *obj, const char *path, const esg_ca
     if (na != nb)
         return esg_error_set(err, ESG_EINVAL, "%s: edge a has %d nodes but edge b has %d", path, na,
                              nb);
+    /* a patch's edge shared with its opposite side: a periodic side (an
+       O-grid, METHOD §9) */
+    if (sh->pa == sh->pb && (sh->sa ^ 1) != sh->sb)
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s.b: patch '%s' can share an edge with itself only between "
+                             "opposite sides (imin with imax, jmin with jmax: a periodic side), "
+                             "not %s with %s",
+                             path, pa->name, esg_edge_side_name(sh->sa),
+                             esg_edge_side_name(sh->sb));
     for (size_t q = 0; q < c->nshared; q++) {
         const esg_shared_t *o = &c->shared[q];
         for (int end = 0; end < 2; end++) {
@@ -845,11 +854,6 @@ static esg_status decode_shared(const cJSON *obj, const char *path, const esg_ca
                                  "%s.kind: must be \"fixed\" or \"floating\", got '%s'", path,
                                  kind);
     }
-    if (sh->pa == sh->pb)
-        return esg_error_set(err, ESG_EINVAL,
-                             "%s.b: patch '%s' cannot share an edge with itself (periodic seams "
-                             "are not supported)",
-                             path, pa->name);
     /* Patches on different surfaces share the curve where the surfaces
        meet (issue 4): each side must be the intersection with the other's
        surface, and the interface is fixed. */

@@ -485,9 +485,12 @@ static const bad_case_t bad[] = {
            "\"imax\"}, \"b\": {\"patch\": \"p\", \"edge\": \"imax\"}}]"),
      ESG_EINVAL, "shared_edges[1].b: edge p.imax is shared twice (also by shared_edges[0])"},
     {"shared edge with itself",
-     CASE_(SURF, PATCH_(""), ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"imin\"}, "
-                             "\"b\": {\"patch\": \"p\", \"edge\": \"imax\"}}]"),
-     ESG_EINVAL, "shared_edges[0].b: patch 'p' cannot share an edge with itself"},
+     CASE_(SURF, "{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 21], \"edges\": " EDGES "}",
+           ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"imin\"}, "
+                             "\"b\": {\"patch\": \"p\", \"edge\": \"jmax\"}}]"),
+     ESG_EINVAL, "shared_edges[0].b: patch 'p' can share an edge with itself only between "
+                 "opposite sides (imin with imax, jmin with jmax: a periodic side), not imin "
+                 "with jmax"},
     {"shared edge same edge",
      CASE_(SURF, PATCH_(""), ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"imin\"}, "
                              "\"b\": {\"patch\": \"p\", \"edge\": \"imin\"}}]"),

@@ -529,6 +529,39 @@ START_TEST(split_saddle_equals_single_block)
 }
 END_TEST
 
+/* A full cylinder as one periodic patch (imin and imax one seam, floating):
+   uniform in angle and height, the seam once in the unknowns, a 1-to-1
+   record of the patch with itself in CGNS (check_outputs). The core suite
+   (test_multiblock periodic_cylinder) solves it from a disturbed start. */
+START_TEST(cylinder_ogrid)
+{
+    char dir[512];
+    cJSON *rep = run_example("cylinder-ogrid", dir, sizeof dir);
+    block_t b = get_block(rep, 0);
+    double e = 0;
+    for (int j = 0; j < b.J; j++)
+        for (int i = 0; i < b.I; i++) {
+            const double a = -M_PI + 2 * M_PI * i / (b.I - 1), z = 2.0 * j / (b.J - 1);
+            const double x[3] = {cos(a), sin(a), z};
+            e = fmax(e, dist3(node(&b, i, j), x));
+        }
+    const cJSON *sh = cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(rep, "shared_edges"), 0);
+    printf("examples/cylinder-ogrid: %d iterations, %.0f unknowns, max distance from the "
+           "uniform grid %.3g, seam gap %.3g, kink %.6g deg (the circle's turn per node %.6g)\n",
+           (int)num(rep, "iterations"), num(rep, "unknowns"), e, num(sh, "gap_max"),
+           num(sh, "kink_max"), 360.0 / (b.I - 1));
+    ck_assert_double_lt(e, 1e-10);
+    ck_assert(num(rep, "unknowns") == 2.0 * (b.I - 1) * b.J);
+    ck_assert_double_lt(num(sh, "gap_max"), 1e-12);
+    /* the grid line turns at the seam as at every node of the circle */
+    ck_assert_double_lt(fabs(num(sh, "kink_max") - 360.0 / (b.I - 1)), 1e-6);
+    ck_assert(num(b.quality, "folded") == 0);
+    check_outputs(dir, rep);
+    free(b.xyz);
+    cJSON_Delete(rep);
+}
+END_TEST
+
 /* A plane with a curved edge (the circle of radius 3 about (0,-1.5), from
    a cylinder) and orthogonality along it: the grid line leaving each inner
    node of jmax is at 90 +- 0.5 degrees to the circle's exact tangent. */
@@ -659,6 +692,7 @@ static Suite *suite(void)
     tcase_add_test(tc, t4_wavy_edge);
     tcase_add_test(tc, t9_wing_fuselage);
     tcase_add_test(tc, split_saddle_equals_single_block);
+    tcase_add_test(tc, cylinder_ogrid);
     tcase_add_test(tc, orthogonal_curved_edge);
     tcase_add_test(tc, t9_through_the_daemon);
     suite_add_tcase(s, tc);

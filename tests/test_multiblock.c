@@ -1049,8 +1049,8 @@ START_TEST(bad_definitions)
     expect_system_error(b, 4, twice, 2, "shared twice");
     e = sh[0];
     e.pb = 0;
-    e.sb = ESG_IMIN;
-    expect_system_error(b, 4, &e, 1, "itself");
+    e.sb = ESG_JMIN;
+    expect_system_error(b, 4, &e, 1, "itself only between opposite sides");
     for (int q = 0; q < 4; q++)
         esg_patch_destroy(&b[q]);
     /* node counts */
@@ -1083,6 +1083,129 @@ START_TEST(bad_definitions)
 }
 END_TEST
 
+/* ---- periodic sides (METHOD §9) ------------------------------------- */
+
+/* A full cylinder (radius 1, height 2) as one patch whose imin (u = -pi)
+   and imax (u = pi) are one periodic side; the exact grid is uniform in
+   angle and height. Its nodes are moved off it (the seam's too, both
+   copies alike) so that the solve has work to do. */
+static esg_patch_t *cylinder_ogrid(const esg_surface_t *cyl, int I, int J, esg_shared_t *sh,
+                                   esg_share_kind kind)
+{
+    esg_error_t err = {0};
+    esg_patch_t *p = esg_patch_new("barrel", cyl, I, J, &err);
+    ck_assert_msg(p, "%s", err.msg);
+    p->edge[ESG_IMIN] = uline(-M_PI), p->edge[ESG_IMAX] = uline(M_PI);
+    p->edge[ESG_JMIN] = vline(0), p->edge[ESG_JMAX] = vline(2);
+    ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
+    for (int j = 0; j < J; j++)
+        for (int i = 0; i < I - 1; i++) {
+            if ((i == 0 && (j == 0 || j == J - 1)))
+                continue;   /* the seam's ends are held */
+            double *uv = p->uv + 2 * (i + I * j);
+            double du = 0.05 * sin(1.3 * i + 0.7 * j), dv = 0.04 * cos(0.9 * i - 1.1 * j);
+            if (j == 0 || j == J - 1)
+                dv = 0;     /* on the v-lines */
+            if (i == 0 && kind == ESG_SHARE_FIXED)
+                du = 0;     /* on u = -pi */
+            uv[0] += du;
+            uv[1] += dv;
+            if (i == 0) {   /* the other copy */
+                p->uv[2 * (I - 1 + I * j)] = uv[0] + 2 * M_PI;
+                p->uv[2 * (I - 1 + I * j) + 1] = uv[1];
+            }
+        }
+    ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
+    *sh = (esg_shared_t){0, ESG_IMIN, 0, ESG_IMAX, 0, 0.5, 0.5, kind};
+    return p;
+}
+
+/* Largest distance of the cylinder grid's nodes from the uniform one. */
+static double cylinder_error(const esg_patch_t *p)
+{
+    double e = 0;
+    for (int j = 0; j < p->J; j++)
+        for (int i = 0; i < p->I; i++) {
+            const double a = -M_PI + 2 * M_PI * i / (p->I - 1), z = 2.0 * j / (p->J - 1);
+            const double x[3] = {cos(a), sin(a), z};
+            e = fmax(e, dist3(p->xyz + 3 * (i + p->I * j), x));
+        }
+    return e;
+}
+
+START_TEST(periodic_cylinder)
+{
+    esg_surface_t *cyl = builtin("cylinder", NULL, NULL, 0);
+    for (int kind = 0; kind < 2; kind++) {
+        esg_shared_t sh;
+        esg_patch_t *p = cylinder_ogrid(cyl, 33, 9, &sh, (esg_share_kind)kind);
+        const double e0 = cylinder_error(p);
+        esg_solve_result_t res = solve_n(&p, 1, &sh, 1);
+        const double e = cylinder_error(p);
+        printf("periodic cylinder 33x9 (%s): %d iterations, %zu unknowns, max distance from "
+               "the uniform grid %.3g (start %.3g)\n",
+               kind ? "floating" : "fixed", res.iterations, res.unknowns, e, e0);
+        ck_assert_uint_eq(res.unknowns, 2 * (size_t)32 * 9);   /* the seam once */
+        ck_assert_double_gt(e0, 1e-2);
+        ck_assert_double_lt(e, 1e-10);
+        esg_solve_result_free(&res);
+        esg_patch_destroy(&p);
+    }
+    esg_surface_destroy(&cyl);
+}
+END_TEST
+
+START_TEST(jacobian_periodic)
+{
+    /* unequal control and a torus patch (periodic one way), so that every
+       term of the seam nodes' stencils counts */
+    esg_surface_t *tor = builtin("torus", NULL, NULL, 0);
+    esg_error_t err = {0};
+    esg_patch_t *p = esg_patch_new("ring", tor, 7, 5, &err);
+    p->edge[ESG_IMIN] = uline(-M_PI), p->edge[ESG_IMAX] = uline(M_PI);
+    p->edge[ESG_JMIN] = vline(-1), p->edge[ESG_JMAX] = vline(1);
+    ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
+    for (size_t k = 0; k < 35; k++) {
+        p->f[k] = p->fman[k] = 1 + 0.02 * (double)k;
+        p->g[k] = p->gman[k] = 1.3 - 0.01 * (double)k;
+    }
+    for (int kind = 0; kind < 2; kind++) {
+        esg_shared_t sh = {0, ESG_IMIN, 0, ESG_IMAX, 0, 0.5, 0.5, (esg_share_kind)kind};
+        double e = jacobian_error(&p, 1, &sh, 1);
+        printf("Jacobian vs FD, periodic torus patch (%s): %.2e\n", kind ? "floating" : "fixed",
+               e);
+        ck_assert_double_lt(e, 1e-6);
+    }
+    esg_patch_destroy(&p);
+    esg_surface_destroy(&tor);
+}
+END_TEST
+
+START_TEST(periodic_errors)
+{
+    esg_surface_t *cyl = builtin("cylinder", NULL, NULL, 0);
+    esg_shared_t sh;
+    esg_patch_t *p = cylinder_ogrid(cyl, 9, 5, &sh, ESG_SHARE_FLOATING);
+    /* not opposite sides */
+    esg_shared_t e = sh;
+    e.sb = ESG_JMIN;
+    expect_system_error(&p, 1, &e, 1, "only between opposite sides");
+    /* halves apart: a patch over three quarters of the cylinder */
+    esg_error_t err = {0};
+    esg_patch_t *q = esg_patch_new("part", cyl, 9, 5, &err);
+    q->edge[ESG_IMIN] = uline(0), q->edge[ESG_IMAX] = uline(1.5 * M_PI);
+    q->edge[ESG_JMIN] = vline(0), q->edge[ESG_JMAX] = vline(2);
+    ck_assert_msg(esg_patch_init_tfi(q, &err) == ESG_OK, "%s", err.msg);
+    expect_system_error(&q, 1, &sh, 1,
+                        "shared edge 0 (part.imin - part.imax): the two halves of the periodic "
+                        "side do not coincide: node 1 of part.imin and node 1 of part.imax are "
+                        "1.41 apart");
+    esg_patch_destroy(&q);
+    esg_patch_destroy(&p);
+    esg_surface_destroy(&cyl);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *su = suite_create("multiblock");
@@ -1106,6 +1229,9 @@ static Suite *suite(void)
     tcase_add_test(tc, orthogonal_curved_edge);
     tcase_add_test(tc, sequencing_multiblock);
     tcase_add_test(tc, bad_definitions);
+    tcase_add_test(tc, periodic_cylinder);
+    tcase_add_test(tc, jacobian_periodic);
+    tcase_add_test(tc, periodic_errors);
     suite_add_tcase(su, tc);
     return su;
 }

@@ -133,9 +133,10 @@ typedef struct {
 /* The global system: every node of every patch, one unknown block per node
    (2 or 4 unknowns), shared nodes counted once. Shared edges are checked
    here: indices, equal node counts, weights (finite, >= 0, sum 1), no side
-   shared twice, no patch shared with itself, floating only on one surface,
+   shared twice, floating only on one surface,
    patches on different surfaces sharing their intersection curve (each
-   side the intersection with the other's surface), coinciding nodes. Borrows the patches, which
+   side the intersection with the other's surface), coinciding nodes, periodic sides
+   (one patch's opposite sides, apart by a constant period). Borrows the patches, which
    must have an initial grid (esg_patch_init_tfi) and outlive the system. */
 typedef struct esg_system esg_system_t;
 

@@ -3,6 +3,7 @@
    on the tangent plane, sliding edge nodes with their spacing equation,
    fixed corners) and their analytic Jacobian (METHOD §5). */
 #include "esg_system_impl.h"
+#include "esg_seam.h"
 #include "esg_vec3.h"
 #include "esg_mem.h"
 
@@ -230,7 +231,14 @@ static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t n
                 int sj = j == 0 ? ESG_JMIN : j == p->J - 1 ? ESG_JMAX : -1;
                 int oi = si >= 0 && S->link[q][si].kind != ESG_SHARE_FLOATING;
                 int oj = sj >= 0 && S->link[q][sj].kind != ESG_SHARE_FLOATING;
-                if (oi && oj)
+                /* where a floating periodic side ends on another side the
+                   node is held (else the whole ring could turn: METHOD §9);
+                   on a patch periodic both ways, its first node */
+                const int pi_ = si >= 0 && !oi && S->link[q][si].periodic;
+                const int pj_ = sj >= 0 && !oj && S->link[q][sj].periodic;
+                if ((pi_ && oj) || (pj_ && oi) || (pi_ && pj_))
+                    S->cls[id] = NODE_CORNER;
+                else if (oi && oj)
                     S->cls[id] = NODE_CORNER;
                 else if (oi || oj) {
                     int s = oi ? si : sj;
@@ -343,10 +351,14 @@ static esg_status check_shared(esg_system_t *S, const esg_shared_t *sh, size_t n
         char tag[200];
         snprintf(tag, sizeof tag, "shared edge %zu (%s.%s - %s.%s)", e, a->name,
                  esg_edge_side_name(E->sa), b->name, esg_edge_side_name(E->sb));
-        if (E->pa == E->pb)
+        if (E->pa == E->pb && E->sa == E->sb)
+            return esg_error_set(err, ESG_EINVAL, "solve: %s: an edge shared with itself", tag);
+        const int periodic = E->pa == E->pb;
+        if (periodic && (E->sa ^ 1) != E->sb)
             return esg_error_set(err, ESG_EINVAL,
-                                 "solve: %s: a patch cannot share an edge with itself "
-                                 "(periodic seams are not supported)",
+                                 "solve: %s: a patch can share an edge with itself only "
+                                 "between opposite sides (imin with imax, jmin with jmax): a "
+                                 "periodic side",
                                  tag);
         const int na = esg_patch_side_nodes(a, E->sa), nb = esg_patch_side_nodes(b, E->sb);
         if (na != nb)
@@ -390,7 +402,9 @@ static esg_status check_shared(esg_system_t *S, const esg_shared_t *sh, size_t n
                                  "solve: %s: the parametric baseline cannot join surfaces", tag);
         /* the nodes must start together */
         const double hsc = 1e-9 * (1 + S->h);
-        for (int t = 0; t < na; t++) {
+        if (periodic && esg_seam_check_periodic(S, E, tag, err) != ESG_OK)
+            return err ? err->status : ESG_EINVAL;
+        for (int t = 0; t < na && !periodic; t++) {
             if (cross && t > 0 && t < na - 1)
                 continue;
             size_t ka = esg_patch_side_node(a, E->sa, t, 0);
@@ -414,8 +428,8 @@ static esg_status check_shared(esg_system_t *S, const esg_shared_t *sh, size_t n
                                      cross ? "corners" : "parameters", d);
         }
         esg_link_t *La = &S->link[E->pa][E->sa], *Lb = &S->link[E->pb][E->sb];
-        *La = (esg_link_t){E->kind, E->pb, E->sb, E->reversed, E->wa, E->wb, cross, 1};
-        *Lb = (esg_link_t){E->kind, E->pa, E->sa, E->reversed, E->wb, E->wa, cross, 0};
+        *La = (esg_link_t){E->kind, E->pb, E->sb, E->reversed, E->wa, E->wb, cross, 1, periodic};
+        *Lb = (esg_link_t){E->kind, E->pa, E->sa, E->reversed, E->wb, E->wa, cross, 0, periodic};
     }
     return ESG_OK;
 }
@@ -504,7 +518,8 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
     S->x2col = malloc(nn * sizeof *S->x2col);
     S->owner = malloc(nn * sizeof *S->owner);
     S->cls = malloc(nn * sizeof *S->cls);
-    if (!S->col || !S->x2col || !S->owner || !S->cls)
+    S->shift = malloc(2 * nn * sizeof *S->shift);
+    if (!S->col || !S->x2col || !S->owner || !S->cls || !S->shift)
         goto oom;
     for (size_t q = 0; q < np; q++)
         fill_stencil_data(S, q);
@@ -515,7 +530,8 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
         goto fail;
     }
     if (check_shared(S, shared, nshared, err) != ESG_OK ||
-        build_layout(S, shared, nshared, err) != ESG_OK)
+        build_layout(S, shared, nshared, err) != ESG_OK ||
+        esg_seam_shifts(S, shared, nshared, err) != ESG_OK)
         goto fail;
     if (find_blocks(S) != ESG_OK)
         goto oom;
@@ -542,12 +558,33 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
         double dom[4];
         esg_surface_domain(p->surf, dom);
         for (size_t k = 0; k < (size_t)p->I * (size_t)p->J; k++) {
-            size_t c = S->col[S->nbase[q] + k];
+            size_t id = S->nbase[q] + k, c = S->col[id];
+            if (S->owner[id] != id)
+                continue;
             S->lo[c] = dom[0];
             S->hi[c] = dom[1];
             S->lo[c + 1] = dom[2];
             S->hi[c + 1] = dom[3];
         }
+    }
+    /* every copy of a node must stay in its surface's domain: across a
+       periodic side the owner's range shrinks by the period */
+    for (size_t q = 0; q < np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        double dom[4];
+        esg_surface_domain(p->surf, dom);
+        for (size_t k = 0; k < (size_t)p->I * (size_t)p->J; k++) {
+            size_t id = S->nbase[q] + k, c = S->col[id];
+            const double *sh = S->shift + 2 * id;
+            S->lo[c] = fmax(S->lo[c], dom[0] - sh[0]);
+            S->hi[c] = fmin(S->hi[c], dom[1] - sh[0]);
+            S->lo[c + 1] = fmax(S->lo[c + 1], dom[2] - sh[1]);
+            S->hi[c + 1] = fmin(S->hi[c + 1], dom[3] - sh[1]);
+        }
+    }
+    for (size_t q = 0; q < np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        double dom[4];
         for (int s = 0; s < 4; s++) {
             if (p->edge[s].kind != ESG_EDGE_INTERSECT)
                 continue;
@@ -592,6 +629,7 @@ void esg_system_destroy(esg_system_t **self_p)
     free(S->x2col);
     free(S->blk);
     free(S->owner);
+    free(S->shift);
     free(S->cls);
     esg_mem_free(S->ti);
     esg_mem_free(S->tj);
@@ -623,8 +661,8 @@ void esg_system_get_x(const esg_system_t *S, double *x)
                 size_t id = S->nbase[q] + k;
                 if ((S->owner[id] == id) != pass)
                     continue;
-                x[S->col[id]] = p->uv[2 * k];
-                x[S->col[id] + 1] = p->uv[2 * k + 1];
+                x[S->col[id]] = p->uv[2 * k] - S->shift[2 * id];
+                x[S->col[id] + 1] = p->uv[2 * k + 1] - S->shift[2 * id + 1];
             }
             for (int s = 0; s < 4; s++) {
                 if (p->edge[s].kind != ESG_EDGE_INTERSECT || !pass)
@@ -648,9 +686,9 @@ esg_status esg_system_set_x(esg_system_t *S, const double *x, esg_error_t *err)
         esg_patch_t *p = S->patch[q];
         const size_t n = (size_t)p->I * (size_t)p->J;
         for (size_t k = 0; k < n; k++) {
-            size_t c = S->col[S->nbase[q] + k];
-            p->uv[2 * k] = x[c];
-            p->uv[2 * k + 1] = x[c + 1];
+            size_t id = S->nbase[q] + k, c = S->col[id];
+            p->uv[2 * k] = x[c] + S->shift[2 * id];
+            p->uv[2 * k + 1] = x[c + 1] + S->shift[2 * id + 1];
         }
         for (int s = 0; s < 4; s++) {
             if (p->edge[s].kind != ESG_EDGE_INTERSECT)

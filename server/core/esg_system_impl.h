@@ -24,6 +24,7 @@ typedef struct {
     double w_self, w_other; /* weights of this side's and the partner's control */
     int cross;          /* the partner lies on another surface                */
     int owner;          /* this side carries the rows of the shared nodes     */
+    int periodic;       /* the partner is this patch's opposite side (O-grid)  */
 } esg_link_t;
 
 struct esg_system {
@@ -36,6 +37,8 @@ struct esg_system {
     size_t *x2col;            /* [nnode] first column of the other surface's (u,v) */
                               /* on an intersection edge, or SIZE_MAX             */
     size_t *owner;            /* [nnode] id of the copy that carries the rows      */
+    double *shift;            /* [2 nnode] a copy's (u,v) minus its owner's: the   */
+                              /* period across a periodic side, else 0 (esg_seam.c) */
     unsigned char *cls;       /* [nnode] NODE_*                                    */
     esg_link_t (*link)[4];    /* [np][4] shared sides                              */
     size_t n;                 /* unknowns (= equations)                            */
