@@ -217,9 +217,14 @@ static void on_progress(void *ctx, const esg_msg_t *m)
     progress_t *p = ctx;
     if (strcmp(m->method, "progress") != 0 || p->mode == PROGRESS_NONE)
         return;
-    char line[160];
-    int n = snprintf(line, sizeof line, "iter %.0f  residual %.3e  step %.3e  lambda %.3g%s  "
-                                        "elapsed %.3fs",
+    char line[200], lev[48] = "";
+    double levels = esg_client_num(m->params, "levels");
+    if (levels > 1)
+        snprintf(lev, sizeof lev, "level %.0f/%.0f  ", esg_client_num(m->params, "level"),
+                 levels);
+    int n = snprintf(line, sizeof line, "%3.0f%%  %siter %.0f  residual %.3e  step %.3e  "
+                                        "lambda %.3g%s  elapsed %.3fs",
+                     100 * esg_client_num(m->params, "fraction"), lev,
                      esg_client_num(m->params, "iteration"),
                      esg_client_num(m->params, "residual"), esg_client_num(m->params, "step"),
                      esg_client_num(m->params, "lambda"),

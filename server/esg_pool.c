@@ -6,6 +6,7 @@
 #include "esg_json.h"
 
 #include <errno.h>
+#include <math.h>
 #include <pthread.h>
 #include <signal.h>
 #include <stdio.h>
@@ -45,6 +46,10 @@ void esg_job_free(esg_job_t *job)
         return;
     free(job->patches);
     free(job->tfi);
+    for (size_t k = 0; job->backup && k < job->np; k++)
+        esg_patch_destroy(&job->backup[k]);
+    free(job->backup);
+    free(job->was);
     free(job->shared);
     cJSON_Delete(job->req_id);
     if (job->has_res)
@@ -63,19 +68,62 @@ static int send_up(esg_worker_t *w, char tag, const void *route, size_t route_le
     return esg_out_send(w->out, w->sock, pre, id ? 3 : 2, 0);
 }
 
+/* The overall fraction done: the levels weighted by their nodes (each
+   coarser level a quarter of the next), the current level by how far its
+   residual has come down, in decades, from its first iteration's toward
+   its tolerance; never below the last one sent. */
+static double progress_fraction(esg_job_t *job, const esg_iter_t *it)
+{
+    if (job->p_levels == 0)   /* the first record comes from the coarsest level */
+        job->p_levels = it->level + 1;
+    if (job->p_total == 0 || it->level != job->p_level || it->iter == 1) {
+        job->p_level = it->level;
+        job->p_r1 = it->residual;
+    }
+    job->p_total++;
+    const double tol = it->level ? fmax(job->opt.tol, 1e-6) : job->opt.tol;
+    double in = 0;
+    if (it->residual <= tol)
+        in = 1;
+    else if (job->p_r1 > tol && it->residual < job->p_r1)
+        in = log(job->p_r1 / it->residual) / log(job->p_r1 / tol);
+    double total = 0, done = 0;
+    for (int l = 0; l < job->p_levels; l++) {
+        double wl = ldexp(1.0, -2 * l);
+        total += wl;
+        if (l > it->level)
+            done += wl;
+        else if (l == it->level)
+            done += wl * fmin(fmax(in, 0), 1);
+    }
+    double fr = done / total;
+    if (fr < job->p_fraction)
+        fr = job->p_fraction;
+    job->p_fraction = fr;
+    return fr;
+}
+
 static int progress_cb(void *ctx, const esg_iter_t *it)
 {
     esg_worker_t *w = ctx;
     esg_job_t *job = w->job;
-    if (job->progress && job->req_id && !it->untangle) {
+    if (!it->untangle) {
+        double fr = progress_fraction(job, it);
+        if (!job->progress || !job->req_id)
+            return atomic_load(&job->cancel);
         esg_out_reset(w->out);
         cJSON *p = cJSON_CreateObject();
+        /* level counts from 1 (the coarsest) up to levels (the grid asked for) */
         if (p && cJSON_AddStringToObject(p, "job", job->id) &&
             cJSON_AddNumberToObject(p, "iteration", it->iter) &&
+            cJSON_AddNumberToObject(p, "level", job->p_levels - it->level) &&
+            cJSON_AddNumberToObject(p, "levels", job->p_levels) &&
+            cJSON_AddNumberToObject(p, "iterations_total", job->p_total) &&
+            esg_json_add_number(p, "fraction", fr) &&
             esg_json_add_number(p, "residual", it->residual) &&
             esg_json_add_number(p, "step", it->step) &&
             esg_json_add_number(p, "lambda", it->lambda) &&
-            cJSON_AddBoolToObject(p, "frozen", it->frozen) &&
+            (!job->any_auto || cJSON_AddBoolToObject(p, "frozen", it->frozen)) &&
             esg_json_add_number(p, "elapsed", it->elapsed)) {
             if (esg_out_notification(w->out, "progress", p) == 0)
                 send_up(w, ESG_POOL_NOTIFY, job->route, job->route_len, NULL);

@@ -36,6 +36,18 @@ typedef struct esg_job {
     size_t nshared;
     esg_solve_opts_t opt;            /* solver options                             */
     int progress;                    /* send progress notifications                */
+    int keep_iterate;                /* a cancel keeps the iterate as warm start    */
+    esg_patch_t **backup;            /* owned [np]: each patch's grid before the    */
+                                     /* solve (NULL: it had none), put back when    */
+                                     /* the solve fails or is cancelled             */
+    int *was;                        /* owned [np]: solved | warm << 1 before       */
+    int any_auto;                    /* some patch has automatic control            */
+    /* progress state, worker only */
+    int p_levels;                    /* sequencing levels (from the first record)   */
+    int p_level;                     /* seq level of the last record (0 = finest)   */
+    int p_total;                     /* iterations over every level so far           */
+    double p_r1;                     /* residual after the level's first iteration   */
+    double p_fraction;               /* overall fraction reported last (monotone)    */
     unsigned char route[ESG_ROUTE_MAX]; /* the requesting connection               */
     size_t route_len;
     cJSON *req_id;                   /* owned copy of the request id; NULL: notif. */

@@ -821,12 +821,24 @@ static int h_patch_update(call_t *c)
                     name);
         } else {
             esg_error_t e = {0};
-            warm = esg_patch_resample(p, o->patch, &e) == ESG_OK;
+            warm = esg_patch_resample_uv(p, o->patch, &e) == ESG_OK;
             if (!warm)
                 esg_log(ESG_LOG_INFO, "patch '%s': no warm start: %s", name, e.msg);
         }
     }
-    esg_patch_destroy(&o->patch);
+    /* The last converged grid stays fetchable until the updated patch is
+       solved, as long as it lies on the same surface and edges. */
+    esg_patch_t *old = o->patch;
+    if (same_edges(p, old)) {
+        if (o->solved && o->warm) {
+            esg_patch_destroy(&o->prev);
+            o->prev = old;
+            old = NULL;
+        }
+    } else {
+        esg_patch_destroy(&o->prev);
+    }
+    esg_patch_destroy(&old);
     cJSON_Delete(o->def);
     o->patch = p;
     o->def = def;
@@ -960,7 +972,8 @@ static int h_solve(call_t *c)
         rc = fault(c, ESG_RPC_INVALID_PARAMS, "%s", e.msg);
         goto fail;
     }
-    if ((rc = get_bool(c, "progress", 1, &job->progress)))
+    if ((rc = get_bool(c, "progress", 1, &job->progress)) ||
+        (rc = get_bool(c, "keep_iterate", 0, &job->keep_iterate)))
         goto fail;
     const cJSON *names = cJSON_GetObjectItemCaseSensitive(c->params, "patches");
     size_t np = names ? (size_t)cJSON_GetArraySize(names) : s->npatch;
@@ -974,8 +987,10 @@ static int h_solve(call_t *c)
     }
     job->patches = calloc(np, sizeof *job->patches);
     job->tfi = calloc(np, sizeof *job->tfi);
+    job->backup = calloc(np, sizeof *job->backup);
+    job->was = calloc(np, sizeof *job->was);
     size_t *idx = calloc(np, sizeof *idx);
-    if (!job->patches || !job->tfi || !idx) {
+    if (!job->patches || !job->tfi || !job->backup || !job->was || !idx) {
         free(idx);
         rc = oom(c);
         goto fail;
@@ -1004,6 +1019,14 @@ static int h_solve(call_t *c)
         idx[k] = (size_t)pk;
         job->patches[k] = s->patch[pk].patch;
         job->tfi[k] = !s->patch[pk].warm;
+        job->any_auto |= job->patches[k]->autoctl.enabled;
+        /* What a failed or cancelled solve puts back: a grid to fetch or to
+           start from. */
+        job->was[k] = s->patch[pk].solved | s->patch[pk].warm << 1;
+        if (job->was[k] && !(job->backup[k] = esg_patch_clone(job->patches[k]))) {
+            rc = oom(c);
+            break;
+        }
     }
     job->np = np;
     if (!rc) {
@@ -1140,15 +1163,41 @@ static void finish_job(esg_server_t *srv, esg_job_t *job)
     s->solves++;
     int ok = job->status == ESG_OK && job->has_res && job->res.converged;
     int had_res = job->has_res;
+    int failed = job->status != ESG_OK && job->status != ESG_ENOCONV;
+    int keep = job->keep_iterate && job->status == ESG_ECANCEL && had_res;
     for (size_t k = 0; k < job->np; k++) {
         long pk = esg_session_find_patch(s, job->patches[k]->name);
         if (pk < 0)
             continue;
-        /* An unconverged grid can still be fetched (as esgd run writes it). */
-        s->patch[pk].solved = job->has_res && (job->status == ESG_OK ||
-                                               job->status == ESG_ENOCONV);
-        /* A converged grid is the warm start of the next solve. */
-        s->patch[pk].warm = ok || (s->patch[pk].warm && job->status == ESG_ECANCEL);
+        esg_patch_obj_t *o = &s->patch[pk];
+        if (failed && keep) {
+            /* The client asked to start the next solve from the cancelled
+               iterate; a converged grid it replaces stays fetchable. */
+            if (job->backup[k] && (job->was[k] & 3) == 3) {
+                esg_patch_destroy(&o->prev);
+                o->prev = job->backup[k];
+                job->backup[k] = NULL;
+            }
+            o->solved = 0;
+            o->warm = 1;
+        } else if (failed) {
+            /* A cancelled or failed solve leaves the grid as it was. */
+            if (job->backup[k]) {
+                esg_patch_destroy(&o->patch);
+                o->patch = job->backup[k];
+                job->backup[k] = NULL;
+                job->patches[k] = o->patch;
+            }
+            o->solved = job->was[k] & 1;
+            o->warm = job->was[k] >> 1 & 1;
+        } else {
+            /* An unconverged grid can still be fetched (as esgd run writes
+               it); a converged one is the warm start of the next solve. */
+            o->solved = job->has_res;
+            o->warm = ok;
+            if (ok)
+                esg_patch_destroy(&o->prev);
+        }
     }
     if (ok) {
         srv->n.solves_ok++;
@@ -1319,7 +1368,7 @@ static int h_grid_get(call_t *c)
     if (k < 0)
         return fault(c, ESG_RPC_NOT_FOUND, "no patch '%s' in this session", name);
     const esg_patch_obj_t *o = &s->patch[k];
-    if (!o->solved)
+    if (!o->solved && !o->prev)
         return fault(c, ESG_RPC_NOT_READY, "patch '%s' has no solved grid", name);
     const cJSON *fields = cJSON_GetObjectItemCaseSensitive(c->params, "fields");
     static const char *const known[] = {"xyz", "uv", "f", "g", "quality", NULL};
@@ -1338,12 +1387,14 @@ static int h_grid_get(call_t *c)
     int binary;
     if (get_bool(c, "binary", 1, &binary))
         return c->fault.code;
-    const esg_patch_t *p = o->patch;
+    /* Until an updated patch is solved, its last converged grid. */
+    const esg_patch_t *p = o->solved ? o->patch : o->prev;
     size_t n = (size_t)p->I * (size_t)p->J;
     cJSON *r = new_result(c);
     if (!r)
         return oom(c);
     cJSON_AddStringToObject(r, "name", name);
+    cJSON_AddBoolToObject(r, "current", o->solved);
     cJSON_AddNumberToObject(r, "I", p->I);
     cJSON_AddNumberToObject(r, "J", p->J);
     struct {
@@ -1654,7 +1705,7 @@ static const method_t methods[] = {
     {"patch.update", h_patch_update, M_SESSION | M_IDLE | M_SAVE, KEYS("name", "patch")},
     {"patch.delete", h_patch_delete, M_SESSION | M_IDLE | M_SAVE, KEYS("name")},
     {"edge.share", h_edge_share, M_SESSION | M_IDLE | M_SAVE, KEYS("a", "b", "reversed", "weights", "kind")},
-    {"solve", h_solve, M_SESSION | M_IDLE, KEYS("patches", "solver", "progress")},
+    {"solve", h_solve, M_SESSION | M_IDLE, KEYS("patches", "solver", "progress", "keep_iterate")},
     {"cancel", h_cancel, M_SESSION, KEYS("job")},
     {"grid.get", h_grid_get, M_SESSION | M_IDLE,
      KEYS("patch", "fields", "binary", "format", "case")},

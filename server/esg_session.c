@@ -67,6 +67,7 @@ static void surf_free(esg_surf_obj_t *o)
 static void patch_free(esg_patch_obj_t *o)
 {
     esg_patch_destroy(&o->patch);
+    esg_patch_destroy(&o->prev);
     cJSON_Delete(o->def);
     o->def = NULL;
 }
@@ -209,4 +210,39 @@ int esg_name_ok(const char *name)
             return 0;
     }
     return 1;
+}
+
+esg_patch_t *esg_patch_clone(const esg_patch_t *p)
+{
+    esg_error_t e = {0};
+    esg_patch_t *c = esg_patch_new(p->name, p->surf, p->I, p->J, &e);
+    if (!c)
+        return NULL;
+    const size_t n = (size_t)p->I * (size_t)p->J;
+    memcpy(c->edge, p->edge, sizeof c->edge);
+    c->autoctl = p->autoctl;
+    memcpy(c->corner_guess, p->corner_guess, sizeof c->corner_guess);
+    c->elliptic_edges = p->elliptic_edges;
+    memcpy(c->fman, p->fman, n * sizeof *c->fman);
+    memcpy(c->gman, p->gman, n * sizeof *c->gman);
+    memcpy(c->f, p->f, n * sizeof *c->f);
+    memcpy(c->g, p->g, n * sizeof *c->g);
+    memcpy(c->uv, p->uv, 2 * n * sizeof *c->uv);
+    memcpy(c->xyz, p->xyz, 3 * n * sizeof *c->xyz);
+    memcpy(c->d18, p->d18, 18 * n * sizeof *c->d18);
+    for (int s = 0; s < 4; s++) {
+        if (!p->uv2[s])
+            continue;
+        size_t m = (size_t)esg_patch_side_nodes(p, s);
+        c->uv2[s] = malloc(2 * m * sizeof *c->uv2[s]);
+        c->d2[s] = malloc(18 * m * sizeof *c->d2[s]);
+        if (!c->uv2[s] || !c->d2[s]) {
+            esg_patch_destroy(&c);
+            return NULL;
+        }
+        memcpy(c->uv2[s], p->uv2[s], 2 * m * sizeof *c->uv2[s]);
+        if (p->d2[s])
+            memcpy(c->d2[s], p->d2[s], 18 * m * sizeof *c->d2[s]);
+    }
+    return c;
 }

@@ -34,6 +34,9 @@ typedef struct {
     cJSON *def;                 /* owned: the definition (for patch.update)      */
     int warm;                   /* uv holds a grid to start from instead of TFI  */
     int solved;                 /* the grid is the result of a converged solve   */
+    esg_patch_t *prev;          /* owned or NULL: the last converged grid, kept  */
+                                /* while `patch` is updated but not solved yet   */
+                                /* (same surface and edges; grid.get serves it)  */
 } esg_patch_obj_t;
 
 /* A shared edge, by patch name. */
@@ -72,6 +75,10 @@ esg_session_t *esg_session_restore(unsigned long serial, const char *token);
    on OOM or when no randomness is available. Caller owns it. */
 esg_session_t *esg_session_new(unsigned long serial);
 void esg_session_destroy(esg_session_t **self_p);
+
+/* A deep copy of p (grid, control, intersection parameters), on the same
+   borrowed surfaces. NULL on OOM. Caller owns it. */
+esg_patch_t *esg_patch_clone(const esg_patch_t *p);
 
 /* Index of the named object, or -1. */
 long esg_session_find_surface(const esg_session_t *self, const char *name);

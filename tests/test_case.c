@@ -658,6 +658,41 @@ START_TEST(report_object)
 }
 END_TEST
 
+static char *slurp_text(const char *path, size_t *len)
+{
+    FILE *fp = fopen(path, "rb");
+    ck_assert_msg(fp != NULL, "%s", path);
+    static char buf[1 << 18];
+    *len = fread(buf, 1, sizeof buf - 1, fp);
+    fclose(fp);
+    buf[*len] = '\0';
+    return buf;
+}
+
+/* PROTOCOL.md's first case file is examples/t2-p1.json, as it says. */
+START_TEST(protocol_sample_is_the_example)
+{
+    size_t n = 0;
+    char *doc = slurp_text("proto/PROTOCOL.md", &n);
+    char *a = strstr(doc, "A case file is one JSON object");
+    ck_assert_ptr_nonnull(a);
+    a = strstr(a, "```json\n");
+    ck_assert_ptr_nonnull(a);
+    a += 8;
+    char *b = strstr(a, "```");
+    ck_assert_ptr_nonnull(b);
+    esg_error_t err = {0};
+    cJSON *sample = esg_json_parse(a, (size_t)(b - a), &err);
+    ck_assert_msg(sample, "PROTOCOL.md sample: %s", err.msg);
+    char *ex = slurp_text("examples/t2-p1.json", &n);
+    cJSON *file = esg_json_parse(ex, n, &err);
+    ck_assert_msg(file, "examples/t2-p1.json: %s", err.msg);
+    ck_assert_msg(cJSON_Compare(sample, file, 1), "PROTOCOL.md's sample is not examples/t2-p1.json");
+    cJSON_Delete(sample);
+    cJSON_Delete(file);
+}
+END_TEST
+
 static Suite *case_suite(void)
 {
     Suite *s = suite_create("case");
@@ -671,6 +706,7 @@ static Suite *case_suite(void)
     tcase_add_loop_test(tc, bad_inputs, 0, (int)(sizeof bad / sizeof bad[0]));
     tcase_add_test(tc, load_errors);
     tcase_add_test(tc, report_object);
+    tcase_add_test(tc, protocol_sample_is_the_example);
     suite_add_tcase(s, tc);
     return s;
 }

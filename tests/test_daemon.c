@@ -873,6 +873,249 @@ START_TEST(faulty_engines_and_cancel)
 }
 END_TEST
 
+/* Patch "wing" of t2-p1 with its control box f changed to `f`. */
+static cJSON *control_update(double fval)
+{
+    char text[256];
+    snprintf(text, sizeof text,
+             "{\"name\":\"wing\",\"patch\":{\"control\":{\"boxes\":[{\"i\":[1,11],\"j\":[1,17],"
+             "\"f\":%.17g,\"g\":1.0}]}}}", fval);
+    return parse(text);
+}
+
+static cJSON *patch_status(esg_client_t *cl, const char *name)
+{
+    cJSON *st = call_ok(cl, "status", NULL);
+    const cJSON *ps = cJSON_GetObjectItemCaseSensitive(
+        cJSON_GetObjectItemCaseSensitive(st, "session"), "patches");
+    cJSON *out = NULL;
+    for (const cJSON *x = ps ? ps->child : NULL; x && !out; x = x->next)
+        if (strcmp(esg_client_str(x, "name"), name) == 0)
+            out = cJSON_Duplicate(x, 1);
+    cJSON_Delete(st);
+    ck_assert_ptr_nonnull(out);
+    return out;
+}
+
+START_TEST(cancel_keeps_last_grid)
+{
+    /* A design loop: solve, update the control, re-solve warm and cancel it
+       (the request went stale). The last converged grid stays fetchable, and
+       the next solve starts from the same warm start as if nothing had been
+       cancelled: the grid equals an uncancelled session's bit for bit. */
+    cJSON *root = read_case("examples/t2-p1.json");
+    esg_case_t *c = NULL;
+    cJSON *r2 = NULL;
+    esg_error_t e = {0};
+    ck_assert(esg_case_read("examples/t2-p1.json", &r2, &c, &e) == ESG_OK);
+    cJSON_Delete(r2);
+    test_engine_t te = {.surf = c->surf[0]};
+    esg_client_t *cl = connect_to(ep_ipc), *other = connect_to(ep_tcp);
+    esg_client_on_request(cl, test_eval, &te);
+    char sid[64], tok[64];
+    open_session(cl, sid, tok);
+    resume_session(other, sid, tok);
+    double dom[4];
+    esg_surface_domain(te.surf, dom);
+    char def[512];
+    snprintf(def, sizeof def, REMOTE_DEF, dom[0], dom[1], dom[2], dom[3]);
+    cJSON_Delete(call_ok(cl, "surface.define", parse(def)));
+    esg_rpc_fault_t f = {0};
+    ck_assert_int_eq(esg_client_send_case(cl, root, CALL_TIMEOUT, &f), 0);
+    cJSON_Delete(call_ok(cl, "solve", NULL));
+    int I, J;
+    double *good = get_xyz(cl, "wing", 1, &I, &J);
+    size_t bytes = 3 * (size_t)I * (size_t)J * sizeof *good;
+
+    /* The reference: the same update solved without a cancel (builtin). */
+    esg_client_t *ref = connect_to(ep_ipc);
+    char rs[64], rt[64];
+    open_session(ref, rs, rt);
+    cJSON_Delete(solve_case(ref, root));
+    double *again = get_xyz(ref, "wing", 1, &I, &J);
+    ck_assert_int_eq(memcmp(again, good, bytes), 0);
+    free(again);
+    cJSON_Delete(call_ok(ref, "patch.update", control_update(2.02)));
+    cJSON_Delete(call_ok(ref, "solve", NULL));
+    double *want = get_xyz(ref, "wing", 1, &I, &J);
+
+    cJSON_Delete(call_ok(cl, "patch.update", control_update(2.02)));
+    te.mode = E_CANCEL;
+    te.calls = 0;
+    te.canceller = other;
+    call_err(cl, "solve", NULL, ESG_RPC_CANCELLED, NULL);
+    ck_assert(te.cancel_sent);
+    /* grid.get still answers, with the last converged grid. */
+    cJSON *p = parse("{\"patch\":\"wing\",\"fields\":[\"xyz\"],\"binary\":false}");
+    cJSON *g = call_ok(cl, "grid.get", p);
+    ck_assert(cJSON_IsFalse(cJSON_GetObjectItemCaseSensitive(g, "current")));
+    cJSON_Delete(g);
+    double *kept = get_xyz(cl, "wing", 1, &I, &J);
+    ck_assert_msg(memcmp(kept, good, bytes) == 0, "grid.get after a cancel: not the last grid");
+    free(kept);
+    cJSON *ps = patch_status(cl, "wing");
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(ps, "warm")));
+    ck_assert(cJSON_IsFalse(cJSON_GetObjectItemCaseSensitive(ps, "solved")));
+    cJSON_Delete(ps);
+    te.mode = E_OK;
+    cJSON *res = call_ok(cl, "solve", NULL);
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "warm")));
+    cJSON_Delete(res);
+    double *got = get_xyz(cl, "wing", 1, &I, &J);
+    ck_assert_msg(memcmp(got, want, bytes) == 0,
+                  "the solve after a cancel did not start from the warm start");
+    g = call_ok(cl, "grid.get", parse("{\"patch\":\"wing\",\"fields\":[\"uv\"]}"));
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(g, "current")));
+    cJSON_Delete(g);
+
+    /* keep_iterate: the cancelled iterate is the next start; the converged
+       grid it replaced is still what grid.get serves. */
+    cJSON_Delete(call_ok(cl, "patch.update", control_update(2.04)));
+    te.mode = E_CANCEL;
+    te.calls = 0;
+    te.cancel_sent = 0;
+    call_err(cl, "solve", parse("{\"keep_iterate\":true}"), ESG_RPC_CANCELLED, NULL);
+    ck_assert(te.cancel_sent);
+    kept = get_xyz(cl, "wing", 1, &I, &J);
+    ck_assert_int_eq(memcmp(kept, got, bytes), 0);
+    free(kept);
+    te.mode = E_OK;
+    res = call_ok(cl, "solve", NULL);
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "converged")));
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "warm")));
+    cJSON_Delete(res);
+    call_err(cl, "solve", parse("{\"keep_iterate\":1}"), ESG_RPC_INVALID_PARAMS, "keep_iterate");
+
+    free(got);
+    free(want);
+    free(good);
+    esg_client_destroy(&ref);
+    esg_client_destroy(&other);
+    esg_client_destroy(&cl);
+    esg_case_destroy(&c);
+    cJSON_Delete(root);
+}
+END_TEST
+
+typedef struct {
+    int n;
+    double level[256], levels[256], iteration[256], total[256], fraction[256];
+    int has_frozen;
+} prog_t;
+
+static void on_progress(void *ctx, const esg_msg_t *m)
+{
+    prog_t *p = ctx;
+    if (!m->method || strcmp(m->method, "progress") || p->n >= 256)
+        return;
+    p->level[p->n] = esg_client_num(m->params, "level");
+    p->levels[p->n] = esg_client_num(m->params, "levels");
+    p->iteration[p->n] = esg_client_num(m->params, "iteration");
+    p->total[p->n] = esg_client_num(m->params, "iterations_total");
+    p->fraction[p->n] = esg_client_num(m->params, "fraction");
+    p->has_frozen |= cJSON_GetObjectItemCaseSensitive(m->params, "frozen") != NULL;
+    p->n++;
+}
+
+START_TEST(progress_under_sequencing)
+{
+    /* T2 at 129x65 goes coarse to fine: every record names its level out of
+       the level count, the iteration within the level and in all, and a
+       fraction that never goes down and ends at 1. No automatic control:
+       no `frozen`. */
+    esg_client_t *cl = connect_to(ep_ipc);
+    char sid[64], tok[64];
+    open_session(cl, sid, tok);
+    prog_t pr = {0};
+    esg_client_on_notify(cl, on_progress, &pr);
+    cJSON *root = case_with_dims("examples/t2-p1.json", 129, 65);
+    cJSON *res = solve_case(cl, root);
+    int levels = (int)esg_client_num(res, "levels");
+    int iterations = (int)esg_client_num(res, "iterations");
+    int coarse = (int)esg_client_num(res, "coarse_iterations");
+    ck_assert_int_ge(levels, 2);
+    ck_assert_int_eq(pr.n, iterations + coarse);
+    for (int k = 0; k < pr.n; k++) {
+        ck_assert_int_eq((int)pr.levels[k], levels);
+        ck_assert(pr.level[k] >= 1 && pr.level[k] <= levels);
+        ck_assert_int_eq((int)pr.total[k], k + 1);
+        ck_assert(pr.fraction[k] >= 0 && pr.fraction[k] <= 1);
+        if (k) {
+            ck_assert(pr.level[k] >= pr.level[k - 1]);
+            ck_assert(pr.fraction[k] >= pr.fraction[k - 1]);
+            ck_assert(pr.iteration[k] ==
+                      (pr.level[k] == pr.level[k - 1] ? pr.iteration[k - 1] + 1 : 1));
+        }
+    }
+    ck_assert_int_eq((int)pr.level[0], 1);
+    ck_assert_int_eq((int)pr.level[pr.n - 1], levels);
+    ck_assert_int_eq((int)pr.iteration[pr.n - 1], iterations);
+    ck_assert_double_eq(pr.fraction[pr.n - 1], 1.0);
+    ck_assert(pr.fraction[0] < 0.5);
+    ck_assert(!pr.has_frozen);
+    cJSON_Delete(res);
+    cJSON_Delete(root);
+    /* With automatic control (t3-p1), `frozen` is there. */
+    pr = (prog_t){0};
+    cJSON_Delete(call_ok(cl, "session.close", NULL));
+    open_session(cl, sid, tok);
+    root = read_case("examples/t3-p1.json");
+    res = solve_case(cl, root);
+    ck_assert(pr.n > 0 && pr.has_frozen);
+    cJSON_Delete(res);
+    cJSON_Delete(root);
+    esg_client_destroy(&cl);
+}
+END_TEST
+
+START_TEST(remote_dims_change_goes_warm)
+{
+    /* A dims change keeps the warm start on a remote surface, as on builtin
+       and lattice ones: the interpolation is in (u, v), the worker evaluates. */
+    cJSON *root = read_case("examples/t2-p1.json");
+    esg_case_t *c = NULL;
+    cJSON *r2 = NULL;
+    esg_error_t e = {0};
+    ck_assert(esg_case_read("examples/t2-p1.json", &r2, &c, &e) == ESG_OK);
+    cJSON_Delete(r2);
+    test_engine_t te = {.surf = c->surf[0]};
+    esg_client_t *cl = connect_to(ep_ipc);
+    esg_client_on_request(cl, test_eval, &te);
+    char sid[64], tok[64];
+    open_session(cl, sid, tok);
+    double dom[4];
+    esg_surface_domain(te.surf, dom);
+    char def[512];
+    snprintf(def, sizeof def, REMOTE_DEF, dom[0], dom[1], dom[2], dom[3]);
+    cJSON *d = call_ok(cl, "surface.define", parse(def));
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(d, "ready")));
+    cJSON_Delete(d);
+    /* Defining it again re-binds it; the reply is the documented one. */
+    d = call_ok(cl, "surface.define", parse(def));
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(d, "rebound")));
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(d, "ready")));
+    ck_assert_str_eq(esg_client_str(d, "kind"), "remote");
+    double back[4];
+    ck_assert_int_eq(esg_json_get_doubles(cJSON_GetObjectItemCaseSensitive(d, "domain"), "domain",
+                                          back, 4, &e), ESG_OK);
+    ck_assert_int_eq(memcmp(back, dom, sizeof dom), 0);
+    cJSON_Delete(d);
+    esg_rpc_fault_t f = {0};
+    ck_assert_int_eq(esg_client_send_case(cl, root, CALL_TIMEOUT, &f), 0);
+    cJSON_Delete(call_ok(cl, "solve", NULL));
+    cJSON *u = call_ok(cl, "patch.update", parse("{\"name\":\"wing\",\"patch\":{\"dims\":[41,21]}}"));
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(u, "warm")));
+    cJSON_Delete(u);
+    cJSON *res = call_ok(cl, "solve", NULL);
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "warm")));
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "converged")));
+    cJSON_Delete(res);
+    esg_client_destroy(&cl);
+    esg_case_destroy(&c);
+    cJSON_Delete(root);
+}
+END_TEST
+
 /* ---- isolation, warm starts, export ---- */
 
 START_TEST(bad_requests_do_not_hurt_others)
@@ -1297,6 +1540,9 @@ static Suite *daemon_suite(void)
     tcase_add_test(tc, export_confined);
     tcase_add_test(tc, cli_and_engine_programs);
     tcase_add_test(tc, case_files_name_engine_surfaces);
+    tcase_add_test(tc, cancel_keeps_last_grid);
+    tcase_add_test(tc, progress_under_sequencing);
+    tcase_add_test(tc, remote_dims_change_goes_warm);
     tcase_add_test(tc, clean_shutdown_mid_solve);
     suite_add_tcase(s, tc);
     return s;

@@ -434,6 +434,12 @@ esg_status esg_patch_evaluate(esg_patch_t *p, esg_error_t *err)
 
 esg_status esg_patch_resample(esg_patch_t *self, const esg_patch_t *from, esg_error_t *err)
 {
+    esg_status st = esg_patch_resample_uv(self, from, err);
+    return st == ESG_OK ? esg_patch_evaluate(self, err) : st;
+}
+
+esg_status esg_patch_resample_uv(esg_patch_t *self, const esg_patch_t *from, esg_error_t *err)
+{
     if (self->surf != from->surf)
         return esg_error_set(err, ESG_EINVAL, "patch '%s': resample needs the same surface",
                              self->name);
@@ -455,5 +461,5 @@ esg_status esg_patch_resample(esg_patch_t *self, const esg_patch_t *from, esg_er
             }
         }
     }
-    return esg_patch_evaluate(self, err);
+    return ESG_OK;
 }

@@ -87,6 +87,10 @@ esg_status esg_patch_evaluate(esg_patch_t *self, esg_error_t *err);
 /* Interpolate the grid of `from` (same surface, any dims) onto `self`'s
    dims bilinearly in index space; used for warm starts after a dims change. */
 esg_status esg_patch_resample(esg_patch_t *self, const esg_patch_t *from, esg_error_t *err);
+/* The same without evaluating the surface (uv only; xyz and d18 are stale
+   until esg_patch_evaluate): the daemon's main thread cannot call a remote
+   engine, the solve's worker evaluates the warm start. */
+esg_status esg_patch_resample_uv(esg_patch_t *self, const esg_patch_t *from, esg_error_t *err);
 
 /* Nodes along side s (J for imin/imax, I for jmin/jmax), and the node
    index k of position t along side s (t increasing with j on imin/imax and
