@@ -54,10 +54,10 @@ static sample_t run_once(int wing, int N, int path)
         return s;
     esg_patch_t *p = esg_patch_new("p", surf, N, N, &err);
     const double u0 = wing ? 0.1 : -1, v0 = wing ? 0 : -1;
-    p->edge[ESG_IMIN] = (esg_edge_t){ESG_EDGE_ULINE, u0, 0, NULL};
-    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_ULINE, 1.0, 0, NULL};
-    p->edge[ESG_JMIN] = (esg_edge_t){ESG_EDGE_VLINE, v0, 0, NULL};
-    p->edge[ESG_JMAX] = (esg_edge_t){ESG_EDGE_VLINE, 1.0, 0, NULL};
+    p->edge[ESG_IMIN] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = u0};
+    p->edge[ESG_IMAX] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = 1.0};
+    p->edge[ESG_JMIN] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = v0};
+    p->edge[ESG_JMAX] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 1.0};
     if (!wing)
         p->autoctl = (esg_autoctl_t){1, 0.2, 0.5, 0.2, 0.5};
     esg_solve_result_t res;

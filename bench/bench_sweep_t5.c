@@ -21,10 +21,10 @@ static int run(const esg_surface_t *s, double C, double a)
         fprintf(stderr, "patch: %s\n", err.msg);
         return 1;
     }
-    p->edge[ESG_IMIN] = (esg_edge_t){ESG_EDGE_ULINE, -1.0, 0, NULL};
-    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_ULINE, 1.0, 0, NULL};
-    p->edge[ESG_JMIN] = (esg_edge_t){ESG_EDGE_VLINE, -1.0, 0, NULL};
-    p->edge[ESG_JMAX] = (esg_edge_t){ESG_EDGE_VLINE, 1.0, 0, NULL};
+    p->edge[ESG_IMIN] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = -1.0};
+    p->edge[ESG_IMAX] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = 1.0};
+    p->edge[ESG_JMIN] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = -1.0};
+    p->edge[ESG_JMAX] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 1.0};
     p->autoctl = (esg_autoctl_t){1, C, a, C, a};
     esg_solve_opts_t opt;
     esg_solve_opts_default(&opt);

@@ -34,10 +34,10 @@ static sample_t run_once(int I, int J, int exact)
     if (esg_builtin_new("wing_p1", NULL, NULL, 0, &surf, &err) != ESG_OK)
         return s;
     esg_patch_t *p = esg_patch_new("wing", surf, I, J, &err);
-    p->edge[ESG_IMIN] = (esg_edge_t){ESG_EDGE_ULINE, 0.1, 0, NULL};
-    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_ULINE, 1.0, 0, NULL};
-    p->edge[ESG_JMIN] = (esg_edge_t){ESG_EDGE_VLINE, 0.0, 0, NULL};
-    p->edge[ESG_JMAX] = (esg_edge_t){ESG_EDGE_VLINE, 1.0, 0, NULL};
+    p->edge[ESG_IMIN] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = 0.1};
+    p->edge[ESG_IMAX] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = 1.0};
+    p->edge[ESG_JMIN] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 0.0};
+    p->edge[ESG_JMAX] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 1.0};
     esg_solve_result_t res;
     esg_solve_opts_t opt;
     esg_solve_opts_default(&opt);

@@ -31,10 +31,10 @@ static sample_t run_once(int I, int J, int untangle)
         esg_builtin_new("wavy_plane", NULL, NULL, 0, &wavy, &err) != ESG_OK ||
         !(p = esg_patch_new("t4", saddle, I, J, &err)))
         goto out;
-    p->edge[ESG_IMIN] = (esg_edge_t){ESG_EDGE_ULINE, -3, 0, NULL};
-    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_INTERSECT, 0, 0, wavy};
-    p->edge[ESG_JMIN] = (esg_edge_t){ESG_EDGE_VLINE, -1, 0, NULL};
-    p->edge[ESG_JMAX] = (esg_edge_t){ESG_EDGE_VLINE, 1, 0, NULL};
+    p->edge[ESG_IMIN] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = -3};
+    p->edge[ESG_IMAX] = (esg_edge_t){.kind = ESG_EDGE_INTERSECT, .other = wavy};
+    p->edge[ESG_JMIN] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = -1};
+    p->edge[ESG_JMAX] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 1};
     esg_solve_opts_t opt;
     esg_solve_opts_default(&opt);
     opt.untangle = untangle;

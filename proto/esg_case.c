@@ -307,7 +307,7 @@ static esg_status decode_edge(const cJSON *obj, const char *path, const double d
                               const esg_surface_t *own, const lookup_t *lk, esg_edge_t *e,
                               esg_error_t *err)
 {
-    static const char *const keys[] = {"u", "v", "orthogonal", "intersect", NULL};
+    static const char *const keys[] = {"u", "v", "orthogonal", "intersect", "collapsed", NULL};
     esg_status st = esg_json_check_keys(obj, path, keys, err);
     if (st != ESG_OK)
         return st;
@@ -319,9 +319,15 @@ static esg_status decode_edge(const cJSON *obj, const char *path, const double d
                              "%s: needs exactly one of \"u\" (a u = c line), \"v\" (a v = d "
                              "line) or \"intersect\" (where the surface meets another)%s",
                              path, has_u + has_v + has_x ? ", got more" : "");
-    int orth = 0;
-    if ((st = esg_json_get_bool(obj, "orthogonal", path, 0, &orth, err)) != ESG_OK)
+    int orth = 0, coll = 0;
+    if ((st = esg_json_get_bool(obj, "orthogonal", path, 0, &orth, err)) != ESG_OK ||
+        (st = esg_json_get_bool(obj, "collapsed", path, 0, &coll, err)) != ESG_OK)
         return st;
+    if (coll && (has_x || orth))
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s.collapsed: %s", path,
+                             has_x ? "only a parameter line (\"u\" or \"v\") can be collapsed"
+                                   : "a collapsed side (one point) cannot be orthogonal");
     if (has_x) {
         const char *on = NULL;
         if ((st = esg_json_get_string(obj, "intersect", path, 1, ESG_NAME_MAX, &on, err)) !=
@@ -335,7 +341,7 @@ static esg_status decode_edge(const cJSON *obj, const char *path, const double d
                                  "%s.intersect: '%s' is the patch's own surface (an edge lies "
                                  "where it meets another one)",
                                  path, on);
-        *e = (esg_edge_t){ESG_EDGE_INTERSECT, 0, orth, other};
+        *e = (esg_edge_t){.kind = ESG_EDGE_INTERSECT, .orthogonal = orth, .other = other};
         return ESG_OK;
     }
     const char *key = has_u ? "u" : "v";
@@ -348,7 +354,7 @@ static esg_status decode_edge(const cJSON *obj, const char *path, const double d
                              "%s.%s: %.17g is outside the domain %s in [%.17g, %.17g] of "
                              "surface '%s'",
                              path, key, v, key, lim[0], lim[1], esg_surface_name(own));
-    *e = (esg_edge_t){has_u ? ESG_EDGE_ULINE : ESG_EDGE_VLINE, v, orth, NULL};
+    *e = (esg_edge_t){.kind = has_u ? ESG_EDGE_ULINE : ESG_EDGE_VLINE, .value = v, .orthogonal = orth, .collapsed = coll};
     return ESG_OK;
 }
 

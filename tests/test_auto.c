@@ -39,10 +39,10 @@ static esg_patch_t *make_patch(const esg_surface_t *s, int I, int J, double u0, 
     esg_error_t err = {0};
     esg_patch_t *p = esg_patch_new("p", s, I, J, &err);
     ck_assert_msg(p, "%s", err.msg);
-    p->edge[ESG_IMIN] = (esg_edge_t){ESG_EDGE_ULINE, u0, 0, NULL};
-    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_ULINE, u1, 0, NULL};
-    p->edge[ESG_JMIN] = (esg_edge_t){ESG_EDGE_VLINE, v0, 0, NULL};
-    p->edge[ESG_JMAX] = (esg_edge_t){ESG_EDGE_VLINE, v1, 0, NULL};
+    p->edge[ESG_IMIN] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = u0};
+    p->edge[ESG_IMAX] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = u1};
+    p->edge[ESG_JMIN] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = v0};
+    p->edge[ESG_JMAX] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = v1};
     p->autoctl = (esg_autoctl_t){1, C, a, C, a};
     ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
     return p;

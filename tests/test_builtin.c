@@ -236,7 +236,8 @@ START_TEST(test_registry)
 {
     const char *expect[] = {"plane", "distorted_plane", "polar_plane", "wing_p1", "wing_p2",
                             "saddle", "wavy_plane", "monkey_saddle",
-                            "monkey_saddle_reparam", "sphere", "hyperboloid", "mobius",
+                            "monkey_saddle_reparam", "sphere", "sphere_warped", "hyperboloid",
+                            "mobius",
                             "cylinder", "torus"};
     size_t n = sizeof expect / sizeof expect[0];
     ck_assert_uint_eq(esg_builtin_count(), n);
@@ -355,6 +356,17 @@ START_TEST(test_reparam_consistency)
         }
     esg_surface_destroy(&m);
     esg_surface_destroy(&mr);
+    /* sphere_warped(u, v) = sphere(u + a sin 4u, v + b sin 2v), a = 0.1, b = 0.2 */
+    esg_surface_t *sp = make("sphere", NULL, 0), *sw = make("sphere_warped", NULL, 0);
+    for (double u = -1.5; u < 1.6; u += 0.3)
+        for (double v = -6; v < 6.2; v += 0.7) {
+            double o1[ESG_EVAL_STRIDE], o2[ESG_EVAL_STRIDE];
+            eval1(sw, u, v, o1);
+            eval1(sp, u + 0.1 * sin(4 * u), v + 0.2 * sin(2 * v), o2);
+            ck_assert(dist3(o1, o2) < 1e-15);
+        }
+    esg_surface_destroy(&sp);
+    esg_surface_destroy(&sw);
 }
 END_TEST
 
@@ -377,6 +389,8 @@ START_TEST(test_ranges)
     expect_reject("torus", t1, 2, "'r'");
     esg_param_t t2[2] = {{"R", 1}, {"r", 1.5}};
     expect_reject("torus", t2, 2, "'r'");
+    esg_param_t sw1[1] = {{"a", 0.3}};
+    expect_reject("sphere_warped", sw1, 1, "'a'");
     esg_param_t t3[1] = {{"r", 2}};   /* default R = 2 */
     expect_reject("torus", t3, 1, "'r'");
     esg_param_t t4[1] = {{"R", -1}};

@@ -100,6 +100,7 @@ END_TEST
 
 /* A valid case; the table below breaks one thing at a time. */
 #define SURF "{\"name\": \"s\", \"kind\": \"builtin\", \"builtin\": \"distorted_plane\"}"
+#define SURF_W2 SURF ", {\"name\": \"w\", \"kind\": \"builtin\", \"builtin\": \"plane\"}"
 #define EDGES "{\"imin\": {\"u\": 0}, \"imax\": {\"u\": 1}, \"jmin\": {\"v\": 0}, \"jmax\": {\"v\": 1}}"
 #define PATCH_(extra) \
     "{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"edges\": " EDGES extra "}"
@@ -491,6 +492,18 @@ static const bad_case_t bad[] = {
      ESG_EINVAL, "shared_edges[0].b: patch 'p' can share an edge with itself only between "
                  "opposite sides (imin with imax, jmin with jmax: a periodic side), not imin "
                  "with jmax"},
+    {"collapsed intersection",
+     CASE_(SURF_W2, "{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"edges\": "
+                    "{\"imin\": {\"u\": 0}, \"imax\": {\"intersect\": \"w\", \"collapsed\": "
+                    "true}, \"jmin\": {\"v\": 0}, \"jmax\": {\"v\": 1}}}", ""),
+     ESG_EINVAL, "patches[0].edges.imax.collapsed: only a parameter line (\"u\" or \"v\") can be "
+                 "collapsed"},
+    {"collapsed orthogonal",
+     CASE_(SURF, "{\"name\": \"p\", \"surface\": \"s\", \"dims\": [21, 17], \"edges\": "
+                 "{\"imin\": {\"u\": 0}, \"imax\": {\"u\": 1}, \"jmin\": {\"v\": 0}, "
+                 "\"jmax\": {\"v\": 1, \"collapsed\": true, \"orthogonal\": true}}}", ""),
+     ESG_EINVAL, "patches[0].edges.jmax.collapsed: a collapsed side (one point) cannot be "
+                 "orthogonal"},
     {"shared edge same edge",
      CASE_(SURF, PATCH_(""), ", \"shared_edges\": [{\"a\": {\"patch\": \"p\", \"edge\": \"imin\"}, "
                              "\"b\": {\"patch\": \"p\", \"edge\": \"imin\"}}]"),

@@ -562,6 +562,35 @@ START_TEST(cylinder_ogrid)
 }
 END_TEST
 
+/* A quarter of the spherical cap above 45 degrees with the pole as a
+   collapsed side, in the usual angles and in sphere_warped (both singular
+   at the pole): no folded cell, and the two grids agree. */
+START_TEST(cap_pole)
+{
+    char dir[512];
+    cJSON *rep = run_example("cap-pole", dir, sizeof dir);
+    block_t a = get_block(rep, 0), b = get_block(rep, 1);
+    double d = 0, pole = 0;
+    for (int j = 0; j < a.J; j++)
+        for (int i = 0; i < a.I; i++)
+            d = fmax(d, dist3(node(&a, i, j), node(&b, i, j)));
+    for (int i = 0; i < a.I; i++)
+        pole = fmax(pole, fmax(dist3(node(&a, i, a.J - 1), (double[3]){0, 0, 1}),
+                               dist3(node(&b, i, b.J - 1), (double[3]){0, 0, 1})));
+    printf("examples/cap-pole: %d iterations, the two parameterizations %.3g apart, pole nodes "
+           "within %.3g of it, folded %.0f + %.0f\n",
+           (int)num(rep, "iterations"), d, pole, num(a.quality, "folded"),
+           num(b.quality, "folded"));
+    ck_assert_double_lt(d, 1e-9);
+    ck_assert_double_lt(pole, 1e-15);
+    ck_assert(num(a.quality, "folded") == 0 && num(b.quality, "folded") == 0);
+    check_outputs(dir, rep);
+    free(a.xyz);
+    free(b.xyz);
+    cJSON_Delete(rep);
+}
+END_TEST
+
 /* A plane with a curved edge (the circle of radius 3 about (0,-1.5), from
    a cylinder) and orthogonality along it: the grid line leaving each inner
    node of jmax is at 90 +- 0.5 degrees to the circle's exact tangent. */
@@ -693,6 +722,7 @@ static Suite *suite(void)
     tcase_add_test(tc, t9_wing_fuselage);
     tcase_add_test(tc, split_saddle_equals_single_block);
     tcase_add_test(tc, cylinder_ogrid);
+    tcase_add_test(tc, cap_pole);
     tcase_add_test(tc, orthogonal_curved_edge);
     tcase_add_test(tc, t9_through_the_daemon);
     suite_add_tcase(s, tc);

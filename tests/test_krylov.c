@@ -50,8 +50,8 @@ static esg_surface_t *builtin(const char *name, const esg_param_t *par, size_t n
     return s;
 }
 
-static esg_edge_t uline(double c) { return (esg_edge_t){ESG_EDGE_ULINE, c, 0, NULL}; }
-static esg_edge_t vline(double d) { return (esg_edge_t){ESG_EDGE_VLINE, d, 0, NULL}; }
+static esg_edge_t uline(double c) { return (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = c}; }
+static esg_edge_t vline(double d) { return (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = d}; }
 
 /* A parameter-line patch; automatic control when C > 0. TFI not done. */
 static esg_patch_t *make_patch(const char *name, const esg_surface_t *s, int I, int J, double u0,

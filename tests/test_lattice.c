@@ -317,10 +317,10 @@ static esg_patch_t *t3_solved(const esg_surface_t *s)
     esg_error_t err = {0};
     esg_patch_t *p = esg_patch_new("p", s, 33, 17, &err);
     ck_assert_msg(p, "%s", err.msg);
-    p->edge[ESG_IMIN] = (esg_edge_t){ESG_EDGE_ULINE, 0.1, 0, NULL};
-    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_ULINE, 1, 0, NULL};
-    p->edge[ESG_JMIN] = (esg_edge_t){ESG_EDGE_VLINE, 0, 0, NULL};
-    p->edge[ESG_JMAX] = (esg_edge_t){ESG_EDGE_VLINE, 1, 0, NULL};
+    p->edge[ESG_IMIN] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = 0.1};
+    p->edge[ESG_IMAX] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = 1};
+    p->edge[ESG_JMIN] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 0};
+    p->edge[ESG_JMAX] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 1};
     p->autoctl = (esg_autoctl_t){1, 0.2, 0.5, 0.2, 0.5};
     ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
     esg_solve_opts_t opt;

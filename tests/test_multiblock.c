@@ -33,9 +33,9 @@ static esg_surface_t *plane(const char *as, const double o[3], const double a[3]
     return builtin("plane", as, par, 13);
 }
 
-static esg_edge_t uline(double c) { return (esg_edge_t){ESG_EDGE_ULINE, c, 0, NULL}; }
-static esg_edge_t vline(double d) { return (esg_edge_t){ESG_EDGE_VLINE, d, 0, NULL}; }
-static esg_edge_t cut(const esg_surface_t *o) { return (esg_edge_t){ESG_EDGE_INTERSECT, 0, 0, o}; }
+static esg_edge_t uline(double c) { return (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = c}; }
+static esg_edge_t vline(double d) { return (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = d}; }
+static esg_edge_t cut(const esg_surface_t *o) { return (esg_edge_t){.kind = ESG_EDGE_INTERSECT, .other = o}; }
 
 static esg_solve_result_t solve_n(esg_patch_t **p, size_t np, const esg_shared_t *sh,
                                   size_t nsh)
@@ -1206,6 +1206,121 @@ START_TEST(periodic_errors)
 }
 END_TEST
 
+/* ---- collapsed sides (METHOD §9) ------------------------------------ */
+
+/* A quarter of the spherical cap above 45 degrees: meridians v = 0 and
+   v = pi/2, the 45-degree circle, and the pole u = pi/2 as a collapsed jmax,
+   on `s` (the usual angles or sphere_warped, which has the same lines). */
+static esg_patch_t *cap_sector(const esg_surface_t *s, int I, int J, double pole)
+{
+    esg_error_t err = {0};
+    esg_patch_t *p = esg_patch_new("cap", s, I, J, &err);
+    ck_assert_msg(p, "%s", err.msg);
+    p->edge[ESG_IMIN] = vline(0), p->edge[ESG_IMAX] = vline(M_PI / 2);
+    p->edge[ESG_JMIN] = uline(M_PI / 4), p->edge[ESG_JMAX] = uline(pole);
+    p->edge[ESG_JMAX].collapsed = 1;
+    esg_status st = esg_patch_init_tfi(p, &err);
+    if (st != ESG_OK) {
+        printf("bad definition: %s\n", err.msg);
+        ck_assert_msg(strstr(err.msg, "patch 'cap': edge jmax is collapsed but its nodes are not "
+                                      "one point: node 2 is 0.00694 from node 1"),
+                      "%s", err.msg);
+        esg_patch_destroy(&p);
+    }
+    return p;
+}
+
+/* A triangle of the plane z = 0 with its tip at (0,1) a collapsed jmax: the
+   tip is a regular point of `s` (the plane or T0's distorted plane), where
+   jmax (v = 1) meets imin (u = 0) and imax (the line x + y = 1). */
+static esg_patch_t *triangle(const esg_surface_t *s, const esg_surface_t *cutter, int n)
+{
+    esg_error_t err = {0};
+    esg_patch_t *p = esg_patch_new("tri", s, n, n, &err);
+    ck_assert_msg(p, "%s", err.msg);
+    p->edge[ESG_IMIN] = uline(0), p->edge[ESG_IMAX] = cut(cutter);
+    p->edge[ESG_JMIN] = vline(0), p->edge[ESG_JMAX] = vline(1);
+    p->edge[ESG_JMAX].collapsed = 1;
+    p->corner_guess[1][0] = 0.9, p->corner_guess[1][1] = 0;    /* (1,0) */
+    p->corner_guess[3][0] = 0.0, p->corner_guess[3][1] = 1;    /* (0,1) */
+    ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
+    return p;
+}
+
+START_TEST(collapsed_sides)
+{
+    /* the pole, in two parameterizations singular there */
+    esg_surface_t *sp = builtin("sphere", NULL, NULL, 0), *sw = builtin("sphere_warped", NULL, NULL, 0);
+    esg_patch_t *a = cap_sector(sp, 17, 13, M_PI / 2), *b = cap_sector(sw, 17, 13, M_PI / 2);
+    const double d0 = esg_grid_distance(a, b);
+    esg_solve_result_t ra = solve_n(&a, 1, NULL, 0), rb = solve_n(&b, 1, NULL, 0);
+    esg_quality_t qa, qb;
+    esg_quality_compute(a, &qa);
+    esg_quality_compute(b, &qb);
+    const double d = esg_grid_distance(a, b);
+    double pole = 0;
+    for (int i = 0; i < a->I; i++)
+        pole = fmax(pole, dist3(a->xyz + 3 * (i + a->I * (a->J - 1)), (double[3]){0, 0, 1}));
+    printf("cap with a collapsed pole, 17x13, two parameterizations: %d and %d iterations, "
+           "folded %zu and %zu, grids %.3g apart (TFI %.3g), pole nodes within %.3g of it\n",
+           ra.iterations, rb.iterations, qa.folded, qb.folded, d, d0, pole);
+    ck_assert_double_gt(d0, 1e-2);
+    ck_assert_double_lt(d, 1e-9);
+    ck_assert(qa.folded == 0 && qb.folded == 0);
+    ck_assert_double_lt(pole, 1e-15);
+    esg_solve_result_free(&ra);
+    esg_solve_result_free(&rb);
+    esg_patch_destroy(&a);
+    esg_patch_destroy(&b);
+    /* a side that is not one point */
+    ck_assert_ptr_null(cap_sector(sp, 17, 13, 1.5));
+    esg_surface_destroy(&sp);
+    esg_surface_destroy(&sw);
+
+    /* a tip where the surface is regular */
+    esg_surface_t *pl = plane("pl", (double[3]){0, 0, 0}, (double[3]){1, 0, 0},
+                              (double[3]){0, 1, 0}, -1, 2);
+    esg_surface_t *dp = builtin("distorted_plane", NULL, NULL, 0);
+    esg_surface_t *cutter = plane("x+y=1", (double[3]){1, 0, 0}, (double[3]){-1, 1, 0},
+                                  (double[3]){0, 0, 1}, -3, 3);
+    esg_patch_t *t1 = triangle(pl, cutter, 13), *t2 = triangle(dp, cutter, 13);
+    const double e0 = esg_grid_distance(t1, t2);
+    esg_solve_result_t r1 = solve_n(&t1, 1, NULL, 0), r2 = solve_n(&t2, 1, NULL, 0);
+    esg_quality_compute(t1, &qa);
+    esg_quality_compute(t2, &qb);
+    const double e = esg_grid_distance(t1, t2);
+    printf("triangle with a collapsed tip, 13x13, plane and distorted plane: %d and %d "
+           "iterations, folded %zu and %zu, grids %.3g apart (TFI %.3g)\n",
+           r1.iterations, r2.iterations, qa.folded, qb.folded, e, e0);
+    ck_assert_double_gt(e0, 1e-2);
+    ck_assert_double_lt(e, 1e-9);
+    ck_assert(qa.folded == 0 && qb.folded == 0);
+    esg_solve_result_free(&r1);
+    esg_solve_result_free(&r2);
+    esg_patch_destroy(&t1);
+    esg_patch_destroy(&t2);
+    esg_surface_destroy(&pl);
+    esg_surface_destroy(&dp);
+    esg_surface_destroy(&cutter);
+}
+END_TEST
+
+START_TEST(jacobian_collapsed)
+{
+    esg_surface_t *sw = builtin("sphere_warped", NULL, NULL, 0);
+    esg_patch_t *a = cap_sector(sw, 6, 5, M_PI / 2);
+    for (size_t k = 0; k < 30; k++) {
+        a->f[k] = a->fman[k] = 1 + 0.03 * (double)k;
+        a->g[k] = a->gman[k] = 1.2 - 0.01 * (double)k;
+    }
+    double e = jacobian_error(&a, 1, NULL, 0);
+    printf("Jacobian vs FD, cap with a collapsed pole: %.2e\n", e);
+    ck_assert_double_lt(e, 1e-6);
+    esg_patch_destroy(&a);
+    esg_surface_destroy(&sw);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *su = suite_create("multiblock");
@@ -1232,6 +1347,8 @@ static Suite *suite(void)
     tcase_add_test(tc, periodic_cylinder);
     tcase_add_test(tc, jacobian_periodic);
     tcase_add_test(tc, periodic_errors);
+    tcase_add_test(tc, collapsed_sides);
+    tcase_add_test(tc, jacobian_collapsed);
     suite_add_tcase(su, tc);
     return su;
 }

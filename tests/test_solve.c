@@ -19,10 +19,10 @@ static esg_patch_t *make_patch(const esg_surface_t *s, int I, int J, double u0, 
     esg_error_t err = {0};
     esg_patch_t *p = esg_patch_new("p", s, I, J, &err);
     ck_assert_msg(p, "%s", err.msg);
-    p->edge[ESG_IMIN] = (esg_edge_t){ESG_EDGE_ULINE, u0, 0, NULL};
-    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_ULINE, u1, 0, NULL};
-    p->edge[ESG_JMIN] = (esg_edge_t){ESG_EDGE_VLINE, v0, 0, NULL};
-    p->edge[ESG_JMAX] = (esg_edge_t){ESG_EDGE_VLINE, v1, 0, NULL};
+    p->edge[ESG_IMIN] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = u0};
+    p->edge[ESG_IMAX] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = u1};
+    p->edge[ESG_JMIN] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = v0};
+    p->edge[ESG_JMAX] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = v1};
     ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
     return p;
 }
@@ -341,13 +341,13 @@ START_TEST(bad_definitions)
     ck_assert_ptr_null(esg_patch_new("p", s, 2, 5, &err));
     ck_assert_ptr_nonnull(strstr(err.msg, "dims"));
     esg_patch_t *p = esg_patch_new("p", s, 5, 5, &err);
-    p->edge[ESG_IMIN] = (esg_edge_t){ESG_EDGE_ULINE, 0, 0, NULL};
-    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_ULINE, 1.5, 0, NULL};
-    p->edge[ESG_JMIN] = (esg_edge_t){ESG_EDGE_VLINE, 0, 0, NULL};
-    p->edge[ESG_JMAX] = (esg_edge_t){ESG_EDGE_VLINE, 1, 0, NULL};
+    p->edge[ESG_IMIN] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = 0};
+    p->edge[ESG_IMAX] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = 1.5};
+    p->edge[ESG_JMIN] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 0};
+    p->edge[ESG_JMAX] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 1};
     ck_assert_int_eq(esg_patch_init_tfi(p, &err), ESG_EDOMAIN);
     ck_assert_ptr_nonnull(strstr(err.msg, "imax"));
-    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_VLINE, 1, 0, NULL};
+    p->edge[ESG_IMAX] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 1};
     ck_assert_int_eq(esg_patch_init_tfi(p, &err), ESG_EINVAL);
     ck_assert_int_eq(esg_patch_set_control_box(p, 0, 9, 0, 1, 2, 1, &err), ESG_EINVAL);
     ck_assert_int_eq(esg_patch_set_control_box(p, 0, 1, 0, 1, NAN, 1, &err), ESG_EINVAL);
@@ -358,10 +358,10 @@ START_TEST(bad_definitions)
     /* a pole of the sphere is a degenerate point: named node */
     esg_surface_t *sp = builtin("sphere", NULL, 0);
     p = esg_patch_new("cap", sp, 5, 5, &err);
-    p->edge[ESG_IMIN] = (esg_edge_t){ESG_EDGE_ULINE, 1.0, 0, NULL};
-    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_ULINE, M_PI / 2, 0, NULL};
-    p->edge[ESG_JMIN] = (esg_edge_t){ESG_EDGE_VLINE, 0, 0, NULL};
-    p->edge[ESG_JMAX] = (esg_edge_t){ESG_EDGE_VLINE, 1, 0, NULL};
+    p->edge[ESG_IMIN] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = 1.0};
+    p->edge[ESG_IMAX] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = M_PI / 2};
+    p->edge[ESG_JMIN] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 0};
+    p->edge[ESG_JMAX] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 1};
     ck_assert_int_eq(esg_patch_init_tfi(p, &err), ESG_EDEGENERATE);
     ck_assert_ptr_nonnull(strstr(err.msg, "node (i=5"));
     esg_patch_destroy(&p);

@@ -176,14 +176,10 @@ static void ev_monkey_saddle(const double *p, double u, double v, double *o)
     set3(o + ESG_RVV, 0, 0, -6 * u);
 }
 
-/* The monkey saddle through u = (p+p^3)/2, v = (3q+q^3)/4; u depends on p
-   only and v on q only, so r_pp = ruu u'^2 + ru u'', r_pq = ruv u' v'. */
-static void ev_monkey_saddle_reparam(const double *p, double pp, double qq, double *o)
+/* o = b through a separable change of parameters u(p), v(q) with
+   derivatives u1, u2 and v1, v2: r_pp = ruu u'^2 + ru u'', r_pq = ruv u' v'. */
+static void separable(const double *b, double u1, double u2, double v1, double v2, double *o)
 {
-    double u = 0.5 * (pp + pp * pp * pp), u1 = 0.5 * (1 + 3 * pp * pp), u2 = 3 * pp;
-    double v = 0.25 * (3 * qq + qq * qq * qq), v1 = 0.75 * (1 + qq * qq), v2 = 1.5 * qq;
-    double b[ESG_EVAL_STRIDE];
-    ev_monkey_saddle(p, u, v, b);
     for (int c = 0; c < 3; c++) {
         o[ESG_R + c] = b[ESG_R + c];
         o[ESG_RU + c] = b[ESG_RU + c] * u1;
@@ -192,6 +188,30 @@ static void ev_monkey_saddle_reparam(const double *p, double pp, double qq, doub
         o[ESG_RUV + c] = b[ESG_RUV + c] * u1 * v1;
         o[ESG_RVV + c] = b[ESG_RVV + c] * v1 * v1 + b[ESG_RV + c] * v2;
     }
+}
+
+/* The monkey saddle through u = (p+p^3)/2, v = (3q+q^3)/4. */
+static void ev_monkey_saddle_reparam(const double *p, double pp, double qq, double *o)
+{
+    double u = 0.5 * (pp + pp * pp * pp), u1 = 0.5 * (1 + 3 * pp * pp), u2 = 3 * pp;
+    double v = 0.25 * (3 * qq + qq * qq * qq), v1 = 0.75 * (1 + qq * qq), v2 = 1.5 * qq;
+    double b[ESG_EVAL_STRIDE];
+    ev_monkey_saddle(p, u, v, b);
+    separable(b, u1, u2, v1, v2, o);
+}
+
+static void ev_sphere(const double *p, double u, double v, double *o);
+
+/* p: R, a, b. The sphere at latitude u + a sin 4u, longitude v + b sin 2v:
+   the same lines u = 0, +-pi/4, +-pi/2 and v = k pi/2 as the usual angles,
+   points in between moved. */
+static void ev_sphere_warped(const double *p, double u, double v, double *o)
+{
+    const double a = p[1], bb = p[2];
+    double b[ESG_EVAL_STRIDE];
+    ev_sphere(p, u + a * sin(4 * u), v + bb * sin(2 * v), b);
+    separable(b, 1 + 4 * a * cos(4 * u), -16 * a * sin(4 * u), 1 + 2 * bb * cos(2 * v),
+              -4 * bb * sin(2 * v), o);
 }
 
 /* p: R. u latitude, v longitude. */
@@ -329,6 +349,18 @@ static esg_status ck_radius(const char *name, const double *p, const double dom[
     return ESG_OK;
 }
 
+static esg_status ck_sphere_warped(const char *name, const double *p, const double dom[4],
+                                   esg_error_t *err)
+{
+    esg_status st = ck_radius(name, p, dom, err);
+    if (st == ESG_OK && !(fabs(p[1]) < 0.25 && fabs(p[2]) < 0.5))
+        return esg_error_set(err, ESG_EINVAL,
+                             "builtin '%s': parameters 'a' = %g and 'b' = %g must satisfy "
+                             "|a| < 1/4 and |b| < 1/2 (a monotone map)",
+                             name, p[1], p[2]);
+    return st;
+}
+
 static esg_status ck_plane(const char *name, const double *p, const double dom[4],
                            esg_error_t *err)
 {
@@ -406,6 +438,11 @@ static const builtin_t table[] = {
     {{"sphere", "r = R (cos u cos v, cos u sin v, sin u)", {-PI / 2, PI / 2, -2 * PI, 2 * PI},
       1, {"R"}, {1}},
      ev_sphere, ck_radius},
+    {{"sphere_warped",
+      "the sphere at latitude u + a sin 4u, longitude v + b sin 2v (the lines u = k pi/4, "
+      "v = k pi/2 as on sphere)",
+      {-PI / 2, PI / 2, -2 * PI, 2 * PI}, 3, {"R", "a", "b"}, {1, 0.1, 0.2}},
+     ev_sphere_warped, ck_sphere_warped},
     {{"hyperboloid", "r = (cosh v cos u, cosh v sin u, sinh v)", {-2 * PI, 2 * PI, -2, 2}, 0,
       {0}, {0}},
      ev_hyperboloid, NULL},

@@ -154,7 +154,9 @@ void esg_control_update(esg_patch_t *self)
             double Txi[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
             double Teta[3] = {d[0] - c[0], d[1] - c[1], d[2] - c[2]};
             frame_t fr;
-            if (frame_build(self->d18 + 18 * k, &fr)) {
+            /* at a collapsed side (a pole) the frame of the parameterization
+               is degenerate: no curvature is taken there */
+            if (!esg_patch_node_collapsed(self, k) && frame_build(self->d18 + 18 * k, &fr)) {
                 self->f[k] = fabs(frame_kappa(&fr, Txi));
                 self->g[k] = fabs(frame_kappa(&fr, Teta));
             } else {

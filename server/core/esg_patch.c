@@ -107,6 +107,47 @@ esg_status esg_patch_set_control_box(esg_patch_t *p, int i0, int i1, int j0, int
     return ESG_OK;
 }
 
+int esg_patch_node_collapsed(const esg_patch_t *p, size_t k)
+{
+    const size_t I = (size_t)p->I, i = k % I, j = k / I;
+    return (p->edge[ESG_IMIN].collapsed && i == 0) ||
+           (p->edge[ESG_IMAX].collapsed && i == I - 1) ||
+           (p->edge[ESG_JMIN].collapsed && j == 0) ||
+           (p->edge[ESG_JMAX].collapsed && j == (size_t)p->J - 1);
+}
+
+/* A collapsed side's nodes, placed between its corners, must be one point
+   (to 1e-9 of the patch's extent): a pole of the parameterization, or two
+   corners that coincide. */
+static esg_status check_collapsed(const esg_patch_t *p, esg_error_t *err)
+{
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    const size_t n = (size_t)p->I * (size_t)p->J;
+    for (size_t k = 0; k < n; k++)
+        for (int x = 0; x < 3; x++) {
+            lo[x] = fmin(lo[x], p->xyz[3 * k + x]);
+            hi[x] = fmax(hi[x], p->xyz[3 * k + x]);
+        }
+    const double ext = fmax(hi[0] - lo[0], fmax(hi[1] - lo[1], hi[2] - lo[2]));
+    for (int s = 0; s < 4; s++) {
+        if (!p->edge[s].collapsed)
+            continue;
+        const double *x0 = p->xyz + 3 * esg_patch_side_node(p, s, 0, 0);
+        const int m = esg_patch_side_nodes(p, s);
+        for (int t = 1; t < m; t++) {
+            const double *x = p->xyz + 3 * esg_patch_side_node(p, s, t, 0);
+            const double d = sqrt((x[0] - x0[0]) * (x[0] - x0[0]) + (x[1] - x0[1]) * (x[1] - x0[1]) +
+                                  (x[2] - x0[2]) * (x[2] - x0[2]));
+            if (!(d <= 1e-9 * ext))
+                return esg_error_set(err, ESG_EINVAL,
+                                     "patch '%s': edge %s is collapsed but its nodes are not one "
+                                     "point: node %d is %.3g from node 1",
+                                     p->name, esg_edge_side_name(s), t + 1, d);
+        }
+    }
+    return ESG_OK;
+}
+
 int esg_patch_side_nodes(const esg_patch_t *p, int s)
 {
     return s == ESG_IMIN || s == ESG_IMAX ? p->J : p->I;
@@ -301,6 +342,11 @@ esg_status esg_patch_init_tfi(esg_patch_t *p, esg_error_t *err)
                                      "patch '%s': edge %s: an intersection needs the other "
                                      "surface",
                                      p->name, esg_edge_side_name(s));
+            if (e->collapsed)
+                return esg_error_set(err, ESG_EINVAL,
+                                     "patch '%s': edge %s: only a parameter line can be "
+                                     "collapsed",
+                                     p->name, esg_edge_side_name(s));
             const int n = esg_patch_side_nodes(p, s);
             if (!p->uv2[s] && !(p->uv2[s] = calloc(2 * (size_t)n, sizeof(double))))
                 return esg_error_set(err, ESG_ENOMEM, "patch '%s': out of memory", p->name);
@@ -311,6 +357,12 @@ esg_status esg_patch_init_tfi(esg_patch_t *p, esg_error_t *err)
         if (e->kind != ESG_EDGE_ULINE && e->kind != ESG_EDGE_VLINE)
             return esg_error_set(err, ESG_EINVAL, "patch '%s': edge %s: unknown edge kind",
                                  p->name, esg_edge_side_name(s));
+        if (e->collapsed && (p->edge[s ^ 1].collapsed || e->orthogonal))
+            return esg_error_set(err, ESG_EINVAL,
+                                 "patch '%s': edge %s: a collapsed side %s", p->name,
+                                 esg_edge_side_name(s),
+                                 e->orthogonal ? "has no direction to be orthogonal to"
+                                               : "cannot face another collapsed side");
         const double *lim = e->kind == ESG_EDGE_ULINE ? dom : dom + 2;
         if (!isfinite(e->value) || e->value < lim[0] || e->value > lim[1])
             return esg_error_set(err, ESG_EDOMAIN,
@@ -391,7 +443,8 @@ esg_status esg_patch_init_tfi(esg_patch_t *p, esg_error_t *err)
         }
         free(tmp);
     }
-    return esg_patch_fill_interior(p, err);
+    esg_status st = esg_patch_fill_interior(p, err);
+    return st == ESG_OK ? check_collapsed(p, err) : st;
 }
 
 esg_status esg_patch_evaluate(esg_patch_t *p, esg_error_t *err)
@@ -411,7 +464,8 @@ esg_status esg_patch_evaluate(esg_patch_t *p, esg_error_t *err)
         double a = sqrt(ru[0] * ru[0] + ru[1] * ru[1] + ru[2] * ru[2]);
         double b = sqrt(rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]);
         double c = sqrt(nx * nx + ny * ny + nz * nz);
-        if (!(c > 1e-12 * fmax(a, b) * fmax(a, b)))
+        /* a collapsed side may be a pole of the parameterization */
+        if (!(c > 1e-12 * fmax(a, b) * fmax(a, b)) && !esg_patch_node_collapsed(p, k))
             return esg_error_set(err, ESG_EDEGENERATE,
                                  "patch '%s': node (i=%zu, j=%zu) at (u=%.17g, v=%.17g): "
                                  "the surface '%s' is degenerate there (|ru x rv| = %.3g)",

@@ -20,6 +20,8 @@ typedef struct {
     double value;                 /* c of u = c, or d of v = d                 */
     int orthogonal;               /* 1: t.(r_2 - r_1) = 0 replaces spacing     */
     const esg_surface_t *other;   /* ESG_EDGE_INTERSECT: the other surface     */
+    int collapsed;                /* 1: all the side's nodes are one point (a  */
+                                  /* pole, a tip), held (METHOD §9)            */
 } esg_edge_t;
 
 /* Automatic control (METHOD §4): f = 1 + C |kappa l|^a per direction. */
@@ -101,6 +103,9 @@ size_t esg_patch_side_node(const esg_patch_t *self, int s, int t, int depth);
 /* Refill the interior nodes by TFI from the current edge nodes, and
    re-evaluate. */
 esg_status esg_patch_fill_interior(esg_patch_t *self, esg_error_t *err);
+
+/* Does node k lie on a collapsed side (esg_edge_t.collapsed)? */
+int esg_patch_node_collapsed(const esg_patch_t *self, size_t k);
 
 /* Name of edge side s (0..3): "imin", "imax", "jmin", "jmax". */
 const char *esg_edge_side_name(int s);

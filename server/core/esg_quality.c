@@ -70,6 +70,7 @@ void esg_quality_compute(const esg_patch_t *p, esg_quality_t *q)
     q->area_max = 0.0;
     q->aspect_max = 1.0;
     double orth_sq = 0.0;
+    size_t orth_n = 0;
 
     /* orientation: a patch whose (xi, eta) runs clockwise about the normal
        is as good as one that runs counter-clockwise (blocks of a multi-block
@@ -98,11 +99,15 @@ void esg_quality_compute(const esg_patch_t *p, esg_quality_t *q)
             sub3(r01, r00, es0);
             sub3(r11, r10, es1);
 
+            /* a corner on a collapsed side (a pole, a tip) is the apex of a
+               triangle: zero Jacobian by construction, no angle (METHOD §9) */
+            const int deg[4] = {esg_patch_node_collapsed(p, k00), esg_patch_node_collapsed(p, k10),
+                                esg_patch_node_collapsed(p, k11), esg_patch_node_collapsed(p, k01)};
             /* folding: one-sided edge vectors, both pointing to increasing index */
-            int folded = sg * corner_jacobian(p->d18, k00, xs0, es0) <= 0.0
-                      || sg * corner_jacobian(p->d18, k10, xs0, es1) <= 0.0
-                      || sg * corner_jacobian(p->d18, k11, xs1, es1) <= 0.0
-                      || sg * corner_jacobian(p->d18, k01, xs1, es0) <= 0.0;
+            int folded = (!deg[0] && sg * corner_jacobian(p->d18, k00, xs0, es0) <= 0.0)
+                      || (!deg[1] && sg * corner_jacobian(p->d18, k10, xs0, es1) <= 0.0)
+                      || (!deg[2] && sg * corner_jacobian(p->d18, k11, xs1, es1) <= 0.0)
+                      || (!deg[3] && sg * corner_jacobian(p->d18, k01, xs1, es0) <= 0.0);
             q->folded += (size_t)folded;
 
             /* area: triangles (00,10,11) + (00,11,01), split along the 00-11 diagonal */
@@ -122,9 +127,12 @@ void esg_quality_compute(const esg_patch_t *p, esg_quality_t *q)
                 fabs(angle_deg(xs1, es1) - 90.0), fabs(angle_deg(xs1, es0) - 90.0),
             };
             for (int c = 0; c < 4; c++) {
+                if (deg[c])
+                    continue;
                 if (orth[c] > q->orth_max)
                     q->orth_max = orth[c];
                 orth_sq += orth[c] * orth[c];
+                orth_n++;
             }
 
             /* equiangle skewness from the interior angles (edges leaving each corner) */
@@ -136,12 +144,14 @@ void esg_quality_compute(const esg_patch_t *p, esg_quality_t *q)
                 angle_deg(mxs1, mes1), /* at 11: to 01 and to 10 */
                 angle_deg(xs1, mes0),  /* at 01: to 11 and to 00 */
             };
-            double amin = ang[0], amax = ang[0];
-            for (int c = 1; c < 4; c++) {
+            double amin = INFINITY, amax = -INFINITY;
+            for (int c = 0; c < 4; c++) {
+                if (deg[c])
+                    continue;
                 amin = ang[c] < amin ? ang[c] : amin;
                 amax = ang[c] > amax ? ang[c] : amax;
             }
-            double skew = fmax((amax - 90.0) / 90.0, (90.0 - amin) / 90.0);
+            double skew = amax >= amin ? fmax((amax - 90.0) / 90.0, (90.0 - amin) / 90.0) : 0.0;
             if (skew > q->skew_max)
                 q->skew_max = skew;
 
@@ -153,7 +163,7 @@ void esg_quality_compute(const esg_patch_t *p, esg_quality_t *q)
                 q->aspect_max = asp;
         }
     }
-    q->orth_rms = sqrt(orth_sq / (4.0 * (double)q->cells));
+    q->orth_rms = orth_n ? sqrt(orth_sq / (double)orth_n) : 0.0;
 
     /* stretching along every xi line (stride 1) and every eta line (stride I) */
     q->stretch_max = 1.0;

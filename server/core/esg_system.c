@@ -236,7 +236,9 @@ static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t n
                    on a patch periodic both ways, its first node */
                 const int pi_ = si >= 0 && !oi && S->link[q][si].periodic;
                 const int pj_ = sj >= 0 && !oj && S->link[q][sj].periodic;
-                if ((pi_ && oj) || (pj_ && oi) || (pi_ && pj_))
+                if (esg_patch_node_collapsed(p, (size_t)i + (size_t)p->I * (size_t)j))
+                    S->cls[id] = NODE_FROZEN;   /* a collapsed side is held (METHOD §9) */
+                else if ((pi_ && oj) || (pj_ && oi) || (pi_ && pj_))
                     S->cls[id] = NODE_CORNER;
                 else if (oi && oj)
                     S->cls[id] = NODE_CORNER;
@@ -393,6 +395,9 @@ static esg_status check_shared(esg_system_t *S, const esg_shared_t *sh, size_t n
                                  tag, a->name, esg_edge_side_name(E->sa),
                                  esg_surface_name(b->surf), b->name, esg_edge_side_name(E->sb),
                                  esg_surface_name(a->surf));
+        if (a->edge[E->sa].collapsed || b->edge[E->sb].collapsed)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "solve: %s: a collapsed side (one point) cannot be shared", tag);
         if (E->kind == ESG_SHARE_FIXED && (a->edge[E->sa].orthogonal || b->edge[E->sb].orthogonal))
             return esg_error_set(err, ESG_EINVAL,
                                  "solve: %s: orthogonality cannot be asked of a shared edge",

@@ -13,7 +13,8 @@ enum {
     NODE_INTERIOR = 1,  /* Thomas-Middlecoff stencil (maybe across floating   */
                         /* interfaces)                                        */
     NODE_CORNER = 2,    /* fixed                                              */
-    NODE_FROZEN = 3,    /* interior node held fixed (edges-only solve)        */
+    NODE_FROZEN = 3,    /* held at its start: an interior node of the         */
+                        /* edges-only solve, a node of a collapsed side       */
     NODE_EDGE = 4,      /* NODE_EDGE + s: sliding on side s                   */
 };
 

@@ -483,6 +483,11 @@ esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
     res->folded_before = res->folded = q.folded;
     if (q.folded == 0 || p->I < 3 || p->J < 3)
         return ESG_OK;
+    /* the barrier is infinite at a collapsed side's zero-Jacobian corners:
+       such a patch keeps its elliptic grid (README, known limits) */
+    for (int s = 0; s < 4; s++)
+        if (p->edge[s].collapsed)
+            return ESG_OK;
 
     const size_t I = (size_t)p->I, J = (size_t)p->J, nn = I * J, n = 2 * nn;
     stage_t S = {.p = p, .n = n, .cancel = cancel, .cancel_ctx = cancel_ctx,
