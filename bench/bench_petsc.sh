@@ -209,7 +209,7 @@ def run_once(wing, N, path):
                  levels=sv["levels"], kits=sv["krylov_iterations"],
                  linear=sv["linear"], converged=r["converged"], residual=r["residual"],
                  t_eval=tm["evaluation"], t_asm=tm["assembly"], t_sym=tm["symbolic"],
-                 t_num=tm["numeric"], t_solve=tm["solve"], t_total=tm["total"])
+                 t_num=tm["numeric"], t_solve=tm["linear_solve"], t_total=tm["total"])
         s["fb"] = sv["krylov_fallbacks"]
         if path.startswith("petsc") and any("PETSC ERROR" in l for l in errlines):
             s["fb_note"] = "PETSc errors on stderr"

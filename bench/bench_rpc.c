@@ -508,8 +508,8 @@ static cJSON *solve_params(const cJSON *root, const char *extra)
 
 typedef struct {
     double wall;      /* the solve call, client side, s        */
-    double total;     /* the daemon's time.total, s            */
-    double eval;      /* the daemon's time.eval, s             */
+    double total;     /* the daemon's timing.job, s            */
+    double eval;      /* the daemon's timing.evaluation, s */
     int iters, calls; /* Newton iterations, engine calls       */
 } solve_t;
 
@@ -517,8 +517,8 @@ static solve_t solve_result(const cJSON *r, double wall)
 {
     if (!cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(r, "converged")))
         die("a solve did not converge");
-    const cJSON *t = cJSON_GetObjectItemCaseSensitive(r, "time");
-    return (solve_t){wall, esg_client_num(t, "total"), esg_client_num(t, "eval"),
+    const cJSON *t = cJSON_GetObjectItemCaseSensitive(r, "timing");
+    return (solve_t){wall, esg_client_num(t, "job"), esg_client_num(t, "evaluation"),
                      (int)esg_client_num(r, "iterations"), (int)esg_client_num(r, "engine_calls")};
 }
 
@@ -670,10 +670,10 @@ static void bench_t2(int runs)
         free(ref);
         cJSON_Delete(root);
     }
-    printf("   wall = the solve call (client side, medians); daemon = its time.total; eval = "
-           "its time.eval (surface evaluation in the Newton steps and line searches,\n"
+    printf("   wall = the solve call (client side, medians); daemon = its timing.job; eval = "
+           "its timing.evaluation (surface evaluation in the Newton steps and line searches,\n"
            "   with the engine round trips for remote; not the evaluations of TFI, "
-           "coarsening and prolongation, which time.total has); evals = engine calls;\n"
+           "coarsening and prolongation, which timing.job has); evals = engine calls;\n"
            "   ratio = median wall / median builtin wall; paired = median over rounds of "
            "wall / that round's builtin wall; max|dxyz| = largest node distance to builtin\n"
            "   target: remote binary <= 1.3x builtin at 257x129\n");

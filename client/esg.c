@@ -360,7 +360,7 @@ static int cmd_solve(esg_client_t *cl, const args_t *a)
     if (src == 0) {
         converged = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(rep.result, "converged"));
         iterations = (int)esg_client_num(rep.result, "iterations");
-        t_solve = esg_client_num(cJSON_GetObjectItemCaseSensitive(rep.result, "time"), "total");
+        t_solve = esg_client_num(cJSON_GetObjectItemCaseSensitive(rep.result, "timing"), "job");
         esg_msg_clear(&rep);
     } else if (src != ESG_RPC_SOLVE_FAILED || !strstr(f.msg, "converge")) {
         fail("solve", &f, src);

@@ -60,15 +60,4 @@ esg_status esg_case_from_json(const cJSON *root, esg_case_t **out, esg_error_t *
 esg_status esg_case_load(const char *path, esg_case_t **out, esg_error_t *err);
 void esg_case_destroy(esg_case_t **self_p);
 
-/* The report object of a solve (schema in PROTOCOL.md, "Reports"): converged,
-   iterations, residual_history, blocks[] (name, I, J, xyz, uv, f, g,
-   quality, control ranges) and shared_edges[] (the connectivity: both
-   sides by patch name, reversed, weights, kind, nodes, kink_max, gap_max;
-   shared[k] indexes `patches`, NULL when nshared is 0), timing. Doubles
-   print with 17 digits. The patches and shared edges are borrowed; the
-   caller owns the result (cJSON_Delete). */
-cJSON *esg_report_json(const char *case_name, esg_patch_t *const *patches, size_t np,
-                       const esg_shared_t *shared, size_t nshared,
-                       const esg_solve_result_t *res);
-
 #endif

@@ -206,24 +206,32 @@ cJSON *esg_json_array(const double *v, size_t n)
     return arr;
 }
 
-int esg_json_add_number(cJSON *obj, const char *key, double v)
+int esg_json_add_item(cJSON *obj, const char *key, cJSON *item)
 {
-    cJSON *x = esg_json_number(v);
-    if (!x || !cJSON_AddItemToObject(obj, key, x)) {
-        cJSON_Delete(x);
+    if (!item || !cJSON_AddItemToObject(obj, key, item)) {
+        cJSON_Delete(item);
         return 0;
     }
     return 1;
 }
 
-int esg_json_add_array(cJSON *obj, const char *key, const double *v, size_t n)
+int esg_json_append(cJSON *arr, cJSON *item)
 {
-    cJSON *x = esg_json_array(v, n);
-    if (!x || !cJSON_AddItemToObject(obj, key, x)) {
-        cJSON_Delete(x);
+    if (!item || !cJSON_AddItemToArray(arr, item)) {
+        cJSON_Delete(item);
         return 0;
     }
     return 1;
+}
+
+int esg_json_add_number(cJSON *obj, const char *key, double v)
+{
+    return esg_json_add_item(obj, key, esg_json_number(v));
+}
+
+int esg_json_add_array(cJSON *obj, const char *key, const double *v, size_t n)
+{
+    return esg_json_add_item(obj, key, esg_json_array(v, n));
 }
 
 /* Number nodes (from a parse, or made by cJSON itself) become Raw %.17g

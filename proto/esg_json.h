@@ -24,6 +24,13 @@ cJSON *esg_json_number(double v);
 /* An array node of n such numbers. Caller owns it. */
 cJSON *esg_json_array(const double *v, size_t n);
 
+/* Add item under `key` to object obj / append it to array arr, taking it:
+   it is deleted when it cannot be added. 0 when item is NULL or on OOM, so
+   that a chain `ok = ok && esg_json_add_item(o, "k", cJSON_Create...(...))`
+   checks the creation and the addition at once. */
+int esg_json_add_item(cJSON *obj, const char *key, cJSON *item);
+int esg_json_append(cJSON *arr, cJSON *item);
+
 /* Add a number / array under `key` to object `obj`; 0 on OOM or non-finite. */
 int esg_json_add_number(cJSON *obj, const char *key, double v);
 int esg_json_add_array(cJSON *obj, const char *key, const double *v, size_t n);

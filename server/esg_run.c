@@ -6,6 +6,7 @@
 #include "esg_run.h"
 
 #include "esg_case.h"
+#include "esg_report.h"
 #include "esg_cgns.h"
 #include "esg_json.h"
 #include "esg_linsolve.h"

@@ -9,7 +9,7 @@
 #include "esg_json.h"
 #include "esg_lattice.h"
 #include "esg_log.h"
-#include "esg_quality.h"
+#include "esg_report.h"
 #include "esg_remote.h"
 #include "esg_state.h"
 #include "esg_writer.h"
@@ -1082,74 +1082,41 @@ fail:
     return rc;
 }
 
-static cJSON *quality_json(const esg_patch_t *p)
-{
-    esg_quality_t q;
-    esg_quality_compute(p, &q);
-    cJSON *o = cJSON_CreateObject();
-    if (!o)
-        return NULL;
-    cJSON_AddNumberToObject(o, "cells", (double)q.cells);
-    cJSON_AddNumberToObject(o, "folded", (double)q.folded);
-    esg_json_add_number(o, "area_min", q.area_min);
-    esg_json_add_number(o, "area_max", q.area_max);
-    esg_json_add_number(o, "orth_max", q.orth_max);
-    esg_json_add_number(o, "orth_rms", q.orth_rms);
-    esg_json_add_number(o, "skew_max", q.skew_max);
-    esg_json_add_number(o, "aspect_max", q.aspect_max);
-    esg_json_add_number(o, "stretch_max", q.stretch_max);
-    return o;
-}
-
+/* The solve reply: the job, the result's members (esg_report.h), its
+   timing with the wait in the queue and the job's wall time, the engine
+   calls, warm, and each block's quality. NULL on OOM. */
 static cJSON *solve_result_json(const esg_job_t *job, const esg_solve_result_t *res)
 {
-    cJSON *r = cJSON_CreateObject();
-    cJSON *hist = cJSON_CreateArray(), *t = cJSON_CreateObject(), *blocks = cJSON_CreateArray();
-    if (!r || !hist || !t || !blocks) {
-        cJSON_Delete(r);
-        cJSON_Delete(hist);
-        cJSON_Delete(t);
-        cJSON_Delete(blocks);
-        return NULL;
-    }
-    cJSON_AddStringToObject(r, "job", job->id);
-    cJSON_AddBoolToObject(r, "converged", res->converged);
-    cJSON_AddNumberToObject(r, "iterations", res->iterations);
-    esg_json_add_number(r, "residual0", res->residual0);
-    esg_json_add_number(r, "residual", res->residual);
-    for (size_t k = 0; k < res->nhist; k++)
-        cJSON_AddItemToArray(hist, esg_json_number(res->hist[k].residual));
-    cJSON_AddItemToObject(r, "residual_history", hist);
-    cJSON_AddNumberToObject(r, "unknowns", (double)res->unknowns);
-    cJSON_AddNumberToObject(r, "nnz", (double)res->nnz);
-    cJSON_AddNumberToObject(r, "engine_calls", (double)job->evals);
-    cJSON_AddNumberToObject(r, "levels", res->levels);
-    cJSON_AddNumberToObject(r, "coarse_iterations", res->coarse_iterations);
     int warm = 0;
     for (size_t k = 0; k < job->np; k++)
         warm |= !job->tfi[k];
-    cJSON_AddBoolToObject(r, "warm", warm);
-    esg_json_add_number(t, "queued", job->t_start - job->t_submit);
-    esg_json_add_number(t, "total", job->t_end - job->t_start);
-    esg_json_add_number(t, "solve", res->t_total);
-    esg_json_add_number(t, "eval", res->t_eval);
-    esg_json_add_number(t, "assemble", res->t_assemble);
-    esg_json_add_number(t, "symbolic", res->t_symbolic);
-    esg_json_add_number(t, "numeric", res->t_numeric);
-    esg_json_add_number(t, "triangular", res->t_solve);
-    cJSON_AddItemToObject(r, "time", t);
-    for (size_t k = 0; k < job->np; k++) {
+    cJSON *r = cJSON_CreateObject(), *tm = NULL, *blocks = NULL;
+    int ok = r && cJSON_AddStringToObject(r, "job", job->id) &&
+             esg_result_to_json(r, res, NULL) == ESG_OK &&
+             (tm = cJSON_GetObjectItemCaseSensitive(r, "timing")) &&
+             esg_json_add_number(tm, "queued", job->t_start - job->t_submit) &&
+             esg_json_add_number(tm, "job", job->t_end - job->t_start) &&
+             cJSON_AddNumberToObject(r, "engine_calls", (double)job->evals) &&
+             cJSON_AddBoolToObject(r, "warm", warm) &&
+             (blocks = cJSON_AddArrayToObject(r, "blocks"));
+    for (size_t k = 0; ok && k < job->np; k++) {
         const esg_patch_t *p = job->patches[k];
-        cJSON *b = cJSON_CreateObject();
-        if (!b)
-            continue;
-        cJSON_AddStringToObject(b, "name", p->name);
-        cJSON_AddNumberToObject(b, "I", p->I);
-        cJSON_AddNumberToObject(b, "J", p->J);
-        cJSON_AddItemToObject(b, "quality", quality_json(p));
-        cJSON_AddItemToArray(blocks, b);
+        cJSON *b = cJSON_CreateObject(), *q = NULL;
+        ok = b && cJSON_AddItemToArray(blocks, b);
+        if (!ok) {
+            cJSON_Delete(b);
+            break;
+        }
+        ok = cJSON_AddStringToObject(b, "name", p->name) &&
+             cJSON_AddNumberToObject(b, "I", p->I) && cJSON_AddNumberToObject(b, "J", p->J) &&
+             (q = esg_quality_json(p)) && cJSON_AddItemToObject(b, "quality", q);
+        if (!ok && q && !cJSON_GetObjectItemCaseSensitive(b, "quality"))
+            cJSON_Delete(q);
     }
-    cJSON_AddItemToObject(r, "blocks", blocks);
+    if (!ok) {
+        cJSON_Delete(r);
+        return NULL;
+    }
     return r;
 }
 
@@ -1411,8 +1378,13 @@ static int h_grid_get(call_t *c)
             return oom(c);
         }
     }
-    if (want_field(fields, "quality"))
-        cJSON_AddItemToObject(r, "quality", quality_json(p));
+    if (want_field(fields, "quality")) {
+        cJSON *q = esg_quality_json(p);
+        if (!q || !cJSON_AddItemToObject(r, "quality", q)) {
+            cJSON_Delete(q);
+            return oom(c);
+        }
+    }
     return 0;
 }
 

@@ -5,6 +5,7 @@
 #include "esg_json.h"
 #include "esg_log.h"
 #include "esg_remote.h"
+#include "esg_report.h"
 
 #include <dirent.h>
 #include <errno.h>
@@ -18,7 +19,8 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#define STATE_FORMAT "esg-state/1"
+#define STATE_FORMAT "esg-state/2"   /* "last": the result as esg_report.h encodes it */
+#define STATE_FORMAT_1 "esg-state/1" /* "last": positional arrays (read, never written) */
 #define GRID_MAGIC "ESGGRID1"
 #define LAT_MAGIC "ESGLAT01"
 #define ROWS_MAGIC 0x31574f52u /* "ROW1" little-endian */
@@ -185,115 +187,54 @@ static int hex_decode(const char *s, unsigned char *out, size_t max, size_t *n)
     return 0;
 }
 
-static cJSON *iter_json(const esg_iter_t *it)
-{
-    cJSON *o = cJSON_CreateObject();
-    if (!o)
-        return NULL;
-    cJSON_AddNumberToObject(o, "iter", it->iter);
-    cJSON_AddNumberToObject(o, "frozen", it->frozen);
-    cJSON_AddNumberToObject(o, "chord", it->chord);
-    cJSON_AddNumberToObject(o, "level", it->level);
-    cJSON_AddNumberToObject(o, "lin_its", it->lin_its);
-    const double v[] = {it->residual, it->step,       it->lambda,     it->forcing,
-                        it->t_eval,   it->t_assemble, it->t_symbolic, it->t_numeric,
-                        it->t_solve,  it->elapsed};
-    esg_json_add_array(o, "v", v, sizeof v / sizeof v[0]);
-    return o;
-}
-
-static cJSON *last_json(const esg_solve_result_t *r)
-{
-    cJSON *o = cJSON_CreateObject(), *h = cJSON_CreateArray();
-    if (!o || !h) {
-        cJSON_Delete(o);
-        cJSON_Delete(h);
-        return NULL;
-    }
-    cJSON_AddNumberToObject(o, "converged", r->converged);
-    cJSON_AddNumberToObject(o, "iterations", r->iterations);
-    cJSON_AddNumberToObject(o, "unknowns", (double)r->unknowns);
-    cJSON_AddNumberToObject(o, "nnz", (double)r->nnz);
-    cJSON_AddNumberToObject(o, "factorizations", r->factorizations);
-    cJSON_AddNumberToObject(o, "levels", r->levels);
-    cJSON_AddNumberToObject(o, "coarse_iterations", r->coarse_iterations);
-    const double v[] = {r->residual0, r->residual,  r->t_eval, r->t_assemble,
-                        r->t_symbolic, r->t_numeric, r->t_solve, r->t_total};
-    esg_json_add_array(o, "v", v, sizeof v / sizeof v[0]);
-    if (r->untangled > 0) {
-        const double u[] = {r->untangled,   (double)r->folded_elliptic, (double)r->folded_untangled,
-                            r->untangle_its, r->untangle_converged,     r->t_untangle};
-        esg_json_add_array(o, "untangle", u, sizeof u / sizeof u[0]);
-    }
-    for (size_t k = 0; k < r->nhist; k++)
-        cJSON_AddItemToArray(h, iter_json(&r->hist[k]));
-    cJSON_AddItemToObject(o, "hist", h);
-    return o;
-}
-
 esg_status esg_state_save_session(const char *dir, const esg_session_t *s, esg_error_t *err)
 {
     char sd[PATH_MAX];
     esg_status st = session_dir(dir, s->id, sd, sizeof sd, err);
     if (st != ESG_OK)
         return st;
-    cJSON *root = cJSON_CreateObject(), *sf = cJSON_CreateArray(), *pt = cJSON_CreateArray(),
-          *ed = cJSON_CreateArray();
-    if (!root || !sf || !pt || !ed) {
-        cJSON_Delete(root);
-        cJSON_Delete(sf);
-        cJSON_Delete(pt);
-        cJSON_Delete(ed);
-        return esg_error_set(err, ESG_ENOMEM, "state: out of memory");
-    }
-    cJSON_AddStringToObject(root, "format", STATE_FORMAT);
-    cJSON_AddStringToObject(root, "id", s->id);
-    cJSON_AddNumberToObject(root, "serial", (double)s->serial);
-    cJSON_AddStringToObject(root, "token", s->token);
-    cJSON_AddNumberToObject(root, "solves", (double)s->solves);
-    for (size_t k = 0; k < s->nsurf; k++) {
+    /* every addition is checked: a state file that silently lacks an
+       object would lose acknowledged state at the next restart */
+    cJSON *root = cJSON_CreateObject(), *sf = NULL, *pt = NULL, *ed = NULL, *x = NULL;
+    int ok = root && cJSON_AddStringToObject(root, "format", STATE_FORMAT) &&
+             cJSON_AddStringToObject(root, "id", s->id) &&
+             cJSON_AddNumberToObject(root, "serial", (double)s->serial) &&
+             cJSON_AddStringToObject(root, "token", s->token) &&
+             cJSON_AddNumberToObject(root, "solves", (double)s->solves) &&
+             (sf = cJSON_AddArrayToObject(root, "surfaces")) &&
+             (pt = cJSON_AddArrayToObject(root, "patches")) &&
+             (ed = cJSON_AddArrayToObject(root, "edges"));
+    for (size_t k = 0; ok && k < s->nsurf; k++) {
         const esg_surf_obj_t *o = &s->surf[k];
-        cJSON *x = cJSON_CreateObject();
-        if (!x)
-            continue;
-        cJSON_AddItemToObject(x, "def", o->def ? cJSON_Duplicate(o->def, 1) : cJSON_CreateNull());
-        cJSON_AddBoolToObject(x, "ready", o->surf != NULL);
-        if (o->kind == ESG_KIND_REMOTE) {
-            char hex[2 * 255 + 1];
-            hex_encode(o->route, o->route_len, hex);
-            cJSON_AddStringToObject(x, "route", hex);
-        }
-        cJSON_AddItemToArray(sf, x);
+        char hex[2 * 255 + 1];
+        hex_encode(o->route, o->route_len, hex);
+        ok = esg_json_append(sf, x = cJSON_CreateObject()) &&
+             esg_json_add_item(x, "def", o->def ? cJSON_Duplicate(o->def, 1) : cJSON_CreateNull()) &&
+             cJSON_AddBoolToObject(x, "ready", o->surf != NULL) &&
+             (o->kind != ESG_KIND_REMOTE || cJSON_AddStringToObject(x, "route", hex));
     }
-    for (size_t k = 0; k < s->npatch; k++) {
+    for (size_t k = 0; ok && k < s->npatch; k++) {
         const esg_patch_obj_t *o = &s->patch[k];
-        cJSON *x = cJSON_CreateObject();
-        if (!x)
-            continue;
-        cJSON_AddItemToObject(x, "def", cJSON_Duplicate(o->def, 1));
-        cJSON_AddBoolToObject(x, "solved", o->solved);
-        cJSON_AddItemToArray(pt, x);
+        ok = esg_json_append(pt, x = cJSON_CreateObject()) &&
+             esg_json_add_item(x, "def", cJSON_Duplicate(o->def, 1)) &&
+             cJSON_AddBoolToObject(x, "solved", o->solved);
     }
-    for (size_t k = 0; k < s->nedge; k++) {
+    for (size_t k = 0; ok && k < s->nedge; k++) {
         const esg_edge_obj_t *e = &s->edge[k];
-        cJSON *x = cJSON_CreateObject();
-        if (!x)
-            continue;
-        cJSON_AddStringToObject(x, "a", e->a);
-        cJSON_AddStringToObject(x, "b", e->b);
-        cJSON_AddNumberToObject(x, "sa", e->sa);
-        cJSON_AddNumberToObject(x, "sb", e->sb);
-        cJSON_AddNumberToObject(x, "reversed", e->reversed);
-        cJSON_AddNumberToObject(x, "kind", e->kind);
-        esg_json_add_number(x, "wa", e->wa);
-        esg_json_add_number(x, "wb", e->wb);
-        cJSON_AddItemToArray(ed, x);
+        ok = esg_json_append(ed, x = cJSON_CreateObject()) &&
+             cJSON_AddStringToObject(x, "a", e->a) && cJSON_AddStringToObject(x, "b", e->b) &&
+             cJSON_AddNumberToObject(x, "sa", e->sa) && cJSON_AddNumberToObject(x, "sb", e->sb) &&
+             cJSON_AddNumberToObject(x, "reversed", e->reversed) &&
+             cJSON_AddNumberToObject(x, "kind", e->kind) && esg_json_add_number(x, "wa", e->wa) &&
+             esg_json_add_number(x, "wb", e->wb);
     }
-    cJSON_AddItemToObject(root, "surfaces", sf);
-    cJSON_AddItemToObject(root, "patches", pt);
-    cJSON_AddItemToObject(root, "edges", ed);
-    if (s->has_last)
-        cJSON_AddItemToObject(root, "last", last_json(&s->last));
+    cJSON *last = NULL;
+    ok = ok && (!s->has_last || ((last = cJSON_AddObjectToObject(root, "last")) &&
+                                 esg_result_to_json(last, &s->last, NULL) == ESG_OK));
+    if (!ok) {
+        cJSON_Delete(root);
+        return esg_error_set(err, ESG_ENOMEM, "state: out of memory writing session %s", s->id);
+    }
     char *text = esg_json_print(root);
     cJSON_Delete(root);
     if (!text)
@@ -574,7 +515,10 @@ static esg_status restore_patch(esg_session_t *s, const char *sd, const cJSON *x
     return ESG_OK;
 }
 
-static void restore_last(esg_session_t *s, const cJSON *l)
+/* "last" of an esg-state/1 file: positional arrays holding part of the
+   result (no linear solver, Krylov or control counts); what is missing
+   restores as 0. */
+static void restore_last_v1(esg_session_t *s, const cJSON *l)
 {
     const cJSON *v = cJSON_GetObjectItemCaseSensitive(l, "v");
     double d[8];
@@ -665,7 +609,9 @@ static esg_session_t *load_session(const char *sd, esg_error_t *err)
     const cJSON *fmt = cJSON_GetObjectItemCaseSensitive(root, "format");
     const cJSON *tok = cJSON_GetObjectItemCaseSensitive(root, "token");
     const cJSON *ser = cJSON_GetObjectItemCaseSensitive(root, "serial");
-    if (!cJSON_IsString(fmt) || strcmp(fmt->valuestring, STATE_FORMAT) || !cJSON_IsString(tok) ||
+    const int v1 = cJSON_IsString(fmt) && strcmp(fmt->valuestring, STATE_FORMAT_1) == 0;
+    if (!cJSON_IsString(fmt) || (strcmp(fmt->valuestring, STATE_FORMAT) && !v1) ||
+        !cJSON_IsString(tok) ||
         !cJSON_IsNumber(ser) || ser->valuedouble < 1 || ser->valuedouble > 1e15 ||
         !(s = esg_session_restore((unsigned long)ser->valuedouble, tok->valuestring))) {
         esg_error_set(err, ESG_EINVAL, "%s: not an %s file", path, STATE_FORMAT);
@@ -710,8 +656,18 @@ static esg_session_t *load_session(const char *sd, esg_error_t *err)
                 break;
             }
         }
-    if (st == ESG_OK)
-        restore_last(s, cJSON_GetObjectItemCaseSensitive(root, "last"));
+    const cJSON *last = cJSON_GetObjectItemCaseSensitive(root, "last");
+    if (st == ESG_OK && last && !v1) {
+        /* a damaged result costs the report, not the session's objects */
+        esg_error_t le = {0};
+        if (esg_result_from_json(last, "last", &s->last, &le) == ESG_OK)
+            s->has_last = 1;
+        else
+            esg_log(ESG_LOG_WARN, "state: %s: the last solve's result is not restored: %s", path,
+                    le.msg);
+    } else if (st == ESG_OK && last) {
+        restore_last_v1(s, last);
+    }
     cJSON_Delete(root);
     if (st != ESG_OK) {
         esg_error_prefix(err, "%s: ", path);

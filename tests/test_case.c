@@ -1,6 +1,7 @@
 /* test_case.c: case-file decoding: the shipped examples, a table of bad
    inputs that must fail naming their field, and the report object. */
 #include "esg_case.h"
+#include "esg_report.h"
 
 #include "esg_json.h"
 
@@ -621,7 +622,7 @@ START_TEST(report_object)
     ck_assert(fact == 0.75);
     ck_assert_int_eq(esg_json_get_double(tm, "total", "timing", 1, &tot, &err), ESG_OK);
     ck_assert(tot == 1.0);
-    const char *tkeys[] = {"evaluation", "assembly", "symbolic", "numeric", "solve"};
+    const char *tkeys[] = {"evaluation", "assembly", "symbolic", "numeric", "linear_solve"};
     for (size_t k = 0; k < 5; k++)
         ck_assert_int_eq(esg_json_get_double(tm, tkeys[k], "timing", 1, &tot, &err), ESG_OK);
     const cJSON *blocks = cJSON_GetObjectItemCaseSensitive(r, "blocks");

@@ -1197,7 +1197,7 @@ START_TEST(warm_resolve)
     open_session(cl, sid, tok);
     root = case_with_dims("examples/t2-p1.json", 129, 65);
     cold = solve_case(cl, root);
-    ck_assert_int_gt((int)esg_client_num(cold, "levels"), 1);
+    ck_assert_int_gt((int)esg_client_num(cJSON_GetObjectItemCaseSensitive(cold, "solver"), "levels"), 1);
     cJSON_Delete(cold);
     ur = call_ok(cl, "patch.update",
                  parse("{\"name\":\"wing\",\"patch\":{\"control\":{\"boxes\":["
@@ -1206,7 +1206,7 @@ START_TEST(warm_resolve)
     cJSON_Delete(ur);
     warm = call_ok(cl, "solve", NULL);
     ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(warm, "converged")));
-    ck_assert_int_eq((int)esg_client_num(warm, "levels"), 1);
+    ck_assert_int_eq((int)esg_client_num(cJSON_GetObjectItemCaseSensitive(warm, "solver"), "levels"), 1);
     warm_it = (int)esg_client_num(warm, "iterations");
     fprintf(stderr, "warm re-solve of T2 129x65 after a 1%% control change: %d iterations, "
             "1 level\n", warm_it);

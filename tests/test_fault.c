@@ -922,6 +922,176 @@ START_TEST(kill9_restart_restores_state)
 }
 END_TEST
 
+/* Every difference between two JSON values, by path ("solver.linear",
+   "history[3].omega"), printed (the first 20); returns their number. */
+static int json_diff(const cJSON *a, const cJSON *b, const char *path)
+{
+    static int printed;
+    if (!path[0])
+        printed = 0;
+    char sub[512];
+    if (cJSON_IsObject(a) && cJSON_IsObject(b)) {
+        int n = 0;
+        for (const cJSON *x = a->child; x; x = x->next) {
+            snprintf(sub, sizeof sub, "%s%s%s", path, path[0] ? "." : "", x->string);
+            n += json_diff(x, cJSON_GetObjectItemCaseSensitive(b, x->string), sub);
+        }
+        for (const cJSON *y = b->child; y; y = y->next)
+            if (!cJSON_GetObjectItemCaseSensitive(a, y->string)) {
+                snprintf(sub, sizeof sub, "%s%s%s", path, path[0] ? "." : "", y->string);
+                n += json_diff(NULL, y, sub);
+            }
+        return n;
+    }
+    if (cJSON_IsArray(a) && cJSON_IsArray(b) && cJSON_GetArraySize(a) == cJSON_GetArraySize(b)) {
+        int n = 0, k = 0;
+        for (const cJSON *x = a->child, *y = b->child; x; x = x->next, y = y->next, k++) {
+            snprintf(sub, sizeof sub, "%s[%d]", path, k);
+            n += json_diff(x, y, sub);
+        }
+        return n;
+    }
+    if (a && b && cJSON_Compare(a, b, 1))
+        return 0;
+    if (printed++ < 20) {
+        char *x1 = a ? cJSON_PrintUnformatted(a) : NULL, *x2 = b ? cJSON_PrintUnformatted(b) : NULL;
+        fprintf(stderr, "  %s: %.120s before, %.120s after\n", path, x1 ? x1 : "(absent)",
+                x2 ? x2 : "(absent)");
+        free(x1);
+        free(x2);
+    }
+    return 1;
+}
+
+/* The issue's acceptance test: T0 solved with the Krylov solver and T5
+   with automatic control, through a daemon with --state-dir; SIGKILL; a
+   restart; the WHOLE grid.get report of each compared field by field. */
+START_TEST(kill9_restart_keeps_every_report_field)
+{
+    char sdir[512];
+    tmp_path(sdir, sizeof sdir, "state");
+    const char *extra[] = {"--state-dir", sdir, NULL};
+    start_daemon(extra);
+    cJSON *t0 = read_case("examples/t0.json");
+    cJSON *solver0 = cJSON_GetObjectItemCaseSensitive(t0, "solver");
+    cJSON_DeleteItemFromObjectCaseSensitive(solver0, "linear");
+    ck_assert_ptr_nonnull(cJSON_AddStringToObject(solver0, "linear", "krylov"));
+    cJSON *t5 = read_case("examples/t5.json");
+    char sid[2][64], tok[2][64];
+    esg_client_t *cl[2] = {connect_to(ep_ipc), connect_to(ep_tcp)};
+    const cJSON *cases[2] = {t0, t5};
+    for (int k = 0; k < 2; k++) {
+        open_session(cl[k], sid[k], tok[k]);
+        send_case(cl[k], cases[k]);
+        cJSON *sp = cJSON_CreateObject();
+        cJSON_AddItemToObject(sp, "solver",
+                              cJSON_Duplicate(cJSON_GetObjectItemCaseSensitive(cases[k], "solver"), 1));
+        cJSON *res = call_ok(cl[k], "solve", sp);
+        ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "converged")));
+        cJSON_Delete(res);
+    }
+    esg_client_t *a = cl[0], *b = cl[1];
+    cJSON *before[2] = {call_ok(a, "grid.get", parse("{\"format\":\"report\"}")),
+                        call_ok(b, "grid.get", parse("{\"format\":\"report\"}"))};
+    /* The fields a restart used to lose are there to lose. */
+    const cJSON *sv0 = cJSON_GetObjectItemCaseSensitive(before[0], "solver");
+    ck_assert_str_eq(esg_client_str(sv0, "linear"), "krylov");
+    ck_assert_double_gt(esg_client_num(sv0, "krylov_iterations"), 0);
+    const cJSON *h5 = cJSON_GetObjectItemCaseSensitive(before[1], "history");
+    int unfrozen = 0;
+    for (const cJSON *x = h5 ? h5->child : NULL; x; x = x->next)
+        unfrozen += !cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(x, "frozen"));
+    ck_assert_int_gt(unfrozen, 0);
+    kill(daemon_pid, SIGKILL);
+    ck_assert_int_ne(wait_exit(daemon_pid, 10), -1);
+    daemon_pid = 0;
+    esg_client_destroy(&a);
+    esg_client_destroy(&b);
+    start_daemon(extra);
+    esg_client_t *c = connect_to(ep_ipc);
+    ck_assert_double_eq(stat_of(c, "sessions_restored"), 2);
+    int ndiff = 0;
+    for (int k = 0; k < 2; k++) {
+        resume_session(c, sid[k], tok[k]);
+        cJSON *after = call_ok(c, "grid.get", parse("{\"format\":\"report\"}"));
+        fprintf(stderr, "%s report after the restart:\n", k ? "T5 (automatic control)" : "T0 (krylov)");
+        int nd = json_diff(before[k], after, "");
+        fprintf(stderr, "  %d fields differ\n", nd);
+        ndiff += nd;
+        cJSON_Delete(after);
+        cJSON_Delete(before[k]);
+    }
+    ck_assert_int_eq(ndiff, 0);
+    cJSON_Delete(t0);
+    cJSON_Delete(t5);
+    esg_client_destroy(&c);
+}
+END_TEST
+
+/* Write text to dir/name, creating dir. */
+static void write_state_file(const char *dir, const char *name, const char *text)
+{
+    char path[700];
+    mkdir(dir, 0700);
+    snprintf(path, sizeof path, "%s/%s", dir, name);
+    FILE *fp = fopen(path, "w");
+    ck_assert_ptr_nonnull(fp);
+    ck_assert_int_eq(fputs(text, fp) >= 0, 1);
+    ck_assert_int_eq(fclose(fp), 0);
+}
+
+/* A state directory from before the one report codec (esg-state/1, the
+   result in positional arrays) still restores, with what it held; a
+   current one whose result is damaged restores the session without it. */
+START_TEST(restart_reads_older_and_damaged_state)
+{
+    char sdir[512], s7[600], s8[600];
+    tmp_path(sdir, sizeof sdir, "state");
+    mkdir(sdir, 0700);
+    snprintf(s7, sizeof s7, "%s/s7", sdir);
+    snprintf(s8, sizeof s8, "%s/s8", sdir);
+    write_state_file(s7, "session.json",
+                     "{\"format\":\"esg-state/1\",\"id\":\"s7\",\"serial\":7,"
+                     "\"token\":\"0123456789abcdef0123456789abcdef\",\"solves\":1,"
+                     "\"surfaces\":[],\"patches\":[],\"edges\":[],"
+                     "\"last\":{\"converged\":1,\"iterations\":3,\"unknowns\":10,\"nnz\":50,"
+                     "\"factorizations\":2,\"levels\":1,\"coarse_iterations\":0,"
+                     "\"v\":[0.5,1e-11,0.125,0.25,0.375,0.0625,0.5,1.5],"
+                     "\"untangle\":[1,28,0,40,1,0.3],"
+                     "\"hist\":[{\"iter\":1,\"frozen\":1,\"chord\":0,\"level\":0,\"lin_its\":0,"
+                     "\"v\":[1e-11,0.01,1,0,0.1,0.2,0.3,0.4,0.5,1.4]}]}}");
+    write_state_file(s8, "session.json",
+                     "{\"format\":\"esg-state/2\",\"id\":\"s8\",\"serial\":8,"
+                     "\"token\":\"fedcba9876543210fedcba9876543210\",\"solves\":1,"
+                     "\"surfaces\":[],\"patches\":[],\"edges\":[],"
+                     "\"last\":{\"converged\":true,\"iterations\":-3}}");
+    const char *extra[] = {"--state-dir", sdir, NULL};
+    start_daemon(extra);
+    esg_client_t *c = connect_to(ep_ipc);
+    ck_assert_double_eq(stat_of(c, "sessions_restored"), 2);
+    resume_session(c, "s7", "0123456789abcdef0123456789abcdef");
+    cJSON *r = call_ok(c, "grid.get", parse("{\"format\":\"report\"}"));
+    ck_assert_int_eq((int)esg_client_num(r, "iterations"), 3);
+    ck_assert(esg_client_num(r, "residual") == 1e-11);
+    const cJSON *tm = cJSON_GetObjectItemCaseSensitive(r, "timing");
+    ck_assert(esg_client_num(tm, "linear_solve") == 0.5 && esg_client_num(tm, "total") == 1.5);
+    ck_assert(esg_client_num(tm, "factorization") == 0.375 + 0.0625);
+    const cJSON *un = cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(r, "solver"),
+                                                       "untangle");
+    ck_assert_int_eq((int)esg_client_num(un, "folded_before"), 28);
+    ck_assert(esg_client_num(tm, "untangle") == 0.3);
+    const cJSON *h = cJSON_GetObjectItemCaseSensitive(r, "history");
+    ck_assert_int_eq(cJSON_GetArraySize(h), 1);
+    ck_assert(esg_client_num(cJSON_GetArrayItem(h, 0), "elapsed") == 1.4);
+    cJSON_Delete(r);
+    esg_client_t *d = connect_to(ep_ipc);
+    resume_session(d, "s8", "fedcba9876543210fedcba9876543210");
+    call_err(d, "grid.get", parse("{\"format\":\"report\"}"), ESG_RPC_NOT_READY, NULL);
+    esg_client_destroy(&c);
+    esg_client_destroy(&d);
+}
+END_TEST
+
 /* ================================================================== */
 /* CURVE                                                               */
 
@@ -1173,6 +1343,8 @@ static Suite *fault_suite(void)
     tcase_add_test(tc, session_idle_expiry);
     tcase_add_test(tc, solve_timeout_and_limits);
     tcase_add_test(tc, kill9_restart_restores_state);
+    tcase_add_test(tc, kill9_restart_keeps_every_report_field);
+    tcase_add_test(tc, restart_reads_older_and_damaged_state);
     tcase_add_test(tc, curve_allow_list);
     tcase_add_test(tc, curve_options_checked);
     suite_add_tcase(s, tc);

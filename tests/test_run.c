@@ -344,7 +344,7 @@ START_TEST(good_run_t0)
     ck_assert_msg(emax < 1e-10, "T0 max node error %.3g", emax);
     free(xyz);
     const cJSON *t = cJSON_GetObjectItemCaseSensitive(rep, "timing");
-    const char *tk[] = {"evaluation", "assembly", "factorization", "solve", "total"};
+    const char *tk[] = {"evaluation", "assembly", "factorization", "linear_solve", "total"};
     for (size_t k = 0; k < 5; k++) {
         double v = -1;
         ck_assert_msg(esg_json_get_double(t, tk[k], "timing", 1, &v, &err) == ESG_OK, "%s",
