@@ -1030,9 +1030,10 @@ START_TEST(progress_under_sequencing)
     esg_client_on_notify(cl, on_progress, &pr);
     cJSON *root = case_with_dims("examples/t2-p1.json", 129, 65);
     cJSON *res = solve_case(cl, root);
-    int levels = (int)esg_client_num(res, "levels");
+    const cJSON *sv = cJSON_GetObjectItemCaseSensitive(res, "solver");
+    int levels = (int)esg_client_num(sv, "levels");
     int iterations = (int)esg_client_num(res, "iterations");
-    int coarse = (int)esg_client_num(res, "coarse_iterations");
+    int coarse = (int)esg_client_num(sv, "coarse_iterations");
     ck_assert_int_ge(levels, 2);
     ck_assert_int_eq(pr.n, iterations + coarse);
     for (int k = 0; k < pr.n; k++) {
