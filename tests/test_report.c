@@ -212,10 +212,10 @@ START_TEST(report_carries_result_and_blocks)
     ck_assert_int_eq(esg_builtin_new("plane", "p", NULL, 0, &s, &err), ESG_OK);
     esg_patch_t *p = esg_patch_new("blk", s, 5, 4, &err);
     ck_assert_ptr_nonnull(p);
-    p->edge[ESG_IMIN] = (esg_edge_t){ESG_EDGE_ULINE, 0, 0, NULL};
-    p->edge[ESG_IMAX] = (esg_edge_t){ESG_EDGE_ULINE, 1, 0, NULL};
-    p->edge[ESG_JMIN] = (esg_edge_t){ESG_EDGE_VLINE, 0, 0, NULL};
-    p->edge[ESG_JMAX] = (esg_edge_t){ESG_EDGE_VLINE, 1, 0, NULL};
+    p->edge[ESG_IMIN] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = 0};
+    p->edge[ESG_IMAX] = (esg_edge_t){.kind = ESG_EDGE_ULINE, .value = 1};
+    p->edge[ESG_JMIN] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 0};
+    p->edge[ESG_JMAX] = (esg_edge_t){.kind = ESG_EDGE_VLINE, .value = 1};
     ck_assert_int_eq(esg_patch_init_tfi(p, &err), ESG_OK);
     esg_solve_result_t a;
     full_result(&a);
