@@ -68,6 +68,8 @@ PROTO_SRC  := $(wildcard proto/*.c)
 SERVER_SRC := $(filter-out server/esgd_main.c,$(wildcard server/*.c))
 CLIENT_SRC := $(wildcard client/lib/*.c)
 TEST_SRC   := $(wildcard tests/test_*.c)
+# Python suites (Debian's /usr/bin/python3, run from the top directory).
+PY_TESTS   := $(wildcard client/python/tests/test_*.py)
 BENCH_SRC  := $(wildcard bench/bench_*.c)
 
 obj = $(patsubst %.c,$(BUILD)/%.o,$1)
@@ -126,7 +128,7 @@ $(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIBS_ALL)
 # programs under test; the run fails if any test fails.
 test-run: $(TESTS) $(PROGRAMS)
 	@sh scripts/check-method-refs.sh
-	@ESG_BIN=$(abspath $(BIN)) sh scripts/run-tests.sh $(TESTS)
+	@ESG_BIN=$(abspath $(BIN)) sh scripts/run-tests.sh $(TESTS) $(PY_TESTS)
 
 test: test-run
 	MAKE="$(MAKE)" sh scripts/check-install.sh

@@ -38,6 +38,12 @@ fi
 # (not a python3 on PATH, which may be pyenv's) and its pyzmq.
 need_file /usr/bin/python3 python3
 need_file /usr/lib/python3/dist-packages/zmq/__init__.py python3-zmq
+# The Python client package (client/python/esg, its tests in make test) uses
+# numpy; the grid files are read back by h5py, VTK's readers and meshio.
+need_file /usr/lib/python3/dist-packages/numpy/__init__.py python3-numpy
+need_file /usr/lib/python3/dist-packages/h5py/__init__.py python3-h5py
+need_file /usr/lib/python3/dist-packages/vtkmodules/__init__.py python3-vtk9
+need_file /usr/lib/python3/dist-packages/meshio/__init__.py python3-meshio
 
 [ -z "$missing" ] && exit 0
 
