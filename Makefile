@@ -81,7 +81,7 @@ LIBCLIENT := $(LIB)/libesgclient.a
 LIBS_ALL  := $(LIBSERVER) $(LIBCLIENT) $(LIBPROTO) $(LIBCORE)
 
 PROGRAMS := $(if $(wildcard server/esgd_main.c),$(BIN)/esgd) $(if $(wildcard client/esg.c),$(BIN)/esg) \
-            $(if $(wildcard client/esg_engine.c),$(BIN)/esg-engine)
+            $(if $(wildcard client/esg_engine.c),$(BIN)/esg-engine) $(BIN)/esg-occt
 TESTS    := $(patsubst tests/%.c,$(BUILD)/tests/%,$(TEST_SRC))
 BENCHES  := $(patsubst bench/%.c,$(BUILD)/bench/%,$(BENCH_SRC))
 
@@ -119,6 +119,24 @@ $(BIN)/esg: $(call obj,client/esg.c) $(LIBS_ALL)
 	$(link)
 $(BIN)/esg-engine: $(call obj,client/esg_engine.c) $(LIBS_ALL)
 	$(link)
+# bin/esg-occt (cad/): the OpenCASCADE engine. Its one C++ file is the
+# boundary (cad/occt_model.h); the OCCT headers are -isystem (not -Wextra
+# clean), and only the toolkits it uses are linked.
+CXX       ?= g++
+OCCT_INC  := /usr/include/opencascade
+OCCT_LIBS := -lTKXSBase -lTKSTEP -lTKSTEPBase -lTKSTEPAttr -lTKSTEP209 -lTKIGES -lTKShHealing \
+             -lTKTopAlgo -lTKGeomAlgo -lTKBRep -lTKGeomBase -lTKG3d -lTKG2d -lTKMath -lTKernel
+CXXFLAGS_ALL = -std=c++17 $(OPT) -Wall -Wextra -Werror -pthread -MMD -MP -isystem $(OCCT_INC) \
+               $(CXXFLAGS)
+CAD_C_OBJ := $(call obj,cad/esg_occt.c cad/cad_case.c)
+CAD_CXX_OBJ := $(BUILD)/cad/occt_model.o
+$(BUILD)/cad/%.o: cad/%.cpp | $(DEPS_STAMP)
+	@mkdir -p $(@D)
+	$(CXX) -Icad $(CXXFLAGS_ALL) -c $< -o $@
+$(BUILD)/cad/%.o: CPPFLAGS += -Icad
+$(BIN)/esg-occt: $(CAD_C_OBJ) $(CAD_CXX_OBJ) $(LIBS_ALL)
+	@mkdir -p $(@D)
+	$(CXX) $(CXXFLAGS_ALL) -o $@ $(CAD_C_OBJ) $(CAD_CXX_OBJ) $(LIBS_ALL) $(LDLIBS_ALL) $(OCCT_LIBS)
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(LIBS_ALL)
 	$(link)
 $(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIBS_ALL)
@@ -165,13 +183,13 @@ demo: $(PROGRAMS)
 INSTALL_HDRS = $(filter-out %_impl.h,$(wildcard client/lib/*.h proto/*.h server/core/*.h))
 ESG_VERSION  = $(call memo,ESG_VERSION,sed -n 's/^.define ESG_SERVER_VERSION "\(.*\)"/\1/p' server/esg_server.h)
 IDIR = $(DESTDIR)$(PREFIX)
-install: $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(LIBCLIENT) $(LIBPROTO) $(LIBCORE)
+install: $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(BIN)/esg-occt $(LIBCLIENT) $(LIBPROTO) $(LIBCORE)
 	install -d $(IDIR)/bin $(IDIR)/lib/pkgconfig $(IDIR)/include/esg $(IDIR)/share/man/man1 \
 	    $(IDIR)/share/doc/esg
-	install -m 755 $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(IDIR)/bin/
+	install -m 755 $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(BIN)/esg-occt $(IDIR)/bin/
 	install -m 644 $(LIBCLIENT) $(LIBPROTO) $(LIBCORE) $(IDIR)/lib/
 	install -m 644 $(INSTALL_HDRS) $(IDIR)/include/esg/
-	for m in esgd esg esg-engine; do \
+	for m in esgd esg esg-engine esg-occt; do \
 	    sed 's|@PREFIX@|$(PREFIX)|g' man/$$m.1 > $(IDIR)/share/man/man1/$$m.1 || exit 1; done
 	sed -e 's|@PREFIX@|$(PREFIX)|g' -e 's|@VERSION@|$(ESG_VERSION)|g' packaging/esgclient.pc.in \
 	    > $(IDIR)/lib/pkgconfig/esgclient.pc

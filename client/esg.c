@@ -41,6 +41,9 @@ static void usage(FILE *fp)
             "  export --format F --path REL  write grid files into the daemon's --export-dir\n"
             "                           (F: plot3d, plot3d-ascii, vtk, cgns; needs --session-file)\n"
             "  plot OUTDIR --png F.png  draw a run's grid, no daemon needed (esg plot --help)\n"
+            "  cad MODEL [-o CASE.json] [--faces ...] [--spacing h | --dims IxJ] [--control auto]\n"
+            "                           a case file from a STEP/IGES/BREP model's faces (runs\n"
+            "                           esg-occt case; esg-occt --help), no daemon needed\n"
             "options:\n"
             "  --server EP              daemon endpoint (default " DEFAULT_SERVER ")\n"
             "  --timeout S              longest silence from the daemon, seconds (default 60)\n"
@@ -566,11 +569,47 @@ static int parse_args(int argc, char **argv, args_t *a)
     return 0;
 }
 
+/* `esg cad MODEL ...` is `esg-occt case MODEL ...`: the esg-occt beside
+   this program (the build's bin/, or the install's), else the one on PATH. */
+static int cad_main(int argc, char **argv)
+{
+    char self[PATH_MAX], occt[PATH_MAX + 16];
+    ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
+    const char *prog = "esg-occt";
+    if (n > 0) {
+        self[n] = 0;
+        char *slash = strrchr(self, '/');
+        if (slash) {
+            *slash = 0;
+            snprintf(occt, sizeof occt, "%s/esg-occt", self);
+            if (access(occt, X_OK) == 0)
+                prog = occt;
+        }
+    }
+    char **av = calloc((size_t)argc + 2, sizeof *av);
+    if (!av)
+        return 1;
+    av[0] = (char *)prog;
+    av[1] = (char *)"case";
+    for (int k = 1; k < argc; k++)
+        av[k + 1] = argv[k];
+    if (strchr(prog, '/'))
+        execv(prog, av);
+    else
+        execvp(prog, av);
+    fprintf(stderr, PROG ": cad: cannot run %s: %s (build it with make, or install it)\n", prog,
+            strerror(errno));
+    free(av);
+    return 1;
+}
+
 int main(int argc, char **argv)
 {
     /* Pictures are drawn locally from an output folder. */
     if (argc >= 2 && strcmp(argv[1], "plot") == 0)
         return esg_plot_main(argc - 1, argv + 1);
+    if (argc >= 2 && strcmp(argv[1], "cad") == 0)
+        return cad_main(argc - 1, argv + 1);
     args_t a = {.server = DEFAULT_SERVER, .timeout = 60, .p3d = ESG_P3D_BINARY};
     int pr = parse_args(argc, argv, &a);
     if (pr)

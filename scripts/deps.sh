@@ -34,6 +34,21 @@ if [ "${PETSC:-0}" = 1 ]; then
     need_pc petsc petsc-dev
     need_file /usr/bin/mpirun openmpi-bin
 fi
+# bin/esg-occt (cad/): OpenCASCADE 7.6's headers and toolkits (foundation:
+# TKernel/TKMath; modeling data: TKG2d/TKG3d/TKGeomBase/TKBRep; modeling
+# algorithms: TKGeomAlgo/TKTopAlgo/TKShHealing; data exchange: TKSTEP*,
+# TKIGES, TKXSBase), a C++ compiler, and occt-misc's sample models
+# (/usr/share/opencascade/data: wing.brep, step/, iges/) for tests and demo.
+command -v g++ >/dev/null 2>&1 || missing="$missing g++"
+need_file /usr/include/opencascade/Standard.hxx libocct-foundation-dev
+need_file /usr/include/opencascade/BRep_Tool.hxx libocct-modeling-data-dev
+need_file /usr/include/opencascade/BRepBuilderAPI_Sewing.hxx libocct-modeling-algorithms-dev
+need_file /usr/include/opencascade/STEPControl_Reader.hxx libocct-data-exchange-dev
+need_file /usr/share/opencascade/data/occ/wing.brep occt-misc
+# bench/bench_cad.sh compares with Gmsh's transfinite mesh: only with GMSH=1.
+if [ "${GMSH:-0}" = 1 ]; then
+    need_file /usr/lib/python3/dist-packages/gmsh.py python3-gmsh
+fi
 # tests/test_python runs client/python/esg_engine.py with Debian's python3
 # (not a python3 on PATH, which may be pyenv's) and its pyzmq.
 need_file /usr/bin/python3 python3
