@@ -294,39 +294,234 @@ esg_status esg_case_surface_from_json(const cJSON *obj, const char *path, esg_su
     return declared_from_json(obj, path, name, lattice, out, err);
 }
 
+/* ---- curves ------------------------------------------------------------ */
+
+/* "params": {key: number} of a builtin curve into pars[] (keys borrowed). */
+static esg_status curve_params(const cJSON *pj, const char *path, esg_param_t *pars, size_t *np,
+                               esg_error_t *err)
+{
+    *np = 0;
+    if (!pj)
+        return ESG_OK;
+    if (!cJSON_IsObject(pj))
+        return esg_error_set(err, ESG_EINVAL, "%s.params: expected an object, got %s", path,
+                             kind_of(pj));
+    char ppath[PATH_MAX_LEN + 16];
+    snprintf(ppath, sizeof ppath, "%s.params", path);
+    for (const cJSON *x = pj->child; x; x = x->next) {
+        if (*np >= 20)
+            return esg_error_set(err, ESG_EINVAL, "%s: more than 20 parameters", ppath);
+        for (size_t q = 0; q < *np; q++)
+            if (strcmp(pars[q].key, x->string) == 0)
+                return esg_error_set(err, ESG_EINVAL, "%s.%s: given twice", ppath, x->string);
+        double v = 0;
+        esg_status st = esg_json_get_double(pj, x->string, ppath, 1, &v, err);
+        if (st != ESG_OK)
+            return st;
+        pars[*np].key = x->string;
+        pars[(*np)++].value = v;
+    }
+    return ESG_OK;
+}
+
+esg_status esg_curve_from_json(const cJSON *obj, const char *path, esg_curve_t **out,
+                               esg_error_t *err)
+{
+    static const char *const keys[] = {"name", "kind", "builtin", "params", "t", "points", NULL};
+    if (!out)
+        return esg_error_set(err, ESG_EINVAL, "%s: no output pointer", path);
+    *out = NULL;
+    esg_status st = esg_json_check_keys(obj, path, keys, err);
+    if (st != ESG_OK)
+        return st;
+    const char *name = NULL, *kind = NULL;
+    if ((st = get_name(obj, "name", path, &name, err)) != ESG_OK ||
+        (st = esg_json_get_string(obj, "kind", path, 1, ESG_NAME_MAX, &kind, err)) != ESG_OK)
+        return st;
+    if (strcmp(kind, "builtin") == 0) {
+        const char *builtin = NULL;
+        esg_param_t pars[20];
+        size_t np = 0;
+        if ((st = esg_json_get_string(obj, "builtin", path, 1, ESG_NAME_MAX, &builtin, err)) !=
+                ESG_OK ||
+            (st = curve_params(cJSON_GetObjectItemCaseSensitive(obj, "params"), path, pars, &np,
+                               err)) != ESG_OK)
+            return st;
+        if (cJSON_GetObjectItemCaseSensitive(obj, "t") ||
+            cJSON_GetObjectItemCaseSensitive(obj, "points"))
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s: \"t\" and \"points\" belong to lattice curves", path);
+        st = esg_curve_builtin_new(builtin, name, pars, np, out, err);
+        if (st != ESG_OK)
+            esg_error_prefix(err, "%s.", path);
+        return st;
+    }
+    if (strcmp(kind, "lattice") != 0)
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s.kind: '%s' is not supported here (case files take \"builtin\" "
+                             "or \"lattice\"; the daemon also \"remote\")",
+                             path, kind);
+    if (cJSON_GetObjectItemCaseSensitive(obj, "builtin") ||
+        cJSON_GetObjectItemCaseSensitive(obj, "params"))
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s: \"builtin\" and \"params\" belong to builtin curves", path);
+    const cJSON *tj = cJSON_GetObjectItemCaseSensitive(obj, "t");
+    const cJSON *pj = cJSON_GetObjectItemCaseSensitive(obj, "points");
+    if (!cJSON_IsArray(tj) || !cJSON_IsArray(pj))
+        return esg_error_set(err, ESG_EINVAL, "%s.%s: missing or not an array (required)", path,
+                             cJSON_IsArray(tj) ? "points" : "t");
+    const int n = cJSON_GetArraySize(tj);
+    if (n < 2 || n > (1 << 20))
+        return esg_error_set(err, ESG_EINVAL, "%s.t: must have 2 to %d entries, got %d", path,
+                             1 << 20, n);
+    if (cJSON_GetArraySize(pj) != n)
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s.points: must have one entry per t (%d), got %d", path, n,
+                             cJSON_GetArraySize(pj));
+    double *t = malloc((size_t)n * sizeof *t), *d = malloc(9 * (size_t)n * sizeof *d);
+    if (!t || !d) {
+        free(t);
+        free(d);
+        return oom(err, path);
+    }
+    char sub[PATH_MAX_LEN + 32];
+    snprintf(sub, sizeof sub, "%s.t", path);
+    st = esg_json_get_doubles(tj, sub, t, (size_t)n, err);
+    int k = 0;
+    for (const cJSON *x = pj->child; st == ESG_OK && x; x = x->next, k++) {
+        snprintf(sub, sizeof sub, "%s.points[%d]", path, k);
+        st = esg_json_get_doubles(x, sub, d + 9 * k, 9, err);
+    }
+    if (st == ESG_OK && (st = esg_curve_lattice_new(name, (size_t)n, t, d, out, err)) != ESG_OK)
+        esg_error_prefix(err, "%s.", path);
+    free(t);
+    free(d);
+    return st;
+}
+
 /* ---- patches ----------------------------------------------------------- */
 
-/* Resolves an intersection's other surface by name. */
+/* Resolves an intersection's other surface and a curve side's curves by
+   name. */
 typedef struct {
     esg_surface_lookup_fn fn;
     void *ctx;
+    esg_curve_lookup_fn cfn;
+    void *cctx;
 } lookup_t;
 
-static esg_status decode_edge(const cJSON *obj, const char *path, const double dom[4],
-                              const esg_surface_t *own, const lookup_t *lk, esg_edge_t *e,
-                              esg_error_t *err)
+/* A curve side's "curve" (a name or a chain of names), "pcurve" (the same
+   shape) and "joints" into p->chain[s]. */
+static esg_status decode_chain(const cJSON *obj, const char *path, const lookup_t *lk,
+                               esg_patch_t *p, int s, esg_error_t *err)
 {
-    static const char *const keys[] = {"u", "v", "orthogonal", "intersect", "collapsed", NULL};
+    esg_chain_t *ch = &p->chain[s];
+    memset(ch, 0, sizeof *ch);
+    static const char *const fields[2] = {"curve", "pcurve"};
+    for (int f = 0; f < 2; f++) {
+        const cJSON *x = cJSON_GetObjectItemCaseSensitive(obj, fields[f]);
+        if (!x)
+            continue;
+        const int chain = cJSON_IsArray(x);
+        const int n = chain ? cJSON_GetArraySize(x) : 1;
+        if (!chain && !cJSON_IsString(x))
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s.%s: expected a curve name or an array of them, got %s", path,
+                                 fields[f], kind_of(x));
+        if (n < 1 || n > ESG_CHAIN_MAX)
+            return esg_error_set(err, ESG_EINVAL, "%s.%s: a chain of 1 to %d curves, got %d",
+                                 path, fields[f], ESG_CHAIN_MAX, n);
+        if (f == 1 && n != ch->ncurve)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s.pcurve: one pcurve per curve of the chain (%d), got %d", path,
+                                 ch->ncurve, n);
+        for (int k = 0; k < n; k++) {
+            const cJSON *e = chain ? cJSON_GetArrayItem(x, k) : x;
+            char sub[PATH_MAX_LEN + 40];
+            if (chain)
+                snprintf(sub, sizeof sub, "%s.%s[%d]", path, fields[f], k);
+            else
+                snprintf(sub, sizeof sub, "%s.%s", path, fields[f]);
+            if (!cJSON_IsString(e) || !e->valuestring[0] ||
+                strlen(e->valuestring) > ESG_NAME_MAX)
+                return esg_error_set(err, ESG_EINVAL, "%s: expected a curve name, got %s", sub,
+                                     cJSON_IsString(e) ? "an empty or too long string"
+                                                       : kind_of(e));
+            const esg_curve_t *c = lk->cfn ? lk->cfn(lk->cctx, e->valuestring) : NULL;
+            if (!c)
+                return esg_error_set(err, ESG_EINVAL, "%s: unknown curve '%s'", sub,
+                                     e->valuestring);
+            if (f == 0)
+                ch->curve[k] = c;
+            else
+                ch->pcurve[k] = c;
+        }
+        if (f == 0)
+            ch->ncurve = n;
+    }
+    const cJSON *jj = cJSON_GetObjectItemCaseSensitive(obj, "joints");
+    if (jj) {
+        char sub[PATH_MAX_LEN + 40];
+        snprintf(sub, sizeof sub, "%s.joints", path);
+        if (!cJSON_IsArray(jj) || cJSON_GetArraySize(jj) != ch->ncurve - 1)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s: a chain of %d curves takes %d joint node indices", sub,
+                                 ch->ncurve, ch->ncurve - 1);
+        const int n = esg_patch_side_nodes(p, s);
+        int k = 0;
+        for (const cJSON *x = jj->child; x; x = x->next, k++) {
+            const double v = cJSON_IsNumber(x) ? x->valuedouble : NAN;
+            if (!(v == floor(v)) || v <= (k ? ch->joint[k - 1] : 1) || v >= n)
+                return esg_error_set(err, ESG_EINVAL,
+                                     "%s[%d]: must be a node index between %d and %d "
+                                     "(exclusive, increasing)",
+                                     sub, k, k ? ch->joint[k - 1] : 1, n);
+            ch->joint[k] = (int)v;
+        }
+    }
+    return ESG_OK;
+}
+
+static esg_status decode_edge(const cJSON *obj, const char *path, const double dom[4],
+                              const esg_surface_t *own, const lookup_t *lk, esg_patch_t *p,
+                              int side, esg_error_t *err)
+{
+    static const char *const keys[] = {"u",     "v",      "orthogonal", "intersect", "collapsed",
+                                       "curve", "pcurve", "joints",     NULL};
+    esg_edge_t *e = &p->edge[side];
     esg_status st = esg_json_check_keys(obj, path, keys, err);
     if (st != ESG_OK)
         return st;
     int has_u = cJSON_GetObjectItemCaseSensitive(obj, "u") != NULL;
     int has_v = cJSON_GetObjectItemCaseSensitive(obj, "v") != NULL;
     int has_x = cJSON_GetObjectItemCaseSensitive(obj, "intersect") != NULL;
-    if (has_u + has_v + has_x != 1)
+    int has_c = cJSON_GetObjectItemCaseSensitive(obj, "curve") != NULL;
+    if (has_u + has_v + has_x + has_c != 1)
         return esg_error_set(err, ESG_EINVAL,
                              "%s: needs exactly one of \"u\" (a u = c line), \"v\" (a v = d "
-                             "line) or \"intersect\" (where the surface meets another)%s",
-                             path, has_u + has_v + has_x ? ", got more" : "");
+                             "line), \"intersect\" (where the surface meets another) or "
+                             "\"curve\" (a curve or a chain of curves)%s",
+                             path, has_u + has_v + has_x + has_c ? ", got more" : "");
+    if (!has_c && (cJSON_GetObjectItemCaseSensitive(obj, "pcurve") ||
+                   cJSON_GetObjectItemCaseSensitive(obj, "joints")))
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s: \"pcurve\" and \"joints\" belong to curve sides", path);
     int orth = 0, coll = 0;
     if ((st = esg_json_get_bool(obj, "orthogonal", path, 0, &orth, err)) != ESG_OK ||
         (st = esg_json_get_bool(obj, "collapsed", path, 0, &coll, err)) != ESG_OK)
         return st;
-    if (coll && (has_x || orth))
+    if (coll && (has_x || has_c || orth))
         return esg_error_set(err, ESG_EINVAL,
                              "%s.collapsed: %s", path,
-                             has_x ? "only a parameter line (\"u\" or \"v\") can be collapsed"
-                                   : "a collapsed side (one point) cannot be orthogonal");
+                             has_x || has_c
+                                 ? "only a parameter line (\"u\" or \"v\") can be collapsed"
+                                 : "a collapsed side (one point) cannot be orthogonal");
+    if (has_c) {
+        if ((st = decode_chain(obj, path, lk, p, side, err)) != ESG_OK)
+            return st;
+        *e = (esg_edge_t){.kind = ESG_EDGE_CURVE, .orthogonal = orth};
+        return ESG_OK;
+    }
     if (has_x) {
         const char *on = NULL;
         if ((st = esg_json_get_string(obj, "intersect", path, 1, ESG_NAME_MAX, &on, err)) !=
@@ -376,7 +571,7 @@ static esg_status decode_edges(const cJSON *obj, const char *path, const lookup_
         const cJSON *ej = cJSON_GetObjectItemCaseSensitive(obj, keys[s]);
         if (!ej)
             return esg_error_set(err, ESG_EINVAL, "%s: missing (required)", spath);
-        if ((st = decode_edge(ej, spath, dom, p->surf, lk, &p->edge[s], err)) != ESG_OK)
+        if ((st = decode_edge(ej, spath, dom, p->surf, lk, p, s, err)) != ESG_OK)
             return st;
     }
     /* Parameter-line sides: opposite ones are lines of the same kind with
@@ -385,7 +580,7 @@ static esg_status decode_edges(const cJSON *obj, const char *path, const lookup_
        found by Newton, METHOD §2). */
     const esg_edge_t *e = p->edge;
     const char *kn[2] = {"u", "v"};
-#define LINE(s) (e[s].kind != ESG_EDGE_INTERSECT)
+#define LINE(s) (e[s].kind == ESG_EDGE_ULINE || e[s].kind == ESG_EDGE_VLINE)
     for (int a = 0; a < 4; a += 2) {
         if (!LINE(a) || !LINE(a + 1))
             continue;
@@ -434,7 +629,8 @@ static esg_status decode_corners(const cJSON *obj, const char *path, esg_patch_t
         char sub[PATH_MAX_LEN + 32];
         snprintf(sub, sizeof sub, "%s.%s", cpath, keys[c]);
         const int a = sides[c][0], b = sides[c][1];
-        if (p->edge[a].kind != ESG_EDGE_INTERSECT && p->edge[b].kind != ESG_EDGE_INTERSECT)
+        if (p->edge[a].kind != ESG_EDGE_INTERSECT && p->edge[b].kind != ESG_EDGE_INTERSECT &&
+            p->edge[a].kind != ESG_EDGE_CURVE && p->edge[b].kind != ESG_EDGE_CURVE)
             return esg_error_set(err, ESG_EINVAL,
                                  "%s: edges %s and %s are parameter lines, so this corner is "
                                  "known and takes no guess",
@@ -591,6 +787,14 @@ static esg_status decode_control(const cJSON *obj, const char *path, esg_patch_t
 esg_status esg_patch_from_json(const cJSON *obj, const char *path, esg_surface_lookup_fn lookup,
                                void *lookup_ctx, esg_patch_t **out, esg_error_t *err)
 {
+    return esg_patch_from_json_curves(obj, path, lookup, lookup_ctx, NULL, NULL, out, err);
+}
+
+esg_status esg_patch_from_json_curves(const cJSON *obj, const char *path,
+                                      esg_surface_lookup_fn lookup, void *lookup_ctx,
+                                      esg_curve_lookup_fn clookup, void *clookup_ctx,
+                                      esg_patch_t **out, esg_error_t *err)
+{
     static const char *const keys[] = {"name",    "surface", "dims", "edges",
                                        "control", "corners", "init", NULL};
     if (!out || !lookup)
@@ -617,7 +821,7 @@ esg_status esg_patch_from_json(const cJSON *obj, const char *path, esg_surface_l
         esg_error_prefix(err, "%s: ", path);
         return err ? err->status : ESG_ENOMEM;
     }
-    const lookup_t lk = {lookup, lookup_ctx};
+    const lookup_t lk = {lookup, lookup_ctx, clookup, clookup_ctx};
     if ((st = decode_edges(cJSON_GetObjectItemCaseSensitive(obj, "edges"), path, &lk, p, err)) !=
         ESG_OK)
         goto fail;
@@ -736,6 +940,20 @@ typedef struct {
     esg_surface_t **surf;
     size_t n;
 } surf_list_t;
+
+typedef struct {
+    esg_curve_t **curve;
+    size_t n;
+} curve_list_t;
+
+static const esg_curve_t *case_curve_lookup(void *ctx, const char *name)
+{
+    const curve_list_t *l = ctx;
+    for (size_t k = 0; k < l->n; k++)
+        if (strcmp(esg_curve_name(l->curve[k]), name) == 0)
+            return l->curve[k];
+    return NULL;
+}
 
 static const esg_surface_t *case_lookup(void *ctx, const char *name)
 {
@@ -910,8 +1128,8 @@ static esg_status get_array(const cJSON *root, const char *key, int required, co
 
 esg_status esg_case_from_json(const cJSON *root, esg_case_t **out, esg_error_t *err)
 {
-    static const char *const keys[] = {"name", "surfaces", "patches", "shared_edges", "solver",
-                                       NULL};
+    static const char *const keys[] = {"name",         "surfaces", "curves", "patches",
+                                       "shared_edges", "solver",   NULL};
     if (!out)
         return esg_error_set(err, ESG_EINVAL, "case: no output pointer");
     *out = NULL;
@@ -921,9 +1139,10 @@ esg_status esg_case_from_json(const cJSON *root, esg_case_t **out, esg_error_t *
     const char *name = NULL;
     if ((st = get_name(root, "name", "", &name, err)) != ESG_OK)
         return st;
-    const cJSON *sarr, *parr, *sharr;
-    size_t ns, np, nsh;
+    const cJSON *sarr, *parr, *sharr, *carr;
+    size_t ns, np, nsh, nc;
     if ((st = get_array(root, "surfaces", 1, &sarr, &ns, err)) != ESG_OK ||
+        (st = get_array(root, "curves", 0, &carr, &nc, err)) != ESG_OK ||
         (st = get_array(root, "patches", 1, &parr, &np, err)) != ESG_OK ||
         (st = get_array(root, "shared_edges", 0, &sharr, &nsh, err)) != ESG_OK)
         return st;
@@ -936,7 +1155,8 @@ esg_status esg_case_from_json(const cJSON *root, esg_case_t **out, esg_error_t *
     c->surf_kind = calloc(ns, sizeof *c->surf_kind);
     c->patch = calloc(np, sizeof *c->patch);
     c->shared = calloc(nsh ? nsh : 1, sizeof *c->shared);
-    if (!c->surf || !c->surf_kind || !c->patch || !c->shared) {
+    c->curve = calloc(nc ? nc : 1, sizeof *c->curve);
+    if (!c->surf || !c->surf_kind || !c->patch || !c->shared || !c->curve) {
         st = oom(err, "case");
         goto fail;
     }
@@ -957,11 +1177,28 @@ esg_status esg_case_from_json(const cJSON *root, esg_case_t **out, esg_error_t *
             }
     }
     surf_list_t list = {c->surf, c->nsurf};
+    k = 0;
+    if (carr)
+        for (const cJSON *x = carr->child; x; x = x->next, k++) {
+            snprintf(path, sizeof path, "curves[%zu]", k);
+            if ((st = esg_curve_from_json(x, path, &c->curve[k], err)) != ESG_OK)
+                goto fail;
+            c->ncurve++;
+            for (size_t q = 0; q < k; q++)
+                if (strcmp(esg_curve_name(c->curve[q]), esg_curve_name(c->curve[k])) == 0) {
+                    st = esg_error_set(err, ESG_EINVAL,
+                                       "%s.name: duplicate curve name '%s' (also curves[%zu])",
+                                       path, esg_curve_name(c->curve[k]), q);
+                    goto fail;
+                }
+        }
+    curve_list_t clist = {c->curve, c->ncurve};
     long nodes = 0;
     k = 0;
     for (const cJSON *x = parr->child; x; x = x->next, k++) {
         snprintf(path, sizeof path, "patches[%zu]", k);
-        if ((st = esg_patch_from_json(x, path, case_lookup, &list, &c->patch[k], err)) != ESG_OK)
+        if ((st = esg_patch_from_json_curves(x, path, case_lookup, &list, case_curve_lookup,
+                                             &clist, &c->patch[k], err)) != ESG_OK)
             goto fail;
         c->npatch++;
         for (size_t q = 0; q < k; q++)
@@ -1067,6 +1304,9 @@ void esg_case_destroy(esg_case_t **self_p)
         esg_patch_destroy(&c->patch[k]);
     for (size_t k = 0; c->surf && k < c->nsurf; k++)
         esg_surface_destroy(&c->surf[k]);
+    for (size_t k = 0; c->curve && k < c->ncurve; k++)
+        esg_curve_destroy(&c->curve[k]);
+    free(c->curve);
     free(c->patch);
     free(c->surf);
     free(c->surf_kind);

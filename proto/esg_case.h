@@ -15,6 +15,14 @@
    session's); returns NULL when there is none. */
 typedef const esg_surface_t *(*esg_surface_lookup_fn)(void *ctx, const char *name);
 
+/* Resolves a curve name (the case's "curves", a daemon session's). */
+typedef const esg_curve_t *(*esg_curve_lookup_fn)(void *ctx, const char *name);
+
+/* Decode one curve object of kind "builtin" or "lattice" (PROTOCOL.md,
+   "Curve objects"; "remote" belongs to the daemon). Caller owns *out. */
+esg_status esg_curve_from_json(const cJSON *obj, const char *path, esg_curve_t **out,
+                               esg_error_t *err);
+
 /* Decode one surface object of kind "builtin" (other kinds belong to the
    daemon). `path` names the object in messages ("surfaces[0]"). Caller owns
    *out. */
@@ -37,6 +45,13 @@ esg_status esg_case_surface_from_json(const cJSON *obj, const char *path, esg_su
 esg_status esg_patch_from_json(const cJSON *obj, const char *path, esg_surface_lookup_fn lookup,
                                void *lookup_ctx, esg_patch_t **out, esg_error_t *err);
 
+/* The same, with curve sides resolved through `clookup` (NULL: no curves,
+   and a curve side is an unknown-curve error). */
+esg_status esg_patch_from_json_curves(const cJSON *obj, const char *path,
+                                      esg_surface_lookup_fn lookup, void *lookup_ctx,
+                                      esg_curve_lookup_fn clookup, void *clookup_ctx,
+                                      esg_patch_t **out, esg_error_t *err);
+
 /* Decode the "solver" object into *opt, starting from esg_solve_opts_default. */
 esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solve_opts_t *opt,
                                     esg_error_t *err);
@@ -47,6 +62,8 @@ typedef struct {
     size_t nsurf;                  /* surfaces                               */
     esg_surface_t **surf;          /* [nsurf], owned                         */
     esg_case_kind *surf_kind;      /* [nsurf], owned: builtin or declared    */
+    size_t ncurve;                 /* curves                                 */
+    esg_curve_t **curve;           /* [ncurve], owned                        */
     size_t npatch;                 /* patches                                */
     esg_patch_t **patch;           /* [npatch], owned                        */
     size_t nshared;                /* shared edges                           */

@@ -156,6 +156,148 @@ esg_status esg_surface_project(const esg_surface_t *s, const double p[3], double
     return project_newton(s, p, uv, dist, err);
 }
 
+esg_status esg_surface_invert(const esg_surface_t *s, size_t n, const double *p, double *uv,
+                              double *dist, esg_error_t *err)
+{
+    enum { NS = 33, MAX_ROUNDS = 200 };
+    if (n == 0)
+        return ESG_OK;
+    for (size_t k = 0; k < 3 * n; k++)
+        if (!isfinite(p[k]))
+            return esg_error_set(err, ESG_EINVAL, "invert: point %zu is not finite", k / 3);
+    double dom[4];
+    esg_surface_domain(s, dom);
+    esg_status st = ESG_OK;
+    const size_t nbuf = n > NS * NS ? n : NS * NS;
+    double *e = malloc(18 * n * sizeof *e), *et = malloc(18 * nbuf * sizeof *et);
+    double *tr = malloc(2 * nbuf * sizeof *tr), *step = malloc(2 * n * sizeof *step);
+    double *lam = malloc(n * sizeof *lam), *phi = malloc(n * sizeof *phi);
+    size_t *act = malloc(n * sizeof *act);
+    if (!e || !et || !tr || !step || !lam || !phi || !act) {
+        st = esg_error_set(err, ESG_ENOMEM, "invert: out of memory");
+        goto done;
+    }
+    int need_sample = 0;
+    for (size_t k = 0; k < n; k++)
+        need_sample |= isnan(uv[2 * k]) || isnan(uv[2 * k + 1]);
+    if (need_sample) {
+        for (int j = 0; j < NS; j++)
+            for (int i = 0; i < NS; i++) {
+                tr[2 * (i + NS * j)] = dom[0] + (dom[1] - dom[0]) * i / (NS - 1);
+                tr[2 * (i + NS * j) + 1] = dom[2] + (dom[3] - dom[2]) * j / (NS - 1);
+            }
+        if ((st = esg_surface_eval(s, NS * NS, tr, et, err)) != ESG_OK)
+            goto done;
+        for (size_t k = 0; k < n; k++) {
+            if (!isnan(uv[2 * k]) && !isnan(uv[2 * k + 1]))
+                continue;
+            double best = INFINITY;
+            for (size_t m = 0; m < NS * NS; m++) {
+                double d[3];
+                sub3(et + 18 * m, p + 3 * k, d);
+                if (dot3(d, d) < best) {
+                    best = dot3(d, d);
+                    uv[2 * k] = tr[2 * m];
+                    uv[2 * k + 1] = tr[2 * m + 1];
+                }
+            }
+        }
+    }
+    for (size_t k = 0; k < n; k++)
+        clamp_uv(s, uv + 2 * k);
+    if ((st = esg_surface_eval(s, n, uv, e, err)) != ESG_OK)
+        goto done;
+    size_t na = 0;
+    for (size_t k = 0; k < n; k++) {
+        double d[3];
+        sub3(e + 18 * k, p + 3 * k, d);
+        phi[k] = dot3(d, d);
+        lam[k] = 1;
+        step[2 * k] = step[2 * k + 1] = NAN;   /* a new Newton step is due */
+        act[na++] = k;
+    }
+    for (int round = 0; round < MAX_ROUNDS && na > 0; round++) {
+        /* a Newton step on |r - p|^2 for each active point that needs one
+           (Gauss-Newton where the Hessian is not positive) */
+        size_t keep = 0;
+        for (size_t a = 0; a < na; a++) {
+            const size_t k = act[a];
+            const double *ek = e + 18 * k, *ru = ek + ESG_RU, *rv = ek + ESG_RV;
+            if (isnan(step[2 * k])) {
+                double d[3];
+                sub3(ek, p + 3 * k, d);
+                double g[2] = {dot3(ru, d), dot3(rv, d)};
+                double H[4] = {dot3(ru, ru) + dot3(ek + ESG_RUU, d),
+                               dot3(ru, rv) + dot3(ek + ESG_RUV, d), 0,
+                               dot3(rv, rv) + dot3(ek + ESG_RVV, d)};
+                H[2] = H[1];
+                if (!(H[0] > 0 && H[0] * H[3] - H[1] * H[2] > 0)) {
+                    H[0] = dot3(ru, ru);
+                    H[1] = H[2] = dot3(ru, rv);
+                    H[3] = dot3(rv, rv);
+                }
+                double b[2] = {-g[0], -g[1]}, y[2];
+                if (dense_solve(2, H, b, y) != 0)
+                    continue;   /* singular: leave it where it is */
+                step[2 * k] = y[0];
+                step[2 * k + 1] = y[1];
+                lam[k] = 1;
+                /* converged: the step moves the point by less than 1e-12
+                   relative (METHOD §9) */
+                double dr[3];
+                for (int x = 0; x < 3; x++)
+                    dr[x] = ru[x] * y[0] + rv[x] * y[1];
+                if (norm3(dr) <= 1e-13 * (1 + norm3(p + 3 * k)) || phi[k] == 0)
+                    continue;
+            }
+            tr[2 * keep] = uv[2 * k] + lam[k] * step[2 * k];
+            tr[2 * keep + 1] = uv[2 * k + 1] + lam[k] * step[2 * k + 1];
+            clamp_uv(s, tr + 2 * keep);
+            act[keep++] = k;
+        }
+        na = keep;
+        if (na == 0)
+            break;
+        if ((st = esg_surface_eval(s, na, tr, et, err)) != ESG_OK)
+            goto done;
+        keep = 0;
+        for (size_t a = 0; a < na; a++) {
+            const size_t k = act[a];
+            double d[3];
+            sub3(et + 18 * a, p + 3 * k, d);
+            const double pt = dot3(d, d);
+            const double moved = fabs(tr[2 * a] - uv[2 * k]) + fabs(tr[2 * a + 1] - uv[2 * k + 1]);
+            if (pt <= phi[k]) {
+                uv[2 * k] = tr[2 * a];
+                uv[2 * k + 1] = tr[2 * a + 1];
+                memcpy(e + 18 * k, et + 18 * a, 18 * sizeof *e);
+                phi[k] = pt;
+                step[2 * k] = step[2 * k + 1] = NAN;
+                if (moved <= 1e-15 * (1 + fabs(uv[2 * k]) + fabs(uv[2 * k + 1])))
+                    continue;   /* stalled on the domain's border, or converged */
+            } else {
+                lam[k] *= 0.5;
+                if (lam[k] < 1e-10)
+                    continue;   /* no descent left: the foot point */
+            }
+            act[keep++] = k;
+        }
+        na = keep;
+    }
+    if (dist)
+        for (size_t k = 0; k < n; k++)
+            dist[k] = sqrt(phi[k]);
+done:
+    free(e);
+    free(et);
+    free(tr);
+    free(step);
+    free(lam);
+    free(phi);
+    free(act);
+    return st;
+}
+
 /* ---- corners ---------------------------------------------------------- */
 
 esg_status esg_intersect_corner(const esg_surface_t *s1, const esg_surface_t *s2,

@@ -14,6 +14,15 @@
 esg_status esg_surface_project(const esg_surface_t *s, const double p[3], double uv[2],
                                double *dist, esg_error_t *err);
 
+/* Point inversion of n points at once (METHOD §9): uv[2k..] becomes the
+   foot point of p[3k..] on `s` (Newton on the squared distance, every point
+   in lockstep, so that each iteration is one batched evaluation). uv holds
+   guesses on entry, or NAN in uv[2k] to start from the nearest sample of a
+   33 x 33 lattice of the domain. dist[k] (dist may be NULL) is
+   |r(uv_k) - p_k|. Converges to 1e-12 relative. */
+esg_status esg_surface_invert(const esg_surface_t *s, size_t n, const double *p, double *uv,
+                              double *dist, esg_error_t *err);
+
 /* A corner. x = (u1, v1, u2, v2[, u3, v3]) holds the guess on entry and the
    solution on return.
    - s3 == NULL: r1(u1,v1) = r2(u2,v2) with x[fix] held (fix = 0: u1 known,

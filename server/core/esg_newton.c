@@ -4,6 +4,7 @@
 #include "esg_control.h"
 #include "esg_linsolve.h"
 #include "esg_system_impl.h"
+#include "esg_curveside.h"
 #include "esg_untangle.h"
 
 #include <math.h>
@@ -656,7 +657,7 @@ static int can_coarsen(esg_patch_t *const *patches, size_t np, size_t nshared,
     for (size_t q = 0; q < np; q++) {
         const esg_patch_t *p = patches[q];
         if ((p->I - 1) % 2 || (p->J - 1) % 2 || (p->I - 1) / 2 + 1 < 9 ||
-            (p->J - 1) / 2 + 1 < 9)
+            (p->J - 1) / 2 + 1 < 9 || !esg_curveside_can_coarsen(p))
             return 0;
         nodes += (size_t)p->I * (size_t)p->J;
     }
@@ -701,7 +702,8 @@ static esg_patch_t *coarsen(const esg_patch_t *p, esg_error_t *err)
             c->uv2[s][2 * t + 1] = p->uv2[s][4 * t + 1];
         }
     }
-    if (esg_patch_evaluate(c, err) != ESG_OK)
+    memcpy(c->chain, p->chain, sizeof c->chain);
+    if (esg_curveside_coarsen(c, p, err) != ESG_OK || esg_patch_evaluate(c, err) != ESG_OK)
         esg_patch_destroy(&c);
     return c;
 }
@@ -767,6 +769,7 @@ static esg_status prolong(esg_patch_t *p, const esg_patch_t *c, esg_error_t *err
                 p->uv2[s][2 * t + q] = interp_mid(c->uv2[s] + q, 2, nc, t);
         clamp2(p->edge[s].other, p->uv2[s], (size_t)n);
     }
+    esg_curveside_prolong(p, c);
     return esg_patch_evaluate(p, err);
 }
 

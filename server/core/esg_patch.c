@@ -2,6 +2,7 @@
    and node evaluation with the regularity check. */
 #include "esg_patch.h"
 
+#include "esg_curveside.h"
 #include "esg_intersect.h"
 
 #include <math.h>
@@ -81,6 +82,7 @@ void esg_patch_destroy(esg_patch_t **self_p)
         free(p->uv2[s]);
         free(p->d2[s]);
     }
+    esg_curveside_free(p);
     free(p);
     *self_p = NULL;
 }
@@ -167,7 +169,9 @@ size_t esg_patch_side_node(const esg_patch_t *p, int s, int t, int depth)
 static const char *edge_desc(const esg_patch_t *p, int s, char *buf, size_t n)
 {
     const esg_edge_t *e = &p->edge[s];
-    if (e->kind == ESG_EDGE_INTERSECT)
+    if (e->kind == ESG_EDGE_CURVE)
+        esg_curveside_desc(p, s, buf, n);
+    else if (e->kind == ESG_EDGE_INTERSECT)
         snprintf(buf, n, "%s (the intersection with '%s')", esg_edge_side_name(s),
                  e->other ? esg_surface_name(e->other) : "?");
     else
@@ -216,8 +220,10 @@ static esg_status find_corner(esg_patch_t *p, int c, int a, int b, double uv[2],
                               double other_a[2], double other_b[2], esg_error_t *err)
 {
     const esg_edge_t *ea = &p->edge[a], *eb = &p->edge[b];
+    if (ea->kind == ESG_EDGE_CURVE || eb->kind == ESG_EDGE_CURVE)
+        return esg_curveside_corner(p, c, a, b, uv, other_a, other_b, err);
     const int ia = ea->kind == ESG_EDGE_INTERSECT, ib = eb->kind == ESG_EDGE_INTERSECT;
-    char da[160], db[160];
+    char da[300], db[300];
     static const char *const cname[4] = {"(i=1, j=1)", "(i=I, j=1)", "(i=1, j=J)",
                                          "(i=I, j=J)"};
     if (!ia && !ib) {
@@ -354,6 +360,12 @@ esg_status esg_patch_init_tfi(esg_patch_t *p, esg_error_t *err)
                 return esg_error_set(err, ESG_ENOMEM, "patch '%s': out of memory", p->name);
             continue;
         }
+        if (e->kind == ESG_EDGE_CURVE) {
+            esg_status st = esg_curveside_alloc(p, s, err);
+            if (st != ESG_OK)
+                return st;
+            continue;
+        }
         if (e->kind != ESG_EDGE_ULINE && e->kind != ESG_EDGE_VLINE)
             return esg_error_set(err, ESG_EINVAL, "patch '%s': edge %s: unknown edge kind",
                                  p->name, esg_edge_side_name(s));
@@ -374,7 +386,8 @@ esg_status esg_patch_init_tfi(esg_patch_t *p, esg_error_t *err)
     }
     for (int a = 0; a < 4; a += 2) {   /* facing parameter lines must differ */
         const esg_edge_t *e0 = &p->edge[a], *e1 = &p->edge[a + 1];
-        if (e0->kind != ESG_EDGE_INTERSECT && e0->kind == e1->kind && e0->value == e1->value)
+        if (e0->kind != ESG_EDGE_INTERSECT && e0->kind != ESG_EDGE_CURVE && e0->kind == e1->kind &&
+            e0->value == e1->value)
             return esg_error_set(err, ESG_EINVAL,
                                  "patch '%s': opposite edges %s and %s lie on the same "
                                  "parameter line",
@@ -411,6 +424,15 @@ esg_status esg_patch_init_tfi(esg_patch_t *p, esg_error_t *err)
     for (int s = 0; s < 4; s++) {
         const int n = esg_patch_side_nodes(p, s);
         const double *c0 = c[ends[s][0]], *c1 = c[ends[s][1]];
+        if (p->edge[s].kind == ESG_EDGE_CURVE) {
+            size_t k0 = esg_patch_side_node(p, s, 0, 0), k1 = esg_patch_side_node(p, s, n - 1, 0);
+            memcpy(p->uv + 2 * k0, c0, 2 * sizeof *c0);
+            memcpy(p->uv + 2 * k1, c1, 2 * sizeof *c1);
+            esg_status st = esg_curveside_place(p, s, err);
+            if (st != ESG_OK)
+                return st;
+            continue;
+        }
         if (p->edge[s].kind != ESG_EDGE_INTERSECT) {
             for (int t = 0; t < n; t++) {
                 double r = (double)t / (n - 1);
@@ -483,7 +505,7 @@ esg_status esg_patch_evaluate(esg_patch_t *p, esg_error_t *err)
             return st;
         }
     }
-    return ESG_OK;
+    return esg_curveside_evaluate(p, err);
 }
 
 esg_status esg_patch_resample(esg_patch_t *self, const esg_patch_t *from, esg_error_t *err)

@@ -3,6 +3,7 @@
 #ifndef ESG_PATCH_H
 #define ESG_PATCH_H
 
+#include "esg_curve.h"
 #include "esg_surface.h"
 
 /* The four sides of a patch, in METHOD §1 order. */
@@ -12,7 +13,11 @@ typedef enum {
     ESG_EDGE_ULINE = 0,  /* u = value                                         */
     ESG_EDGE_VLINE = 1,  /* v = value                                         */
     ESG_EDGE_INTERSECT,  /* where the surface meets another (multi-block issue) */
+    ESG_EDGE_CURVE,      /* on a curve or a chain of curves (METHOD §9)     */
 } esg_edge_kind;
+
+/* Most curves in one chain (a side made of several CAD edges). */
+#define ESG_CHAIN_MAX 16
 
 /* One side of a patch. */
 typedef struct {
@@ -23,6 +28,18 @@ typedef struct {
     int collapsed;                /* 1: all the side's nodes are one point (a  */
                                   /* pole, a tip), held (METHOD §9)            */
 } esg_edge_t;
+
+/* The curves of an ESG_EDGE_CURVE side (METHOD §9). */
+typedef struct {
+    int ncurve;                   /* pieces of the chain, in order along the    */
+                                  /* side (1..ESG_CHAIN_MAX)                    */
+    const esg_curve_t *curve[ESG_CHAIN_MAX];  /* borrowed; must outlive it    */
+    const esg_curve_t *pcurve[ESG_CHAIN_MAX]; /* borrowed, or NULL: (u, v) =   */
+                                  /* the first two components of pcurve(t)      */
+    int joint[ESG_CHAIN_MAX];     /* the 1-based node index along the side of   */
+                                  /* each joint (ncurve - 1 of them), or 0 in   */
+                                  /* joint[0]: placed by arc length             */
+} esg_chain_t;
 
 /* Automatic control (METHOD §4): f = 1 + C |kappa l|^a per direction. */
 typedef struct {
@@ -55,6 +72,16 @@ typedef struct {
                                  /* other surface's (u,v) at each edge node;     */
                                  /* NULL for parameter-line sides. Owned.        */
     double *d2[4];               /* [18*nodes(s)] the other surface there. Owned. */
+    esg_chain_t chain[4];        /* curve sides: their curves (set with the     */
+                                 /* edge kind ESG_EDGE_CURVE)                    */
+    double *cs[4];               /* per curve side s: [nodes(s)] each node's    */
+                                 /* curve parameter t; NULL otherwise. Owned.   */
+    int *cpiece[4];              /* [nodes(s)] the chain piece holding the node */
+                                 /* (-1 - k at the joint where piece k ends)     */
+    double *c9[4];               /* [9*nodes(s)] the curve there (c, c', c'')    */
+    double *pc9[4];              /* [9*nodes(s)] the pcurve there (or unused)    */
+    double crange[4][ESG_CHAIN_MAX][2]; /* curve sides: each piece's curve      */
+                                 /* parameter where the side enters and leaves it */
 } esg_patch_t;
 
 /* A new patch of I x J nodes on `surf` with all edges unset (ULINE at 0) and

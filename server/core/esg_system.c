@@ -114,6 +114,45 @@ static int on_intersection(const esg_system_t *S, size_t id)
            S->patch[patch_of(S, id)]->edge[c - NODE_EDGE].kind == ESG_EDGE_INTERSECT;
 }
 
+/* Does node id carry the rows of a sliding node on a curve side (three
+   unknowns: u, v and the curve parameter t)? */
+static int on_curve(const esg_system_t *S, size_t id)
+{
+    unsigned c = S->cls[id];
+    return c >= NODE_EDGE &&
+           S->patch[patch_of(S, id)]->edge[c - NODE_EDGE].kind == ESG_EDGE_CURVE;
+}
+
+/* Curve sides (METHOD §9): a chain's joints are held where they were
+   placed (NODE_FROZEN at their initial (u, v)); every other sliding node
+   gets a column for its curve parameter, which a node of one surface that
+   another copy owns takes from its owner. */
+static void curve_layout(esg_system_t *S, size_t *ncol)
+{
+    for (size_t id = 0; id < S->nnode; id++)
+        S->scol[id] = SIZE_MAX;
+    for (size_t q = 0; q < S->np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        for (int s = 0; s < 4; s++) {
+            if (p->edge[s].kind != ESG_EDGE_CURVE)
+                continue;
+            const int n = esg_patch_side_nodes(p, s);
+            for (int t = 0; t < n; t++) {
+                size_t id = S->nbase[q] + esg_patch_side_node(p, s, t, 0);
+                if (S->cls[id] != NODE_EDGE + s)
+                    continue;
+                if (p->cpiece[s][t] < 0)
+                    S->cls[id] = NODE_FROZEN;
+                else
+                    S->scol[id] = (*ncol)++;
+            }
+        }
+    }
+    for (size_t id = 0; id < S->nnode; id++)
+        if (S->owner[id] != id && S->scol[S->owner[id]] != SIZE_MAX)
+            S->scol[id] = S->scol[S->owner[id]];
+}
+
 /* The node at index (i,j) of patch q, where i may be -1 or I and j -1 or J:
    beyond a floating side, the partner's node one row in. Returns the id, or
    -1 when there is none; *swap says whether the partner's xi and eta are
@@ -290,6 +329,7 @@ static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t n
             }
         }
     }
+    curve_layout(S, &ncol);
     S->n = ncol;
     /* rows must match columns one to one */
     size_t rows = 0;
@@ -307,6 +347,8 @@ static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t n
                                      esg_edge_side_name((int)(c - NODE_EDGE)));
             rows += 2;
         }
+        if (on_curve(S, id))
+            rows += 1;
     }
     if (rows != S->n)
         return esg_error_set(err, ESG_EINVAL,
@@ -499,6 +541,16 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
         S->patch[q] = p;
         size_t n = (size_t)p->I * (size_t)p->J;
         for (int s = 0; s < 4; s++) {
+            if (p->edge[s].kind == ESG_EDGE_CURVE &&
+                (S->opt.space == ESG_SPACE_PARAMETRIC || !p->cs[s])) {
+                esg_error_set(err, ESG_EINVAL,
+                              S->opt.space == ESG_SPACE_PARAMETRIC
+                                  ? "solve: patch '%s' edge %s: a curve side needs the "
+                                    "physical space (the parametric baseline has no curves)"
+                                  : "solve: patch '%s' edge %s has no initial grid",
+                              p->name, esg_edge_side_name(s));
+                goto fail;
+            }
             if (p->edge[s].kind != ESG_EDGE_INTERSECT)
                 continue;
             if (!p->uv2[s] || !p->d2[s]) {
@@ -524,7 +576,8 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
     S->owner = malloc(nn * sizeof *S->owner);
     S->cls = malloc(nn * sizeof *S->cls);
     S->shift = malloc(2 * nn * sizeof *S->shift);
-    if (!S->col || !S->x2col || !S->owner || !S->cls || !S->shift)
+    S->scol = malloc(nn * sizeof *S->scol);
+    if (!S->col || !S->x2col || !S->owner || !S->cls || !S->shift || !S->scol)
         goto oom;
     for (size_t q = 0; q < np; q++)
         fill_stencil_data(S, q);
@@ -605,6 +658,23 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
             }
         }
     }
+    for (size_t q = 0; q < np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        for (int s = 0; s < 4; s++) {
+            if (p->edge[s].kind != ESG_EDGE_CURVE)
+                continue;
+            for (int t = 0; t < esg_patch_side_nodes(p, s); t++) {
+                size_t c = S->scol[S->nbase[q] + esg_patch_side_node(p, s, t, 0)];
+                int k = p->cpiece[s][t];
+                if (c == SIZE_MAX || k < 0)
+                    continue;
+                double dom[2];
+                esg_curve_domain(p->chain[s].curve[k], dom);
+                S->lo[c] = dom[0];
+                S->hi[c] = dom[1];
+            }
+        }
+    }
     esg_system_get_x(S, S->x0);
     if (esg_system_set_x(S, S->x0, err) != ESG_OK)
         goto fail;
@@ -632,6 +702,7 @@ void esg_system_destroy(esg_system_t **self_p)
     free(S->nbase);
     free(S->col);
     free(S->x2col);
+    free(S->scol);
     free(S->blk);
     free(S->owner);
     free(S->shift);
@@ -682,6 +753,15 @@ void esg_system_get_x(const esg_system_t *S, double *x)
                     x[S->x2col[id] + 1] = p->uv2[s][2 * t + 1];
                 }
             }
+            for (int s = 0; s < 4 && pass; s++) {
+                if (p->edge[s].kind != ESG_EDGE_CURVE)
+                    continue;
+                for (int t = 0; t < esg_patch_side_nodes(p, s); t++) {
+                    size_t id = S->nbase[q] + esg_patch_side_node(p, s, t, 0);
+                    if (S->scol[id] != SIZE_MAX && S->owner[id] == id)
+                        x[S->scol[id]] = p->cs[s][t];
+                }
+            }
         }
 }
 
@@ -704,6 +784,15 @@ esg_status esg_system_set_x(esg_system_t *S, const double *x, esg_error_t *err)
                     continue;
                 p->uv2[s][2 * t] = x[c];
                 p->uv2[s][2 * t + 1] = x[c + 1];
+            }
+        }
+        for (int s = 0; s < 4; s++) {
+            if (p->edge[s].kind != ESG_EDGE_CURVE)
+                continue;
+            for (int t = 0; t < esg_patch_side_nodes(p, s); t++) {
+                size_t c = S->scol[S->nbase[q] + esg_patch_side_node(p, s, t, 0)];
+                if (c != SIZE_MAX)
+                    p->cs[s][t] = x[c];
             }
         }
         esg_status st = esg_patch_evaluate(p, err);
@@ -920,6 +1009,55 @@ static double edge_control(const esg_system_t *S, size_t q, int s, int t, double
     return L->w_self * own + L->w_other * wb;
 }
 
+/* The two edge equations of a sliding node on a curve side (METHOD §9),
+   in rows base, base+1, and the curve's unit tangent tv = c'/|c'| with its
+   derivatives dt[0..2] along (u, v, t). Without a pcurve the node's point
+   r(u,v) is the foot of c(t) on the surface:
+     ru . (r - c(t)) = 0,   rv . (r - c(t)) = 0;
+   with one, (u, v) = (u(t), v(t)). */
+static void curve_rows(esg_system_t *S, const esg_patch_t *p, int s, int t, const stencil_t *st,
+                       double *R, int jac, double tv[3], double dt[4][3], double *Tl)
+{
+    const size_t base = st->col[0], sc = S->scol[st->id[0]];
+    const double *dk = st->D[0], *c = p->c9[s] + 9 * (size_t)t;
+    const int piece = p->cpiece[s][t];
+    const size_t k = esg_patch_side_node(p, s, t, 0);
+    if (p->chain[s].pcurve[piece]) {
+        const double *pc = p->pc9[s] + 9 * (size_t)t;
+        R[base] = p->uv[2 * k] - pc[0];
+        R[base + 1] = p->uv[2 * k + 1] - pc[1];
+        if (jac) {
+            TRIP(base, base, 1.0);
+            TRIP(base, sc, -pc[ESG_CT]);
+            TRIP(base + 1, base + 1, 1.0);
+            TRIP(base + 1, sc, -pc[ESG_CT + 1]);
+        }
+    } else {
+        const double *ru = dk + ESG_RU, *rv = dk + ESG_RV, *ct = c + ESG_CT;
+        double d[3];
+        sub3(dk, c, d);
+        R[base] = dot3(ru, d);
+        R[base + 1] = dot3(rv, d);
+        if (jac) {
+            TRIP(base, base, dot3(dk + ESG_RUU, d) + dot3(ru, ru));
+            TRIP(base, base + 1, dot3(dk + ESG_RUV, d) + dot3(ru, rv));
+            TRIP(base, sc, -dot3(ru, ct));
+            TRIP(base + 1, base, dot3(dk + ESG_RUV, d) + dot3(rv, ru));
+            TRIP(base + 1, base + 1, dot3(dk + ESG_RVV, d) + dot3(rv, rv));
+            TRIP(base + 1, sc, -dot3(rv, ct));
+        }
+    }
+    const double *T = c + ESG_CT, *Tt = c + ESG_CTT;
+    *Tl = norm3(T);
+    for (int x = 0; x < 3; x++)
+        tv[x] = T[x] / *Tl;
+    const double tdT = dot3(tv, Tt);
+    for (int x = 0; x < 3; x++) {
+        dt[0][x] = dt[1][x] = 0;
+        dt[2][x] = (Tt[x] - tv[x] * tdT) / *Tl;
+    }
+}
+
 /* Sliding edge node at position t of side s of patch q (METHOD §3): the
    edge equation -- u - c or v - d, or r1 - r2 = 0 on an intersection,
    whose node then also carries the other surface's (u2,v2) -- and the 1-D
@@ -1023,6 +1161,11 @@ static void edge_node(esg_system_t *S, size_t q, int s, int t, const stencil_t *
             for (int x = 0; x < 3; x++)
                 dt[v][x] = (dT[v][x] - tv[x] * tdT) / Tl;
         }
+    } else if (e->kind == ESG_EDGE_CURVE) {
+        curve_rows(S, p, s, t, st, R, jac, tv, dt, &Tl);
+        cols[2] = S->scol[st->id[0]];
+        nun = 3;
+        srow = cols[2];
     } else {
         const int fixed = e->kind == ESG_EDGE_ULINE ? 0 : 1;   /* which of u,v is fixed */
         const size_t crow = base + (size_t)fixed;
@@ -1106,6 +1249,15 @@ esg_status esg_system_eval(esg_system_t *S, double *R, esg_triplets_t *trip, esg
                     if (p->edge[s].kind == ESG_EDGE_INTERSECT) {
                         size_t c2 = S->x2col[id];
                         S->rscale[c2] = S->rscale[c2 + 1] = 1.0 / h;
+                    } else if (p->edge[s].kind == ESG_EDGE_CURVE) {
+                        /* foot rows have units |r_u| x length, pcurve rows
+                           parameter units: both scaled to lengths */
+                        const double *d = st.D[0];
+                        const double lu = norm3(d + ESG_RU), lv = norm3(d + ESG_RV);
+                        const int pc = p->chain[s].pcurve[p->cpiece[s][is_iside(s) ? j : i]] != NULL;
+                        S->rscale[row] = pc ? lu / h : 1.0 / (h * lu);
+                        S->rscale[row + 1] = pc ? lv / h : 1.0 / (h * lv);
+                        S->rscale[S->scol[id]] = 1.0 / h;
                     }
                 }
             }

@@ -37,6 +37,8 @@ struct esg_system {
     size_t *col;              /* [nnode] first of the node's (u,v) columns         */
     size_t *x2col;            /* [nnode] first column of the other surface's (u,v) */
                               /* on an intersection edge, or SIZE_MAX             */
+    size_t *scol;             /* [nnode] the curve parameter column of a sliding   */
+                              /* node on a curve side (METHOD §9), or SIZE_MAX      */
     size_t *owner;            /* [nnode] id of the copy that carries the rows      */
     double *shift;            /* [2 nnode] a copy's (u,v) minus its owner's: the   */
                               /* period across a periodic side, else 0 (esg_seam.c) */
