@@ -515,6 +515,39 @@ static int define_lattice(call_t *c, const cJSON *obj, const char *name)
     return 0;
 }
 
+/* curve.define {curve: {name, kind: builtin | lattice, ...}} (PROTOCOL.md,
+   "Curve objects"): the session's curves, for patches' curve sides. */
+static int h_curve_define(call_t *c)
+{
+    const cJSON *obj = get_object(c, "curve");
+    if (!obj)
+        return c->fault.code;
+    const cJSON *nm = cJSON_GetObjectItemCaseSensitive(obj, "name");
+    if (cJSON_IsString(nm) && esg_session_find_curve(c->sess, nm->valuestring) >= 0)
+        return fault(c, ESG_RPC_EXISTS, "curve '%s' already exists", nm->valuestring);
+    esg_curve_obj_t o = {0};
+    esg_error_t e = {0};
+    if (esg_curve_from_json(obj, "params.curve", &o.curve, &e) != ESG_OK)
+        return fault(c, e.status == ESG_ENOMEM ? ESG_RPC_INTERNAL_ERROR : ESG_RPC_INVALID_PARAMS,
+                     "%s", e.msg);
+    snprintf(o.name, sizeof o.name, "%s", esg_curve_name(o.curve));
+    if (!(o.def = cJSON_Duplicate(obj, 1)) || esg_session_add_curve(c->sess, &o)) {
+        esg_curve_destroy(&o.curve);
+        cJSON_Delete(o.def);
+        return oom(c);
+    }
+    double dom[2];
+    esg_curve_domain(o.curve, dom);
+    cJSON *r = new_result(c);
+    cJSON *d = esg_json_array(dom, 2);
+    if (!r || !d || !cJSON_AddStringToObject(r, "name", o.name) ||
+        !cJSON_AddItemToObject(r, "domain", d)) {
+        cJSON_Delete(d);
+        return oom(c);
+    }
+    return 0;
+}
+
 static int h_surface_define(call_t *c)
 {
     const cJSON *obj = get_object(c, "surface");
@@ -698,7 +731,8 @@ static int decode_patch(call_t *c, const cJSON *obj, size_t replacing, esg_patch
     }
     esg_error_t e = {0};
     esg_patch_t *p = NULL;
-    if (esg_patch_from_json(obj, "params.patch", lookup_surface, c->sess, &p, &e) != ESG_OK)
+    if (esg_patch_from_json_curves(obj, "params.patch", lookup_surface, c->sess,
+                                   esg_session_lookup_curve, c->sess, &p, &e) != ESG_OK)
         return fault(c, e.status == ESG_ENOMEM ? ESG_RPC_LIMIT : ESG_RPC_INVALID_PARAMS, "%s",
                      e.msg);
     size_t nodes = (size_t)p->I * (size_t)p->J;
@@ -800,9 +834,12 @@ static int h_patch_update(call_t *c)
     }
     int warm = 0;
     int cuts = 0;   /* intersection sides: their nodes carry the other surface's (u,v) too */
-    for (int e = 0; e < 4; e++)
+    int curves = 0; /* curve sides: their nodes carry curve parameters (no warm start yet) */
+    for (int e = 0; e < 4; e++) {
         cuts |= p->edge[e].kind == ESG_EDGE_INTERSECT;
-    if (o->warm && same_edges(p, o->patch)) {
+        curves |= p->edge[e].kind == ESG_EDGE_CURVE;
+    }
+    if (o->warm && !curves && same_edges(p, o->patch)) {
         if (p->I == o->patch->I && p->J == o->patch->J) {
             memcpy(p->uv, o->patch->uv, 2 * old_nodes * sizeof *p->uv);
             warm = 1;
@@ -1670,6 +1707,7 @@ static const method_t methods[] = {
     {"session.resume", h_session_resume, 0, KEYS("session", "token")},
     {"session.close", h_session_close, M_SESSION | M_IDLE, KEYS(NULL)},
     {"surface.define", h_surface_define, M_SESSION | M_IDLE | M_SAVE, KEYS("surface")},
+    {"curve.define", h_curve_define, M_SESSION | M_IDLE | M_SAVE, KEYS("curve")},
     {"surface.stream", h_surface_stream, M_SESSION | M_IDLE, KEYS("name", "j0", "rows")},
     {"surface.commit", h_surface_commit, M_SESSION | M_IDLE | M_SAVE, KEYS("name")},
     {"surface.delete", h_surface_delete, M_SESSION | M_IDLE | M_SAVE, KEYS("name")},

@@ -82,6 +82,11 @@ void esg_session_destroy(esg_session_t **self_p)
         patch_free(&self->patch[k]);
     for (size_t k = 0; k < self->nsurf; k++)
         surf_free(&self->surf[k]);
+    for (size_t k = 0; k < self->ncurve; k++) {
+        esg_curve_destroy(&self->curve[k].curve);
+        cJSON_Delete(self->curve[k].def);
+    }
+    free(self->curve);
     free(self->patch);
     free(self->surf);
     free(self->edge);
@@ -134,6 +139,29 @@ int esg_session_add_patch(esg_session_t *self, const esg_patch_obj_t *obj)
         return -1;
     self->patch[self->npatch++] = *obj;
     return 0;
+}
+
+int esg_session_add_curve(esg_session_t *self, const esg_curve_obj_t *obj)
+{
+    if (grow((void **)&self->curve, &self->capcurve, self->ncurve, sizeof *obj))
+        return -1;
+    self->curve[self->ncurve++] = *obj;
+    return 0;
+}
+
+long esg_session_find_curve(const esg_session_t *self, const char *name)
+{
+    for (size_t k = 0; k < self->ncurve; k++)
+        if (strcmp(self->curve[k].name, name) == 0)
+            return (long)k;
+    return -1;
+}
+
+const esg_curve_t *esg_session_lookup_curve(void *ctx, const char *name)
+{
+    const esg_session_t *s = ctx;
+    long k = esg_session_find_curve(s, name);
+    return k < 0 ? NULL : s->curve[k].curve;
 }
 
 int esg_session_add_edge(esg_session_t *self, const esg_edge_obj_t *obj)

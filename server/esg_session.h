@@ -27,6 +27,13 @@ typedef struct {
     size_t route_len;
 } esg_surf_obj_t;
 
+/* A named curve (builtin or lattice; METHOD §9). */
+typedef struct {
+    char name[ESG_NAME_MAX + 1];
+    esg_curve_t *curve;         /* owned                                         */
+    cJSON *def;                 /* owned: the definition as accepted             */
+} esg_curve_obj_t;
+
 /* A named patch. */
 typedef struct {
     char name[ESG_NAME_MAX + 1];
@@ -55,6 +62,8 @@ typedef struct esg_session {
     char token[40];             /* 32 hex digits from /dev/urandom               */
     esg_surf_obj_t *surf;       /* [nsurf] owned                                 */
     size_t nsurf, capsurf;
+    esg_curve_obj_t *curve;     /* [ncurve] owned                                */
+    size_t ncurve, capcurve;
     esg_patch_obj_t *patch;     /* [npatch] owned                                */
     size_t npatch, cappatch;
     esg_edge_obj_t *edge;       /* [nedge] owned                                 */
@@ -83,11 +92,17 @@ esg_patch_t *esg_patch_clone(const esg_patch_t *p);
 /* Index of the named object, or -1. */
 long esg_session_find_surface(const esg_session_t *self, const char *name);
 long esg_session_find_patch(const esg_session_t *self, const char *name);
+long esg_session_find_curve(const esg_session_t *self, const char *name);
 
 /* Append an object (copied; the session takes ownership of its pointers).
    Return 0, or -1 on OOM (nothing taken). */
 int esg_session_add_surface(esg_session_t *self, const esg_surf_obj_t *obj);
 int esg_session_add_patch(esg_session_t *self, const esg_patch_obj_t *obj);
+int esg_session_add_curve(esg_session_t *self, const esg_curve_obj_t *obj);
+
+/* The session's curve `name` (for esg_patch_from_json_curves), or NULL;
+   ctx is the session. */
+const esg_curve_t *esg_session_lookup_curve(void *ctx, const char *name);
 int esg_session_add_edge(esg_session_t *self, const esg_edge_obj_t *obj);
 
 /* Remove and free object k. */

@@ -195,15 +195,18 @@ esg_status esg_state_save_session(const char *dir, const esg_session_t *s, esg_e
         return st;
     /* every addition is checked: a state file that silently lacks an
        object would lose acknowledged state at the next restart */
-    cJSON *root = cJSON_CreateObject(), *sf = NULL, *pt = NULL, *ed = NULL, *x = NULL;
+    cJSON *root = cJSON_CreateObject(), *cv = NULL, *sf = NULL, *pt = NULL, *ed = NULL, *x = NULL;
     int ok = root && cJSON_AddStringToObject(root, "format", STATE_FORMAT) &&
              cJSON_AddStringToObject(root, "id", s->id) &&
              cJSON_AddNumberToObject(root, "serial", (double)s->serial) &&
              cJSON_AddStringToObject(root, "token", s->token) &&
              cJSON_AddNumberToObject(root, "solves", (double)s->solves) &&
+             (cv = cJSON_AddArrayToObject(root, "curves")) &&
              (sf = cJSON_AddArrayToObject(root, "surfaces")) &&
              (pt = cJSON_AddArrayToObject(root, "patches")) &&
              (ed = cJSON_AddArrayToObject(root, "edges"));
+    for (size_t k = 0; ok && k < s->ncurve; k++)
+        ok = esg_json_append(cv, cJSON_Duplicate(s->curve[k].def, 1));
     for (size_t k = 0; ok && k < s->nsurf; k++) {
         const esg_surf_obj_t *o = &s->surf[k];
         char hex[2 * 255 + 1];
@@ -497,12 +500,16 @@ static esg_status restore_patch(esg_session_t *s, const char *sd, const cJSON *x
         return esg_error_set(err, ESG_EINVAL, "a patch without a valid name");
     esg_patch_obj_t o = {0};
     snprintf(o.name, sizeof o.name, "%s", nm->valuestring);
-    esg_status st = esg_patch_from_json(def, "state.patch", lookup, s, &o.patch, err);
+    esg_status st = esg_patch_from_json_curves(def, "state.patch", lookup, s,
+                                               esg_session_lookup_curve, s, &o.patch, err);
     if (st != ESG_OK)
         return st;
     if (cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(x, "solved"))) {
+        int curves = 0;   /* curve sides start cold (their curve parameters are not kept) */
+        for (int e = 0; e < 4; e++)
+            curves |= o.patch->edge[e].kind == ESG_EDGE_CURVE;
         if (load_grid(sd, &o) == 0)
-            o.solved = o.warm = 1;
+            o.solved = 1, o.warm = !curves;
         else
             esg_log(ESG_LOG_WARN, "state: session %s: the grid of patch '%s' is missing",
                     s->id, o.name);
@@ -624,6 +631,18 @@ static esg_session_t *load_session(const char *sd, esg_error_t *err)
     cJSON_ArrayForEach(x, cJSON_GetObjectItemCaseSensitive(root, "surfaces")) {
         if ((st = restore_surface(s, sd, x, err)) != ESG_OK)
             break;
+    }
+    cJSON_ArrayForEach(x, cJSON_GetObjectItemCaseSensitive(root, "curves")) {
+        esg_curve_obj_t o = {0};
+        if (st != ESG_OK || (st = esg_curve_from_json(x, "state.curve", &o.curve, err)) != ESG_OK)
+            break;
+        snprintf(o.name, sizeof o.name, "%s", esg_curve_name(o.curve));
+        if (!(o.def = cJSON_Duplicate(x, 1)) || esg_session_add_curve(s, &o)) {
+            esg_curve_destroy(&o.curve);
+            cJSON_Delete(o.def);
+            st = esg_error_set(err, ESG_ENOMEM, "state: out of memory");
+            break;
+        }
     }
     if (st == ESG_OK)
         cJSON_ArrayForEach(x, cJSON_GetObjectItemCaseSensitive(root, "patches")) {

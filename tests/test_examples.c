@@ -711,6 +711,56 @@ START_TEST(t9_through_the_daemon)
 }
 END_TEST
 
+/* examples/t0-curves: T0 on four curve sides gives the uniform grid of
+   [0,1]^2, by `esgd run` and through the daemon (curve.define, patch.define
+   with curve sides: the same report); the curves are kept in --state-dir,
+   so that after a kill -9 the session solves again. */
+START_TEST(t0_curves_through_the_daemon)
+{
+    char run_dir[512], cli_dir[512], cli2_dir[512], ready[512], bind[600], state[512], sess[512];
+    cJSON *rep = run_example("t0-curves", run_dir, sizeof run_dir);
+    block_t b = get_block(rep, 0);
+    double e = 0;
+    for (int j = 0; j < b.J; j++)
+        for (int i = 0; i < b.I; i++) {
+            const double *r = b.xyz + 3 * (i + b.I * j);
+            e = fmax(e, fmax(fabs(r[0] - (double)i / (b.I - 1)), fabs(r[1] - (double)j / (b.J - 1))));
+        }
+    printf("examples/t0-curves: max node error %.3g\n", e);
+    ck_assert_double_lt(e, 1e-10);
+    free(b.xyz);
+    snprintf(cli_dir, sizeof cli_dir, "%s/cli-t0c", tmpdir);
+    snprintf(cli2_dir, sizeof cli2_dir, "%s/cli-t0c-again", tmpdir);
+    snprintf(ready, sizeof ready, "%s/ready-t0c", tmpdir);
+    snprintf(state, sizeof state, "%s/state-t0c", tmpdir);
+    snprintf(sess, sizeof sess, "%s/session-t0c.json", tmpdir);
+    snprintf(bind, sizeof bind, "ipc://%s/esgd-t0c.sock", tmpdir);
+    const char *dargs[] = {"--bind", bind, "--ready-file", ready, "--state-dir", state,
+                           "--threads", "1", "--quiet", NULL};
+    for (int round = 0; round < 2; round++) {
+        unlink(ready);
+        pid_t daemon = spawn("esgd", dargs, "esgd-t0c.log");
+        for (int k = 0; k < 2000 && access(ready, R_OK) != 0; k++)
+            usleep(10000);
+        ck_assert_msg(access(ready, R_OK) == 0, "esgd did not write its ready file");
+        const char *first[] = {"--server", bind, "solve", "examples/t0-curves.json", "--out",
+                               cli_dir, "--keep-session", sess, "-q", NULL};
+        /* the second round joins the restored session, whose curves exist */
+        const char *again[] = {"--server", bind, "--session-file", sess, "solve",
+                               "examples/t0-curves.json", "--out", cli2_dir, "-q", NULL};
+        run_ok("esg", round ? again : first, "esg solve examples/t0-curves.json");
+        cJSON *cli = read_report(round ? cli2_dir : cli_dir);
+        ck_assert_msg(cJSON_Compare(cJSON_GetObjectItemCaseSensitive(rep, "blocks"),
+                                    cJSON_GetObjectItemCaseSensitive(cli, "blocks"), 1),
+                      "round %d: the daemon's blocks differ from esgd run's", round);
+        cJSON_Delete(cli);
+        kill(daemon, SIGKILL);
+        wait_for(daemon, 20, "esgd kill -9");
+    }
+    cJSON_Delete(rep);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *s = suite_create("examples");
@@ -725,6 +775,7 @@ static Suite *suite(void)
     tcase_add_test(tc, cap_pole);
     tcase_add_test(tc, orthogonal_curved_edge);
     tcase_add_test(tc, t9_through_the_daemon);
+    tcase_add_test(tc, t0_curves_through_the_daemon);
     suite_add_tcase(s, tc);
     return s;
 }

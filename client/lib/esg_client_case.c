@@ -191,6 +191,16 @@ int esg_client_send_case(esg_client_t *cl, const cJSON *root, double timeout,
                : esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory");
     }
     k = 0;
+    arr = cJSON_GetObjectItemCaseSensitive(root, "curves");
+    for (const cJSON *cv = arr ? arr->child : NULL; !rc && cv; cv = cv->next, k++) {
+        snprintf(what, sizeof what, "curves[%zu]", k);
+        cJSON *p = wrap("curve", cv);
+        rc = p ? call_simple(cl, "curve.define", p, timeout, what, f)
+               : esg_rpc_fault(f, ESG_CLIENT_ENOMEM, "out of memory");
+        if (rc && f->code == ESG_RPC_EXISTS)
+            rc = 0;   /* the session holds it from an earlier send of this case */
+    }
+    k = 0;
     arr = cJSON_GetObjectItemCaseSensitive(root, "patches");
     for (const cJSON *pt = arr ? arr->child : NULL; !rc && pt; pt = pt->next, k++) {
         const char *name = esg_client_str(pt, "name");
