@@ -1,6 +1,8 @@
 /* esg_session.c: sessions and their named objects. */
 #include "esg_session.h"
 
+#include "esg_curveside.h"
+
 #include "esg_rpc.h"
 
 #include <fcntl.h>
@@ -272,5 +274,7 @@ esg_patch_t *esg_patch_clone(const esg_patch_t *p)
         if (p->d2[s])
             memcpy(c->d2[s], p->d2[s], 18 * m * sizeof *c->d2[s]);
     }
+    if (esg_curveside_copy(c, p, &e) != ESG_OK)
+        esg_patch_destroy(&c);
     return c;
 }

@@ -693,6 +693,25 @@ done:
     return st;
 }
 
+esg_status esg_curveside_copy(esg_patch_t *dst, const esg_patch_t *src, esg_error_t *err)
+{
+    memcpy(dst->chain, src->chain, sizeof dst->chain);
+    memcpy(dst->crange, src->crange, sizeof dst->crange);
+    for (int s = 0; s < 4; s++) {
+        if (!src->cs[s])
+            continue;
+        esg_status st = esg_curveside_alloc(dst, s, err);
+        if (st != ESG_OK)
+            return st;
+        const size_t m = (size_t)esg_patch_side_nodes(src, s);
+        memcpy(dst->cs[s], src->cs[s], m * sizeof *dst->cs[s]);
+        memcpy(dst->cpiece[s], src->cpiece[s], m * sizeof *dst->cpiece[s]);
+        memcpy(dst->c9[s], src->c9[s], 9 * m * sizeof *dst->c9[s]);
+        memcpy(dst->pc9[s], src->pc9[s], 9 * m * sizeof *dst->pc9[s]);
+    }
+    return ESG_OK;
+}
+
 /* ---- grid sequencing --------------------------------------------------- */
 
 int esg_curveside_can_coarsen(const esg_patch_t *p)

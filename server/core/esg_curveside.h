@@ -49,6 +49,10 @@ int esg_curveside_can_coarsen(const esg_patch_t *p);
 esg_status esg_curveside_coarsen(esg_patch_t *c, const esg_patch_t *p, esg_error_t *err);
 void esg_curveside_prolong(esg_patch_t *p, const esg_patch_t *c);
 
+/* Copy src's chains and curve-side arrays into dst (same dims; for
+   esg_patch_clone). */
+esg_status esg_curveside_copy(esg_patch_t *dst, const esg_patch_t *src, esg_error_t *err);
+
 /* "edge imin (the curve 'A')" or "(the chain 'A', 'B')" into buf. */
 const char *esg_curveside_desc(const esg_patch_t *p, int s, char *buf, size_t n);
 
