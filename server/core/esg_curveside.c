@@ -177,43 +177,6 @@ static void src_clamp(const src_t *S, double *x)
         x[q] = fmin(fmax(x[q], S->lo[q]), S->hi[q]);
 }
 
-/* Solve the dense m x m system (m <= 4) A y = b by Gaussian elimination
-   with partial pivoting; 0 on success. */
-static int solve_small(int m, double *A, double *b, double *y)
-{
-    for (int c = 0; c < m; c++) {
-        int piv = c;
-        for (int r = c + 1; r < m; r++)
-            if (fabs(A[r * m + c]) > fabs(A[piv * m + c]))
-                piv = r;
-        if (!(fabs(A[piv * m + c]) > 0))
-            return -1;
-        for (int k = 0; k < m; k++) {
-            double t = A[c * m + k];
-            A[c * m + k] = A[piv * m + k];
-            A[piv * m + k] = t;
-        }
-        double t = b[c];
-        b[c] = b[piv];
-        b[piv] = t;
-        for (int r = c + 1; r < m; r++) {
-            double l = A[r * m + c] / A[c * m + c];
-            for (int k = c; k < m; k++)
-                A[r * m + k] -= l * A[c * m + k];
-            b[r] -= l * b[c];
-        }
-    }
-    for (int r = m - 1; r >= 0; r--) {
-        double s = b[r];
-        for (int k = r + 1; k < m; k++)
-            s -= A[r * m + k] * y[k];
-        y[r] = s / A[r * m + r];
-        if (!isfinite(y[r]))
-            return -1;
-    }
-    return 0;
-}
-
 /* The closest points of sources A and B: xa, xb (their parameters) and the
    distance. Starts from the closest pair of samples, or (anchor non-NULL)
    from each source's sample nearest the anchor; then Gauss-Newton on
@@ -290,7 +253,7 @@ static esg_status closest(const src_t *A, const src_t *B, const double *anchor, 
         }
         for (int r = 0; r < m; r++)
             N[r * m + r] += 1e-14 * tr;   /* where the sources run parallel */
-        if (solve_small(m, N, g, y) != 0)
+        if (esg_dense_solve(m, N, g, y) != 0)
             break;
         double lam = 1, xt[4], Pt[3], Qt[3], JAt[6], JBt[6], Ft[3];
         int ok = 0;
@@ -334,15 +297,8 @@ done:
 
 static const char *side_desc(const esg_patch_t *p, int s, char *buf, size_t n)
 {
-    const esg_edge_t *e = &p->edge[s];
-    if (e->kind == ESG_EDGE_CURVE)
-        return esg_curveside_desc(p, s, buf, n);
-    if (e->kind == ESG_EDGE_INTERSECT)
-        snprintf(buf, n, "edge %s (the intersection with '%s')", esg_edge_side_name(s),
-                 e->other ? esg_surface_name(e->other) : "?");
-    else
-        snprintf(buf, n, "edge %s (%s = %.10g)", esg_edge_side_name(s),
-                 e->kind == ESG_EDGE_ULINE ? "u" : "v", e->value);
+    char d[300];
+    snprintf(buf, n, "edge %s", esg_patch_edge_desc(p, s, d, sizeof d));
     return buf;
 }
 

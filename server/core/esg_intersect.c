@@ -22,9 +22,7 @@ static esg_status eval1(const esg_surface_t *s, double *uv, double out[18], esg_
     return esg_surface_eval(s, 1, uv, out, err);
 }
 
-/* Solve the dense m x m system A y = b (row-major, m <= 6) by Gaussian
-   elimination with partial pivoting; 0 on success, -1 if singular. */
-static int dense_solve(int m, double *A, double *b, double *y)
+int esg_dense_solve(int m, double *A, double *b, double *y)
 {
     for (int c = 0; c < m; c++) {
         int piv = c;
@@ -86,7 +84,7 @@ static esg_status project_newton(const esg_surface_t *s, const double p[3], doub
             H[3] = dot3(rv, rv);
         }
         double b[2] = {-g[0], -g[1]}, step[2];
-        if (dense_solve(2, H, b, step) != 0)
+        if (esg_dense_solve(2, H, b, step) != 0)
             break;
         double lam = 1, trial[2], et[18];
         int ok = 0;
@@ -237,7 +235,7 @@ esg_status esg_surface_invert(const esg_surface_t *s, size_t n, const double *p,
                     H[3] = dot3(rv, rv);
                 }
                 double b[2] = {-g[0], -g[1]}, y[2];
-                if (dense_solve(2, H, b, y) != 0)
+                if (esg_dense_solve(2, H, b, y) != 0)
                     continue;   /* singular: leave it where it is */
                 step[2 * k] = y[0];
                 step[2 * k + 1] = y[1];
@@ -342,7 +340,7 @@ esg_status esg_intersect_corner(const esg_surface_t *s1, const esg_surface_t *s2
         }
         for (int k = 0; k < neq; k++)
             b[k] = -F[k];
-        if (dense_solve(m, A, b, y) != 0)
+        if (esg_dense_solve(m, A, b, y) != 0)
             break;
         double dx[6] = {0};
         if (six)
@@ -410,7 +408,7 @@ esg_status esg_intersect_point(const esg_surface_t *s1, const esg_surface_t *s2,
         A[14] = A[15] = 0;
         for (int k = 0; k < 4; k++)
             b[k] = -F[k];
-        if (dense_solve(4, A, b, y) != 0)
+        if (esg_dense_solve(4, A, b, y) != 0)
             break;
         double lam = 1, xt[4];
         int ok = 0;

@@ -14,6 +14,11 @@
 esg_status esg_surface_project(const esg_surface_t *s, const double p[3], double uv[2],
                                double *dist, esg_error_t *err);
 
+/* Solve the dense m x m system A y = b (row-major, m <= 6; A and b are
+   overwritten) by Gaussian elimination with partial pivoting; 0 on
+   success, -1 if singular or the solution is not finite. */
+int esg_dense_solve(int m, double *A, double *b, double *y);
+
 /* Point inversion of n points at once (METHOD §9): uv[2k..] becomes the
    foot point of p[3k..] on `s` (Newton on the squared distance, every point
    in lockstep, so that each iteration is one batched evaluation). uv holds

@@ -166,11 +166,14 @@ size_t esg_patch_side_node(const esg_patch_t *p, int s, int t, int depth)
     }
 }
 
-static const char *edge_desc(const esg_patch_t *p, int s, char *buf, size_t n)
+const char *esg_patch_edge_desc(const esg_patch_t *p, int s, char *buf, size_t n)
 {
     const esg_edge_t *e = &p->edge[s];
-    if (e->kind == ESG_EDGE_CURVE)
-        esg_curveside_desc(p, s, buf, n);
+    if (e->kind == ESG_EDGE_CURVE) {
+        char d[300];
+        esg_curveside_desc(p, s, d, sizeof d);
+        snprintf(buf, n, "%s", d + 5);   /* without "edge " */
+    }
     else if (e->kind == ESG_EDGE_INTERSECT)
         snprintf(buf, n, "%s (the intersection with '%s')", esg_edge_side_name(s),
                  e->other ? esg_surface_name(e->other) : "?");
@@ -307,8 +310,8 @@ static esg_status find_corner(esg_patch_t *p, int c, int a, int b, double uv[2],
         return esg_error_set(err, st == ESG_ENOMEM ? ESG_ENOMEM : ESG_ENOCONV,
                              "patch '%s': corner %s, where %s meets %s, could not be found%s: "
                              "%s",
-                             p->name, cname[c], edge_desc(p, a, da, sizeof da),
-                             edge_desc(p, b, db, sizeof db),
+                             p->name, cname[c], esg_patch_edge_desc(p, a, da, sizeof da),
+                             esg_patch_edge_desc(p, b, db, sizeof db),
                              have_guess ? " from the given guess" : " (no guess given)", why);
     }
     uv[0] = x[0];
@@ -454,7 +457,7 @@ esg_status esg_patch_init_tfi(esg_patch_t *p, esg_error_t *err)
             char why[512];
             snprintf(why, sizeof why, "%s", err ? err->msg : "");
             return esg_error_set(err, st, "patch '%s': edge %s: %s", p->name,
-                                 edge_desc(p, s, d, sizeof d), why);
+                                 esg_patch_edge_desc(p, s, d, sizeof d), why);
         }
         for (int t = 0; t < n; t++) {
             size_t k = esg_patch_side_node(p, s, t, 0);

@@ -134,6 +134,10 @@ esg_status esg_patch_fill_interior(esg_patch_t *self, esg_error_t *err);
 /* Does node k lie on a collapsed side (esg_edge_t.collapsed)? */
 int esg_patch_node_collapsed(const esg_patch_t *self, size_t k);
 
+/* "imin (u = 0.1)", "jmin (the intersection with 'body')", "imax (the
+   curve 'A')" into buf (n bytes); returns buf. */
+const char *esg_patch_edge_desc(const esg_patch_t *p, int s, char *buf, size_t n);
+
 /* Name of edge side s (0..3): "imin", "imax", "jmin", "jmax". */
 const char *esg_edge_side_name(int s);
 
