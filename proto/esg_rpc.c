@@ -704,6 +704,48 @@ int esg_in_srcfd(const esg_in_t *self)
     return zmq_msg_get((zmq_msg_t *)&self->msg[self->n - 1], ZMQ_SRCFD);
 }
 
+const char *esg_in_property(const esg_in_t *self, const char *name)
+{
+    /* Frame 1: libzmq gives the routing-id frame of a ROUTER its metadata
+       only on some paths (not when zmq_poll prefetched it); every frame
+       that came off the wire has it. */
+    if (self->n < 2)
+        return NULL;
+    return zmq_msg_gets((zmq_msg_t *)&self->msg[1], name);
+}
+
+const void *esg_in_conn(const esg_in_t *self)
+{
+    /* Every message of a connection shares one metadata object; its
+       dictionary's strings live inside it. */
+    return esg_in_property(self, "Socket-Type");
+}
+
+void *esg_in_pin(const esg_in_t *self, size_t max_bytes)
+{
+    if (self->n < 2 || zmq_msg_size((zmq_msg_t *)&self->msg[1]) > max_bytes)
+        return NULL;
+    zmq_msg_t *pin = malloc(sizeof *pin);
+    if (!pin)
+        return NULL;
+    zmq_msg_init(pin);
+    if (zmq_msg_copy(pin, (zmq_msg_t *)&self->msg[1]) != 0) {
+        zmq_msg_close(pin);
+        free(pin);
+        return NULL;
+    }
+    return pin;
+}
+
+void esg_in_unpin(void **pin_p)
+{
+    if (!pin_p || !*pin_p)
+        return;
+    zmq_msg_close(*pin_p);
+    free(*pin_p);
+    *pin_p = NULL;
+}
+
 size_t esg_in_count(const esg_in_t *self)
 {
     return self->n;

@@ -42,6 +42,7 @@ enum {
     ESG_RPC_NOT_READY = -32015,        /* lattice not committed, no grid yet      */
     ESG_RPC_SHUTDOWN = -32016,         /* the daemon is shutting down             */
     ESG_RPC_TIMEOUT = -32017,          /* a solve ran past --solve-timeout        */
+    ESG_RPC_IDENTITY = -32018,         /* a routing id the daemon refuses         */
 };
 
 /* Short name of a code ("invalid params"); never NULL. */
@@ -176,6 +177,23 @@ int esg_in_recv(esg_in_t *self, void *sock, int zflags);
 /* The file descriptor of the connection the last message came from
    (ZMQ_SRCFD), or -1 when unknown (inproc). */
 int esg_in_srcfd(const esg_in_t *self);
+
+/* The connection the last message came from, as an opaque token that no
+   other connection has while the connection's pin (below) is held: the
+   address of the ZMTP metadata that libzmq keeps per connection. NULL when
+   the transport has none (inproc). */
+const void *esg_in_conn(const esg_in_t *self);
+
+/* A metadata property of the last message ("User-Id": the CURVE client key
+   that ZAP accepted), borrowed until the next receive; NULL when absent. */
+const char *esg_in_property(const esg_in_t *self, const char *name);
+
+/* A copy of the last message's frame 1 (frame 0 is a ROUTER's routing id),
+   which keeps its connection's metadata (and so esg_in_conn's token) alive,
+   and its bytes too: caller frees with esg_in_unpin. NULL on OOM, when
+   there is no such frame, or when it is longer than max_bytes. */
+void *esg_in_pin(const esg_in_t *self, size_t max_bytes);
+void esg_in_unpin(void **pin_p);
 
 /* The frames of the last message; valid until the next receive. */
 size_t esg_in_count(const esg_in_t *self);

@@ -208,10 +208,11 @@ static int set_int(void *sock, int opt, int v)
     return zmq_setsockopt(sock, opt, &v, sizeof v);
 }
 
-/* The ROUTER, with every option set before the first bind. ROUTER_HANDOVER:
-   a peer that reconnects with the routing id it had (an engine that came
-   back, ZMQ_ROUTING_ID) takes the id over, so the remote surfaces bound to
-   it reach the new connection. */
+/* The ROUTER, with every option set before the first bind. ROUTER_HANDOVER
+   off: a connection that presents the routing id of a live one is ignored
+   by libzmq, never given the other's traffic; what a connection did stays
+   with it (esg_server.c), and an engine that comes back re-registers its
+   surfaces in a session it resumed with the token. */
 static void *make_router(void *ctx, const esg_server_opts_t *o, const char *secret)
 {
     void *r = zmq_socket(ctx, ZMQ_ROUTER);
@@ -219,7 +220,7 @@ static void *make_router(void *ctx, const esg_server_opts_t *o, const char *secr
         return NULL;
     int64_t maxmsg = (int64_t)o->max_frame_bytes;
     int hb = o->heartbeat_ms;
-    if (set_int(r, ZMQ_ROUTER_MANDATORY, 1) || set_int(r, ZMQ_ROUTER_HANDOVER, 1) ||
+    if (set_int(r, ZMQ_ROUTER_MANDATORY, 1) || set_int(r, ZMQ_ROUTER_HANDOVER, 0) ||
         set_int(r, ZMQ_LINGER, 0) || zmq_setsockopt(r, ZMQ_MAXMSGSIZE, &maxmsg, sizeof maxmsg) ||
         set_int(r, ZMQ_HANDSHAKE_IVL, o->handshake_ms) ||
         (hb > 0 && (set_int(r, ZMQ_HEARTBEAT_IVL, hb) || set_int(r, ZMQ_HEARTBEAT_TIMEOUT, 3 * hb) ||
@@ -314,8 +315,7 @@ static void serve_router(esg_server_t *srv, void *router, void *mon, esg_in_t *i
             return;
         }
         serve_monitor(srv, mon);
-        esg_server_handle_fd(srv, esg_in_frames(in), esg_in_count(in), n == -2,
-                             esg_in_srcfd(in));
+        esg_server_handle_in(srv, in, n == -2);
     }
 }
 

@@ -295,7 +295,9 @@ esg_status esg_pool_call(const void *route, size_t route_len, const char *method
             if (fr[1].size == strlen(idtext) && memcmp(fr[1].data, idtext, fr[1].size) == 0) {
                 job->engine_failed = 1;
                 return esg_error_set(err, ESG_EEVAL,
-                                     "the engine connection that defined the surface is gone");
+                                     "no engine connection serves it (gone, or not registered "
+                                     "again since it went: an engine resumes the session and "
+                                     "defines the surface)");
             }
             continue;
         }

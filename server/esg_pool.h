@@ -13,6 +13,13 @@
 
 #define ESG_ROUTE_MAX 255   /* longest ZeroMQ routing id */
 
+/* A connection's address, as jobs and remote surfaces hold it and as the
+   [route] frames below carry it: the daemon's 8-byte connection serial
+   (little-endian) then the routing id. The pool treats it as opaque bytes;
+   the main thread delivers to it only while that very connection lives
+   (esg_server.c), so a routing id taken over later reaches nobody. */
+#define ESG_ADDR_MAX (8 + ESG_ROUTE_MAX)
+
 /* Tags of the first frame on a worker PAIR. */
 enum {
     ESG_POOL_NOTIFY = 'N', /* up:   [route] [message...]  deliver to a client      */
@@ -48,7 +55,7 @@ typedef struct esg_job {
     int p_total;                     /* iterations over every level so far           */
     double p_r1;                     /* residual after the level's first iteration   */
     double p_fraction;               /* overall fraction reported last (monotone)    */
-    unsigned char route[ESG_ROUTE_MAX]; /* the requesting connection               */
+    unsigned char route[ESG_ADDR_MAX];  /* the requesting connection's address     */
     size_t route_len;
     cJSON *req_id;                   /* owned copy of the request id; NULL: notif. */
     atomic_int cancel;               /* main sets it; the solve stops soon after    */

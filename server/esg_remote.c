@@ -12,7 +12,7 @@
 typedef struct {
     char name[64];                      /* engine-side surface name           */
     char session[24];                   /* session id, sent with every call   */
-    unsigned char route[ESG_ROUTE_MAX]; /* engine connection                  */
+    unsigned char route[ESG_ADDR_MAX];  /* engine connection's address        */
     size_t route_len;
     int binary;                         /* frames (1) or JSON arrays (0)      */
     double *buf;                        /* reply buffer, reused                */
@@ -94,7 +94,7 @@ static const esg_surface_ops_t remote_ops = {remote_eval, remote_destroy};
 esg_surface_t *esg_remote_new(const char *name, const char *session, const double dom[4],
                               const void *route, size_t route_len, int binary, esg_error_t *err)
 {
-    if (strlen(name) >= sizeof((remote_t *)0)->name || route_len > ESG_ROUTE_MAX) {
+    if (strlen(name) >= sizeof((remote_t *)0)->name || route_len > ESG_ADDR_MAX) {
         esg_error_set(err, ESG_EINVAL, "remote surface: name or routing id too long");
         return NULL;
     }
@@ -105,7 +105,8 @@ esg_surface_t *esg_remote_new(const char *name, const char *session, const doubl
     }
     strcpy(r->name, name);
     snprintf(r->session, sizeof r->session, "%s", session);
-    memcpy(r->route, route, route_len);
+    if (route_len)
+        memcpy(r->route, route, route_len);
     r->route_len = route_len;
     r->binary = binary;
     return esg_surface_new(name, &remote_ops, r, dom, err);
@@ -114,9 +115,10 @@ esg_surface_t *esg_remote_new(const char *name, const char *session, const doubl
 void esg_remote_rebind(esg_surface_t *s, const void *route, size_t route_len, int binary)
 {
     remote_t *r = esg_surface_ctx(s);
-    if (!r || route_len > ESG_ROUTE_MAX)
+    if (!r || route_len > ESG_ADDR_MAX)
         return;
-    memcpy(r->route, route, route_len);
+    if (route_len)
+        memcpy(r->route, route, route_len);
     r->route_len = route_len;
     r->binary = binary;
 }

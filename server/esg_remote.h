@@ -9,7 +9,8 @@
 
 /* A remote surface named `name` (also the name the engine knows it by)
    over dom, in session `session` (copied), served by the connection with
-   routing id route[route_len] (copied). binary: 1 sends uv as frames, 0 as
+   address route[route_len] (copied; esg_pool.h: connection serial and
+   routing id; 0 bytes: no engine bound yet, every eval fails at once). binary: 1 sends uv as frames, 0 as
    JSON arrays. The caller owns the result (esg_surface_destroy). */
 esg_surface_t *esg_remote_new(const char *name, const char *session, const double dom[4],
                               const void *route, size_t route_len, int binary, esg_error_t *err);

@@ -76,20 +76,81 @@ static void trim_heap(void)
     malloc_trim(0);
 }
 
-static esg_peer_t *peer_get(esg_server_t *srv, const esg_frame_t *route)
+/* ---- connections and their addresses (the identity rules, in one place) ----
+   A peer is one connection. Its address (esg_pool.h) is its serial and its
+   routing id; whatever is bound to an address (a session's remote surface,
+   a solve's replies, an engine call) reaches that connection or nobody. */
+
+static size_t peer_addr(const esg_peer_t *p, unsigned char *out)
 {
+    for (int k = 0; k < 8; k++)
+        out[k] = (unsigned char)(p->conn >> (8 * k));
+    memcpy(out + 8, p->id, p->len);
+    return 8 + p->len;
+}
+
+/* The live peer at address addr, or NULL (gone, or its routing id now
+   belongs to another connection). */
+static esg_peer_t *peer_at(esg_server_t *srv, const void *addr, size_t len)
+{
+    if (len <= 8 || len > ESG_ADDR_MAX)
+        return NULL;
+    const unsigned char *a = addr;
+    uint64_t conn = 0;
+    for (int k = 0; k < 8; k++)
+        conn |= (uint64_t)a[k] << (8 * k);
     for (size_t k = 0; k < srv->npeer; k++)
-        if (srv->peer[k].len == route->size && memcmp(srv->peer[k].id, route->data, route->size) == 0)
+        if (srv->peer[k].conn == conn && srv->peer[k].len == len - 8 &&
+            memcmp(srv->peer[k].id, a + 8, len - 8) == 0)
             return &srv->peer[k];
-    if (route->size > ESG_ROUTE_MAX)
+    return NULL;
+}
+
+static void cancel_route(esg_server_t *srv, const void *route, size_t len);
+
+/* The largest first message of a connection (a hello is ~100 bytes). */
+#define PIN_MAX_BYTES 4096
+
+/* Forget peer k: its solves are cancelled (nobody is left to read their
+   replies), its pin released. */
+static void peer_drop(esg_server_t *srv, size_t k)
+{
+    unsigned char addr[ESG_ADDR_MAX];
+    size_t n = peer_addr(&srv->peer[k], addr);
+    cancel_route(srv, addr, n);
+    esg_in_unpin(&srv->peer[k].pin);
+    srv->peer[k] = srv->peer[--srv->npeer];
+}
+
+/* The peer that sent the message in `in` (frames[0] its routing id). A
+   message from another connection than the one recorded under its routing
+   id is from a new peer: the recorded one has gone (libzmq refuses a second
+   live connection with an id in use: ROUTER_HANDOVER is off). */
+static esg_peer_t *peer_get(esg_server_t *srv, const esg_frame_t *route, const esg_in_t *in)
+{
+    const void *meta = in ? esg_in_conn(in) : NULL;
+    for (size_t k = 0; k < srv->npeer; k++) {
+        esg_peer_t *p = &srv->peer[k];
+        if (p->len != route->size || memcmp(p->id, route->data, route->size) != 0)
+            continue;
+        if (p->meta == meta)
+            return p;
+        esg_log(ESG_LOG_INFO, "a new connection uses the routing id of one that has gone");
+        peer_drop(srv, k);
+        break;
+    }
+    if (route->size > ESG_ROUTE_MAX || route->size == 0)
         return NULL;
     if (srv->npeer >= srv->opt.max_peers) {
-        /* Forget the connection heard from least recently. */
+        /* Forget the connection heard from least recently, one that never
+           said hello first. */
         size_t old = 0;
-        for (size_t k = 1; k < srv->npeer; k++)
-            if (srv->peer[k].last < srv->peer[old].last)
+        for (size_t k = 1; k < srv->npeer; k++) {
+            const esg_peer_t *a = &srv->peer[k], *b = &srv->peer[old];
+            if (a->hello < b->hello || (a->hello == b->hello && a->last < b->last))
                 old = k;
-        srv->peer[old] = srv->peer[--srv->npeer];
+        }
+        peer_drop(srv, old);
     }
     if (srv->npeer == srv->cappeer) {
         size_t c = srv->cappeer ? 2 * srv->cappeer : 64;
@@ -99,11 +160,22 @@ static esg_peer_t *peer_get(esg_server_t *srv, const esg_frame_t *route)
         srv->peer = p;
         srv->cappeer = c;
     }
+    /* The pin holds the first message's bytes while the connection lives:
+       only a small one (a hello) starts a peer. */
+    void *pin = NULL;
+    if (meta && !(pin = esg_in_pin(in, PIN_MAX_BYTES)))
+        return NULL;
     esg_peer_t *p = &srv->peer[srv->npeer++];
     memset(p, 0, sizeof *p);
     memcpy(p->id, route->data, route->size);
     p->len = route->size;
+    p->conn = ++srv->conn_serial;
+    p->meta = meta;
+    p->pin = pin;
     p->fd = -1;
+    const char *user = in ? esg_in_property(in, "User-Id") : NULL;
+    if (user)
+        snprintf(p->key, sizeof p->key, "%s", user);
     return p;
 }
 
@@ -124,11 +196,19 @@ int esg_server_init(esg_server_t *srv, const esg_server_opts_t *opt, void *route
     srv->pool = pool;
     srv->t_start = esg_rpc_now();
     srv->out = esg_out_new();
-    if (!srv->out)
+    int nw = pool ? esg_pool_size(pool) : 0;
+    srv->pending = calloc(nw ? (size_t)nw : 1, sizeof *srv->pending);
+    /* Serials start from the clock, so that none repeats across restarts. */
+    srv->conn_serial = (uint64_t)(esg_rpc_now() * 1e6);
+    if (!srv->out || !srv->pending) {
+        esg_out_destroy(&srv->out);
+        free(srv->pending);
         return -1;
+    }
     if (opt->export_dir && !realpath(opt->export_dir, srv->export_real)) {
         esg_log(ESG_LOG_ERROR, "--export-dir %s: %s", opt->export_dir, strerror(errno));
         esg_out_destroy(&srv->out);
+        free(srv->pending);
         return -1;
     }
     return 0;
@@ -139,7 +219,10 @@ void esg_server_fini(esg_server_t *srv)
     for (size_t k = 0; k < srv->nsess; k++)
         esg_session_destroy(&srv->sess[k]);
     free(srv->sess);
+    for (size_t k = 0; k < srv->npeer; k++)
+        esg_in_unpin(&srv->peer[k].pin);
     free(srv->peer);
+    free(srv->pending);
     esg_out_destroy(&srv->out);
     memset(srv, 0, sizeof *srv);
 }
@@ -160,6 +243,27 @@ static void send_out(esg_server_t *srv, const void *route, size_t route_len)
         srv->n.bytes_out += esg_out_frame(srv->out, k).size;
 }
 
+/* The built message to the connection at address addr, if it still lives. */
+static void send_to(esg_server_t *srv, const void *addr, size_t len)
+{
+    esg_peer_t *p = peer_at(srv, addr, len);
+    if (!p) {
+        srv->n.dropped_replies++;
+        esg_log(ESG_LOG_DEBUG, "reply dropped: its connection has gone");
+        return;
+    }
+    send_out(srv, p->id, p->len);
+}
+
+static void send_error_to(esg_server_t *srv, const void *addr, size_t len, const cJSON *id,
+                          const esg_rpc_fault_t *f)
+{
+    srv->n.errors++;
+    esg_out_reset(srv->out);
+    if (esg_out_error(srv->out, id, f) == 0)
+        send_to(srv, addr, len);
+}
+
 static void send_error(esg_server_t *srv, const void *route, size_t route_len, const cJSON *id,
                        const esg_rpc_fault_t *f)
 {
@@ -176,6 +280,8 @@ typedef struct {
     esg_server_t *srv;
     const esg_frame_t *route;
     esg_peer_t *peer;
+    unsigned char addr[ESG_ADDR_MAX]; /* the peer's address (esg_pool.h)          */
+    size_t addr_len;
     esg_session_t *sess;    /* bound session, or NULL                        */
     const esg_msg_t *msg;
     const cJSON *params;    /* never NULL (an empty object when absent)       */
@@ -353,6 +459,8 @@ static int h_session_open(call_t *c)
     esg_session_t *s = esg_session_new(++srv->sess_serial);
     if (!s)
         return fault(c, ESG_RPC_INTERNAL_ERROR, "cannot make a session (memory or randomness)");
+    /* Under CURVE the session belongs to the key that opened it. */
+    snprintf(s->owner, sizeof s->owner, "%s", c->peer->key);
     srv->sess[srv->nsess++] = s;
     esg_log(ESG_LOG_INFO, "session %s opened (%zu open)", s->id, srv->nsess);
     return bind_session(c, s);
@@ -365,8 +473,11 @@ static int h_session_resume(call_t *c)
     if (!id || !tok)
         return c->fault.code;
     esg_session_t *s = session_find(c->srv, id);
-    if (!s || !esg_session_token_ok(s, tok))
-        return fault(c, ESG_RPC_NO_SESSION, "no session %s with that token", id);
+    /* The token, and under CURVE the key that opened the session: another
+       allowed key never acts for it, token or not (same answer either way). */
+    if (!s || !esg_session_token_ok(s, tok) || strcmp(s->owner, c->peer->key) != 0)
+        return fault(c, ESG_RPC_NO_SESSION, "no session %s with that token%s", id,
+                     c->peer->key[0] ? " for this key" : "");
     s->t_used = esg_rpc_now();
     int rc = bind_session(c, s);
     if (!rc)
@@ -433,9 +544,9 @@ static int define_remote(call_t *c, const cJSON *obj, const char *name, long exi
             return fault(c, ESG_RPC_EXISTS,
                          "surface '%s' exists (only a remote surface with the same domain "
                          "can be re-registered)", name);
-        esg_remote_rebind(o->surf, c->route->data, c->route->size, binary);
-        memcpy(o->route, c->route->data, c->route->size);
-        o->route_len = c->route->size;
+        esg_remote_rebind(o->surf, c->addr, c->addr_len, binary);
+        memcpy(o->route, c->addr, c->addr_len);
+        o->route_len = c->addr_len;
         cJSON *nd = cJSON_Duplicate(obj, 1);
         if (nd) {
             cJSON_Delete(o->def);
@@ -453,14 +564,14 @@ static int define_remote(call_t *c, const cJSON *obj, const char *name, long exi
             return oom(c);
         return 0;
     }
-    esg_surface_t *s = esg_remote_new(name, c->sess->id, dom, c->route->data, c->route->size,
+    esg_surface_t *s = esg_remote_new(name, c->sess->id, dom, c->addr, c->addr_len,
                                       binary, &e);
     if (!s)
         return fault(c, ESG_RPC_INVALID_PARAMS, "params.surface: %s", e.msg);
     esg_surf_obj_t o = {.kind = ESG_KIND_REMOTE, .surf = s, .def = cJSON_Duplicate(obj, 1)};
     snprintf(o.name, sizeof o.name, "%s", name);
-    memcpy(o.route, c->route->data, c->route->size);
-    o.route_len = c->route->size;
+    memcpy(o.route, c->addr, c->addr_len);
+    o.route_len = c->addr_len;
     if (!o.def || esg_session_add_surface(c->sess, &o)) {
         esg_surface_destroy(&s);
         cJSON_Delete(o.def);
@@ -1097,8 +1208,8 @@ static int h_solve(call_t *c)
         goto fail;
     snprintf(job->id, sizeof job->id, "j%lu", ++srv->job_serial);
     job->sess = s;
-    memcpy(job->route, c->route->data, c->route->size);
-    job->route_len = c->route->size;
+    memcpy(job->route, c->addr, c->addr_len);
+    job->route_len = c->addr_len;
     job->req_id = c->msg->id ? cJSON_Duplicate(c->msg->id, 1) : NULL;
     job->eval_timeout = srv->opt.eval_timeout;
     atomic_init(&job->cancel, 0);
@@ -1242,14 +1353,14 @@ static void finish_job(esg_server_t *srv, esg_job_t *job)
     } else if (job->req_id && sst != ESG_OK) {
         esg_rpc_fault_t f = {0};
         core_fault(&f, ESG_RPC_IO, &se, sst);
-        send_error(srv, job->route, job->route_len, job->req_id, &f);
+        send_error_to(srv, job->route, job->route_len, job->req_id, &f);
     } else if (job->req_id) {
         esg_out_reset(srv->out);
         if (job->status == ESG_OK && had_res) {
             cJSON *r = solve_result_json(job, &s->last);
             if (r && esg_out_result(srv->out, job->req_id, r) == 0) {
                 srv->n.replies++;
-                send_out(srv, job->route, job->route_len);
+                send_to(srv, job->route, job->route_len);
             }
         } else {
             esg_rpc_fault_t f = {0};
@@ -1262,7 +1373,7 @@ static void finish_job(esg_server_t *srv, esg_job_t *job)
                               "%s ran past --solve-timeout (%g s) and was cancelled", job->id,
                               srv->opt.solve_timeout);
             core_fault(&f, code, &job->err, job->status);
-            send_error(srv, job->route, job->route_len, job->req_id, &f);
+            send_error_to(srv, job->route, job->route_len, job->req_id, &f);
         }
     }
     esg_job_free(job);
@@ -1676,6 +1787,7 @@ static int h_stats(call_t *c)
     CNT(eval_replies);
     CNT(engine_unreachable);
     CNT(dropped_replies);
+    CNT(stray_replies);
     CNT(disconnects);
     CNT(orphan_cancels);
     CNT(timeouts);
@@ -1734,19 +1846,28 @@ static const method_t *find_method(const char *name)
 }
 
 /* An engine's reply to an eval: to the worker named by its id, as
-   [R] [routing id] [message...] (the worker checks that the reply came from
-   the connection it asked). frames[0] is the routing id. */
-static void route_reply(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
-                        const esg_msg_t *m)
+   [R] [address] [message...], only when it answers that worker's
+   outstanding call and comes from the connection the call went to (the
+   worker checks the address again). Anything else is dropped here: nothing
+   a peer sends is buffered for a worker unasked. */
+static void route_reply(esg_server_t *srv, const esg_peer_t *peer, const esg_frame_t *frames,
+                        size_t nframes, const esg_msg_t *m)
 {
     int w = -1;
     unsigned long seq;
-    if (cJSON_IsString(m->id) && sscanf(m->id->valuestring, "ev:%d:%lu", &w, &seq) == 2 &&
-        w >= 0 && w < esg_pool_size(srv->pool)) {
+    if (peer->hello && cJSON_IsString(m->id) &&
+        sscanf(m->id->valuestring, "ev:%d:%lu", &w, &seq) == 2 && w >= 0 &&
+        w < esg_pool_size(srv->pool) && srv->pending[w].id[0] &&
+        srv->pending[w].conn == peer->conn && strcmp(srv->pending[w].id, m->id->valuestring) == 0) {
+        srv->pending[w].id[0] = '\0';
         void *sock = esg_pool_socket(srv->pool, w);
+        unsigned char addr[ESG_ADDR_MAX];
+        size_t alen = peer_addr(peer, addr);
         char tag = ESG_POOL_REPLY;
         int rc = zmq_send(sock, &tag, 1, ZMQ_SNDMORE | ZMQ_DONTWAIT) < 0 ? -1 : 0;
-        for (size_t k = 0; rc == 0 && k < nframes; k++)
+        if (rc == 0)
+            rc = zmq_send(sock, addr, alen, ZMQ_SNDMORE | ZMQ_DONTWAIT) < 0 ? -1 : 0;
+        for (size_t k = 1; rc == 0 && k < nframes; k++)
             rc = zmq_send(sock, frames[k].size ? frames[k].data : "", frames[k].size,
                           (k + 1 < nframes ? ZMQ_SNDMORE : 0) | ZMQ_DONTWAIT) < 0 ? -1 : 0;
         if (rc == 0) {
@@ -1754,26 +1875,49 @@ static void route_reply(esg_server_t *srv, const esg_frame_t *frames, size_t nfr
             return;
         }
     }
+    srv->n.stray_replies++;
     esg_log(ESG_LOG_DEBUG, "dropped a reply that answers no pending call");
 }
 
-void esg_server_handle(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
-                       int too_many)
-{
-    esg_server_handle_fd(srv, frames, nframes, too_many, -1);
-}
+static void handle_msg(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
+                       int too_many, const esg_in_t *in);
 
-void esg_server_handle_fd(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
-                          int too_many, int fd)
+static void handle_msg(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
+                       int too_many, const esg_in_t *in)
 {
     if (nframes < 2)
         return;   /* a bare routing id: nothing to answer */
     const esg_frame_t *route = &frames[0];
     for (size_t k = 1; k < nframes; k++)
         srv->n.bytes_in += frames[k].size;
-    esg_peer_t *peer = peer_get(srv, route);
-    if (!peer)
+    int fd = in ? esg_in_srcfd(in) : -1;
+    const unsigned char *rid = route->data;
+    if (route->size && rid[0] == 0 && route->size != 5) {
+        /* A zero byte first is libzmq's mark of the 5-byte ids it makes up;
+           a chosen one could shadow them. */
+        esg_rpc_fault_t f = {0}, ignored = {0};
+        esg_msg_t m;
+        esg_msg_decode(frames + 1, 1, &m, &ignored);
+        esg_rpc_fault(&f, ESG_RPC_IDENTITY,
+                      "routing ids starting with a zero byte are reserved to the daemon's "
+                      "socket: connect without ZMQ_ROUTING_ID or choose another");
+        srv->n.requests++;
+        if (m.kind == ESG_MSG_REQUEST)
+            send_error(srv, route->data, route->size, m.id, &f);
+        esg_msg_clear(&m);
         return;
+    }
+    esg_peer_t *peer = peer_get(srv, route, in);
+    if (!peer) {
+        esg_rpc_fault_t f = {0};
+        esg_rpc_fault(&f, ESG_RPC_HELLO_FIRST,
+                      "say hello first (protocol %s), in a message of at most %d bytes",
+                      ESG_PROTO_NAME, PIN_MAX_BYTES);
+        srv->n.requests++;
+        if (route->size && route->size <= ESG_ROUTE_MAX)
+            send_error(srv, route->data, route->size, NULL, &f);
+        return;
+    }
     peer->last = esg_rpc_now();
     if (fd >= 0 && peer->fd != fd) {
         /* A new connection on this fd: any other peer recorded on it has
@@ -1784,6 +1928,7 @@ void esg_server_handle_fd(esg_server_t *srv, const esg_frame_t *frames, size_t n
         peer->fd = fd;
     }
     call_t c = {.srv = srv, .route = route, .peer = peer, .out = srv->out};
+    c.addr_len = peer_addr(peer, c.addr);
     esg_msg_t m;
     esg_out_reset(srv->out);
     if (too_many) {
@@ -1802,7 +1947,7 @@ void esg_server_handle_fd(esg_server_t *srv, const esg_frame_t *frames, size_t n
         return;
     }
     if (m.kind == ESG_MSG_RESULT || m.kind == ESG_MSG_ERROR) {
-        route_reply(srv, frames, nframes, &m);
+        route_reply(srv, peer, frames, nframes, &m);
         esg_msg_clear(&m);
         return;
     }
@@ -1874,6 +2019,17 @@ void esg_server_handle_fd(esg_server_t *srv, const esg_frame_t *frames, size_t n
     esg_msg_clear(&m);
 }
 
+void esg_server_handle(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
+                       int too_many)
+{
+    handle_msg(srv, frames, nframes, too_many, NULL);
+}
+
+void esg_server_handle_in(esg_server_t *srv, const esg_in_t *in, int too_many)
+{
+    handle_msg(srv, esg_in_frames(in), esg_in_count(in), too_many, in);
+}
+
 /* Cancel the solves asked for over the connection `route`: nobody is left
    to read their replies. A queued job is finished (freed) now; a running
    one when its worker reports. */
@@ -1909,8 +2065,7 @@ void esg_server_peer_gone(esg_server_t *srv, int fd)
             k++;
             continue;
         }
-        cancel_route(srv, p->id, p->len);
-        srv->peer[k] = srv->peer[--srv->npeer];
+        peer_drop(srv, k);
     }
 }
 
@@ -2007,30 +2162,45 @@ void esg_server_worker_msg(esg_server_t *srv, int k, const esg_frame_t *fr, size
     size_t skip = tag == ESG_POOL_EVAL ? 3 : 2;
     if ((tag != ESG_POOL_NOTIFY && tag != ESG_POOL_EVAL) || n <= skip)
         return;
-    int rc = 0;
-    rc = zmq_send(srv->router, fr[1].data, fr[1].size, ZMQ_SNDMORE | ZMQ_DONTWAIT) < 0;
+    /* fr[1] is an address: the connection it names, if it still lives (and,
+       for an engine call, has said hello). */
+    esg_peer_t *p = peer_at(srv, fr[1].data, fr[1].size);
+    if (tag == ESG_POOL_EVAL && p && !p->hello)
+        p = NULL;
+    int rc = !p;
+    if (p)
+        rc = zmq_send(srv->router, p->id, p->len, ZMQ_SNDMORE | ZMQ_DONTWAIT) < 0;
     for (size_t q = skip; !rc && q < n; q++)
         rc = zmq_send(srv->router, fr[q].size ? fr[q].data : "", fr[q].size,
                       (q + 1 < n ? ZMQ_SNDMORE : 0) | ZMQ_DONTWAIT) < 0;
     if (!rc) {
         for (size_t q = skip; q < n; q++)
             srv->n.bytes_out += fr[q].size;
-        if (tag == ESG_POOL_EVAL)
+        if (tag == ESG_POOL_EVAL) {
             srv->n.evals_forwarded++;
+            esg_pending_t *pd = &srv->pending[k];
+            size_t len = fr[2].size < sizeof pd->id - 1 ? fr[2].size : sizeof pd->id - 1;
+            memcpy(pd->id, fr[2].data, len);
+            pd->id[len] = '\0';
+            pd->conn = p->conn;
+        }
         return;
     }
     if (tag == ESG_POOL_EVAL) {
         /* Tell the worker now instead of letting it wait for its deadline. */
         srv->n.engine_unreachable++;
-        esg_log(ESG_LOG_WARN, "engine unreachable: %s", zmq_strerror(errno));
+        srv->pending[k].id[0] = '\0';
+        esg_log(ESG_LOG_WARN, "engine unreachable: %s",
+                p ? zmq_strerror(errno) : "its connection has gone");
         void *sock = esg_pool_socket(srv->pool, k);
         char g = ESG_POOL_GONE;
         if (zmq_send(sock, &g, 1, ZMQ_SNDMORE | ZMQ_DONTWAIT) >= 0)
             zmq_send(sock, fr[2].data, fr[2].size, ZMQ_DONTWAIT);
     } else {
-        int gone = errno == EHOSTUNREACH;
+        int gone = !p || errno == EHOSTUNREACH;
         srv->n.dropped_replies++;
-        esg_log(ESG_LOG_DEBUG, "progress dropped: %s", zmq_strerror(errno));
+        esg_log(ESG_LOG_DEBUG, "progress dropped: %s",
+                p ? zmq_strerror(errno) : "its connection has gone");
         /* ROUTER_MANDATORY: the client that asked for this solve has gone. */
         if (gone)
             cancel_route(srv, fr[1].data, fr[1].size);
@@ -2056,7 +2226,7 @@ void esg_server_abort_jobs(esg_server_t *srv)
             esg_rpc_fault_t f = {0};
             esg_rpc_fault(&f, ESG_RPC_SHUTDOWN, "the daemon shut down before %s finished",
                           job->id);
-            send_error(srv, job->route, job->route_len, job->req_id, &f);
+            send_error_to(srv, job->route, job->route_len, job->req_id, &f);
         }
         srv->sess[k]->job = NULL;
         esg_job_free(job);

@@ -11,6 +11,7 @@
 
 #include <limits.h>
 #include <stddef.h>
+#include <stdint.h>
 
 #define ESG_SERVER_VERSION "0.1.0"
 #define ESG_MAX_BINDS 16
@@ -45,21 +46,37 @@ typedef struct {
 
 void esg_server_opts_default(esg_server_opts_t *opt);
 
-/* A connection, known by its routing id. */
+/* A connection. Everything a connection has done (hello, its bound
+   session, the remote surfaces and solves bound to it) belongs to that
+   connection, not to its routing id: a later connection with the same
+   routing id (chosen with ZMQ_ROUTING_ID) is a new peer with a new `conn`
+   serial and starts from nothing. `pin` keeps libzmq's per-connection
+   metadata alive, so that `meta` names this connection alone. */
 typedef struct {
     unsigned char id[ESG_ROUTE_MAX];
     size_t len;
+    uint64_t conn;                   /* serial, never reused by the daemon         */
+    const void *meta;                /* esg_in_conn of its messages (NULL: inproc) */
+    void *pin;                       /* owned esg_in_pin                           */
     int hello;                       /* said hello                                 */
     char session[24];                /* bound session id, "" when none             */
+    char key[41];                    /* CURVE public key (ZAP User-Id), "" if none */
     double last;                     /* last message, esg_rpc_now()                */
     int fd;                          /* connection fd (ZMQ_SRCFD), -1 when unknown */
 } esg_peer_t;
+
+/* The outstanding engine call of one worker: a reply is passed to the
+   worker only when it answers this call from this connection. */
+typedef struct {
+    char id[32];                     /* "ev:<worker>:<seq>", "" when none          */
+    uint64_t conn;                   /* the engine connection it was sent to       */
+} esg_pending_t;
 
 typedef struct {
     unsigned long requests, notifications, replies, errors;
     unsigned long solves, solves_ok, solves_failed, cancels;
     unsigned long evals_forwarded, eval_replies, engine_unreachable;
-    unsigned long dropped_replies;
+    unsigned long dropped_replies, stray_replies;
     unsigned long disconnects, orphan_cancels, timeouts, sessions_expired;
     unsigned long state_writes, state_errors, sessions_restored;
     unsigned long long bytes_in, bytes_out;
@@ -76,6 +93,8 @@ typedef struct esg_server {
     unsigned long sess_serial, job_serial;
     esg_peer_t *peer;                /* [npeer]                                    */
     size_t npeer, cappeer;
+    uint64_t conn_serial;            /* last connection serial given               */
+    esg_pending_t *pending;          /* [pool size] owned                          */
     esg_counters_t n;
     double t_start;
     int stopping;                    /* shutting down: new solves refused           */
@@ -91,10 +110,10 @@ void esg_server_fini(esg_server_t *srv);
 void esg_server_handle(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
                        int too_many);
 
-/* The same, with the fd of the connection the message came from (for
-   esg_server_peer_gone), or -1. */
-void esg_server_handle_fd(esg_server_t *srv, const esg_frame_t *frames, size_t nframes,
-                          int too_many, int fd);
+/* The same for the message last received into `in` from the ROUTER: its
+   connection (esg_in_conn, esg_in_srcfd for esg_server_peer_gone) and its
+   CURVE key (User-Id) come along. */
+void esg_server_handle_in(esg_server_t *srv, const esg_in_t *in, int too_many);
 
 /* The connection on fd closed (socket monitor): the solves it asked for
    are cancelled (their resources freed when the worker reports) and the

@@ -8,6 +8,7 @@
 
 #include "esg_case.h"
 #include "esg_lattice.h"
+#include "esg_pool.h"
 #include "esg_solve.h"
 
 #include <cjson/cJSON.h>
@@ -23,7 +24,7 @@ typedef struct {
     size_t nu, nv;              /* lattice nodes along u and v                   */
     cJSON *def;                 /* owned: the definition as accepted (builtin,   */
                                 /* remote; lattice: name, kind), for --state-dir */
-    unsigned char route[255];   /* remote: the engine connection's routing id    */
+    unsigned char route[ESG_ADDR_MAX]; /* remote: the engine connection's address */
     size_t route_len;
 } esg_surf_obj_t;
 
@@ -60,6 +61,8 @@ struct esg_job;
 typedef struct esg_session {
     char id[24];                /* "s<number>"                                   */
     char token[40];             /* 32 hex digits from /dev/urandom               */
+    char owner[41];             /* CURVE key that opened it ("" without CURVE):  */
+                                /* only that key may resume it                   */
     esg_surf_obj_t *surf;       /* [nsurf] owned                                 */
     size_t nsurf, capsurf;
     esg_curve_obj_t *curve;     /* [ncurve] owned                                */

@@ -165,28 +165,6 @@ esg_status esg_state_init(const char *dir, esg_error_t *err)
 /* ------------------------------------------------------------------ */
 /* session.json                                                        */
 
-static void hex_encode(const unsigned char *p, size_t n, char *out)
-{
-    for (size_t k = 0; k < n; k++)
-        snprintf(out + 2 * k, 3, "%02x", p[k]);
-    out[2 * n] = '\0';
-}
-
-static int hex_decode(const char *s, unsigned char *out, size_t max, size_t *n)
-{
-    size_t len = strlen(s);
-    if (len % 2 || len / 2 > max)
-        return -1;
-    for (size_t k = 0; k < len / 2; k++) {
-        unsigned v;
-        if (sscanf(s + 2 * k, "%2x", &v) != 1)
-            return -1;
-        out[k] = (unsigned char)v;
-    }
-    *n = len / 2;
-    return 0;
-}
-
 esg_status esg_state_save_session(const char *dir, const esg_session_t *s, esg_error_t *err)
 {
     char sd[PATH_MAX];
@@ -200,6 +178,7 @@ esg_status esg_state_save_session(const char *dir, const esg_session_t *s, esg_e
              cJSON_AddStringToObject(root, "id", s->id) &&
              cJSON_AddNumberToObject(root, "serial", (double)s->serial) &&
              cJSON_AddStringToObject(root, "token", s->token) &&
+             (!s->owner[0] || cJSON_AddStringToObject(root, "owner", s->owner)) &&
              cJSON_AddNumberToObject(root, "solves", (double)s->solves) &&
              (cv = cJSON_AddArrayToObject(root, "curves")) &&
              (sf = cJSON_AddArrayToObject(root, "surfaces")) &&
@@ -209,12 +188,9 @@ esg_status esg_state_save_session(const char *dir, const esg_session_t *s, esg_e
         ok = esg_json_append(cv, cJSON_Duplicate(s->curve[k].def, 1));
     for (size_t k = 0; ok && k < s->nsurf; k++) {
         const esg_surf_obj_t *o = &s->surf[k];
-        char hex[2 * 255 + 1];
-        hex_encode(o->route, o->route_len, hex);
         ok = esg_json_append(sf, x = cJSON_CreateObject()) &&
              esg_json_add_item(x, "def", o->def ? cJSON_Duplicate(o->def, 1) : cJSON_CreateNull()) &&
-             cJSON_AddBoolToObject(x, "ready", o->surf != NULL) &&
-             (o->kind != ESG_KIND_REMOTE || cJSON_AddStringToObject(x, "route", hex));
+             cJSON_AddBoolToObject(x, "ready", o->surf != NULL);
     }
     for (size_t k = 0; ok && k < s->npatch; k++) {
         const esg_patch_obj_t *o = &s->patch[k];
@@ -465,16 +441,14 @@ static esg_status restore_surface(esg_session_t *s, const char *sd, const cJSON 
     } else if (!strcmp(kd->valuestring, "remote")) {
         o.kind = ESG_KIND_REMOTE;
         double dom[4];
-        const cJSON *rt = cJSON_GetObjectItemCaseSensitive(x, "route");
+        /* No engine is bound after a restart: the engine resumes the session
+           with its token and defines the surface again (the connection that
+           defined it is gone; its routing id proves nothing). */
         const cJSON *tr = cJSON_GetObjectItemCaseSensitive(def, "transport");
         int binary = !cJSON_IsString(tr) || strcmp(tr->valuestring, "json") != 0;
-        if (!cJSON_IsString(rt) || hex_decode(rt->valuestring, o.route, sizeof o.route,
-                                              &o.route_len))
-            return esg_error_set(err, ESG_EINVAL, "remote surface '%s': bad route", o.name);
         st = esg_json_get_doubles(cJSON_GetObjectItemCaseSensitive(def, "domain"),
                                   "state.domain", dom, 4, err);
-        if (st == ESG_OK && !(o.surf = esg_remote_new(o.name, s->id, dom, o.route, o.route_len,
-                                                       binary, err)))
+        if (st == ESG_OK && !(o.surf = esg_remote_new(o.name, s->id, dom, NULL, 0, binary, err)))
             st = err->status ? err->status : ESG_EINVAL;
     } else {
         return esg_error_set(err, ESG_EINVAL, "surface '%s': unknown kind", o.name);
@@ -626,6 +600,9 @@ static esg_session_t *load_session(const char *sd, esg_error_t *err)
         return NULL;
     }
     s->solves = (unsigned long)cJSON_GetNumberValue(cJSON_GetObjectItemCaseSensitive(root, "solves"));
+    const cJSON *own = cJSON_GetObjectItemCaseSensitive(root, "owner");
+    if (cJSON_IsString(own) && strlen(own->valuestring) < sizeof s->owner)
+        snprintf(s->owner, sizeof s->owner, "%s", own->valuestring);
     esg_status st = ESG_OK;
     const cJSON *x;
     cJSON_ArrayForEach(x, cJSON_GetObjectItemCaseSensitive(root, "surfaces")) {

@@ -254,6 +254,7 @@ typedef struct {
     int delay_ms;          /* per eval                                  */
     int close_after;       /* close the socket after this many evals    */
     const char *rid;       /* routing id, or NULL                        */
+    esg_client_opts_t keys; /* CURVE keys (routing id set from rid)       */
     int define;            /* define the remote surface after resuming   */
     atomic_int calls, ready, stop, closed, failed;
     pthread_t th;
@@ -288,7 +289,9 @@ static void *eng_main(void *arg)
 {
     eng_t *e = arg;
     esg_rpc_fault_t f = {0};
-    esg_client_opts_t o = {.routing_id = e->rid, .routing_id_len = e->rid ? strlen(e->rid) : 0};
+    esg_client_opts_t o = e->keys;
+    o.routing_id = e->rid;
+    o.routing_id_len = e->rid ? strlen(e->rid) : 0;
     esg_client_t *cl = esg_client_connect_opts(e->ep, "engine", 10, &o, &f);
     if (!cl) {
         e->failed = 1;
@@ -452,9 +455,11 @@ START_TEST(engine_sigkill_mid_solve)
 END_TEST
 
 /* An engine closes its socket after answering 3 evals, mid-solve; the solve
-   fails within the deadline. The engine comes back with the same routing id
-   and, through ROUTER_HANDOVER, serves the next solve without defining the
-   surface again. */
+   fails within the deadline. A peer that comes with the engine's routing id
+   but no proof is no engine of the session: it gets no eval and the next
+   solve fails at once (before, ROUTER_HANDOVER gave it the surface and the
+   solve converged on its geometry). An engine that resumes the session with
+   the token and defines the surface again serves the next solve. */
 START_TEST(engine_closes_mid_solve)
 {
     start_daemon(NULL);
@@ -476,18 +481,28 @@ START_TEST(engine_closes_mid_solve)
     ck_assert_msg(e->closed, "the engine did not close");
     ck_assert_msg(dt < EVAL_TIMEOUT + 3.0, "the failure took %.2f s", dt);
     pthread_join(e->th, NULL);
-    /* Back with the same routing id, without surface.define. */
+    /* The same routing id, without the token: not the session's engine. */
+    eng_t *imp = calloc(1, sizeof *imp);
+    imp->rid = "cad-engine-1";
+    eng_start(imp, ep_tcp, NULL, NULL, surf);
+    call_err(cl, "solve", NULL, ESG_RPC_ENGINE, "no engine connection serves it");
+    ck_assert_int_eq(imp->calls, 0);
+    eng_stop(imp);
+    /* Back with the proof: resume with the token, define the surface again. */
     eng_t *back = calloc(1, sizeof *back);
-    back->rid = "cad-engine-1";
-    eng_start(back, ep_tcp, NULL, NULL, surf);
+    back->rid = "cad-engine-2";
+    back->define = 1;
+    eng_start(back, ep_tcp, sid, tok, surf);
     cJSON *res = call_ok(cl, "solve", NULL);
     ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "converged")));
     ck_assert_int_gt(back->calls, 0);
-    fprintf(stderr, "engine closed mid-solve: failed after %.2f s; back by handover: %d evals\n",
-            dt, (int)back->calls);
+    fprintf(stderr, "engine closed mid-solve: failed after %.2f s; impostor with its routing id: "
+                    "%d evals; back with the token: %d evals\n",
+            dt, (int)imp->calls, (int)back->calls);
     cJSON_Delete(res);
     eng_stop(back);
     free(back);
+    free(imp);
     free(e);
     esg_client_destroy(&cl);
     cJSON_Delete(root);
@@ -1327,6 +1342,195 @@ START_TEST(curve_options_checked)
 }
 END_TEST
 
+/* ================================================================== */
+/* Identity: what a connection did belongs to that connection          */
+
+typedef struct {
+    char skey[41], pub[2][41], sec[2][41];   /* server public; clients A, B */
+} keys_t;
+
+/* esgd keygen for the server and clients A and B, both allowed; the daemon
+   started with them. */
+static void start_curve_daemon(keys_t *k)
+{
+    char srv[512], cli[2][512], allow[512], path[1100], secret[1100];
+    tmp_path(srv, sizeof srv, "server");
+    tmp_path(cli[0], sizeof cli[0], "client-a");
+    tmp_path(cli[1], sizeof cli[1], "client-b");
+    tmp_path(allow, sizeof allow, "allow");
+    const char *names[] = {srv, cli[0], cli[1]};
+    for (int q = 0; q < 3; q++) {
+        const char *args[] = {"keygen", names[q], NULL};
+        ck_assert_int_eq(run_prog("esgd", args, 10), 0);
+    }
+    snprintf(path, sizeof path, "%s.pub", srv);
+    read_key_file(path, k->skey);
+    for (int q = 0; q < 2; q++) {
+        snprintf(path, sizeof path, "%s.pub", cli[q]);
+        read_key_file(path, k->pub[q]);
+        snprintf(path, sizeof path, "%s.key", cli[q]);
+        read_key_file(path, k->sec[q]);
+    }
+    FILE *fp = fopen(allow, "w");
+    fprintf(fp, "%s\n%s\n", k->pub[0], k->pub[1]);
+    fclose(fp);
+    snprintf(secret, sizeof secret, "%s.key", srv);
+    const char *extra[] = {"--curve-secret", secret, "--allow-keys", allow, NULL};
+    start_daemon(extra);
+}
+
+static esg_client_opts_t peer_opts(const keys_t *k, int who, const char *rid)
+{
+    esg_client_opts_t o = {.routing_id = rid, .routing_id_len = rid ? strlen(rid) : 0};
+    if (k) {
+        o.curve_server_key = k->skey;
+        o.curve_public = k->pub[who];
+        o.curve_secret = k->sec[who];
+    }
+    return o;
+}
+
+/* A connection with routing id rid (and key `who` under CURVE), retried a
+   few times: libzmq refuses an id while the connection that had it is
+   still being torn down. */
+static esg_client_t *connect_as(const char *ep, const keys_t *k, int who, const char *rid)
+{
+    esg_client_opts_t o = peer_opts(k, who, rid);
+    esg_rpc_fault_t f = {0};
+    for (int tries = 0; tries < 10; tries++) {
+        esg_client_t *cl = esg_client_connect_opts(ep, "test-identity", 2, &o, &f);
+        if (cl)
+            return cl;
+        usleep(100000);
+    }
+    ck_abort_msg("connect as %s: %s", rid ? rid : "(any)", f.msg);
+    return NULL;
+}
+
+/* A client's session cannot be taken by another connection presenting its
+   routing id: not while it is connected (libzmq ignores the second one:
+   ROUTER_HANDOVER is off), not after it left (a new connection starts from
+   nothing), and under CURVE not by another allowed key even with the token.
+   A chosen routing id with a zero byte first is refused (-32018). */
+static void session_takeover_case(int curve)
+{
+    keys_t keys, *k = curve ? &keys : NULL;
+    if (curve)
+        start_curve_daemon(&keys);
+    else
+        start_daemon(NULL);
+    const char *ep = curve ? ep_tcp : ep_ipc;
+    esg_client_t *victim = connect_as(ep, k, 0, "victim-1");
+    char sid[64], tok[64];
+    open_session(victim, sid, tok);
+    cJSON_Delete(call_ok(victim, "surface.define",
+                         parse("{\"surface\":{\"name\":\"s\",\"kind\":\"builtin\","
+                               "\"builtin\":\"distorted_plane\"}}")));
+    /* While the victim is connected: the impostor is not even answered. */
+    esg_client_opts_t o = peer_opts(k, 1, "victim-1");
+    esg_rpc_fault_t f = {0};
+    esg_client_t *imp = esg_client_connect_opts(ep, "impostor", 2, &o, &f);
+    ck_assert_msg(imp == NULL, "a second connection with a live routing id was served");
+    cJSON *st = call_ok(victim, "status", NULL);
+    ck_assert_ptr_nonnull(cJSON_GetObjectItemCaseSensitive(st, "session"));
+    cJSON_Delete(st);
+    esg_client_destroy(&victim);
+    /* After it left: the routing id brings nothing with it. */
+    imp = connect_as(ep, k, curve ? 1 : 0, "victim-1");
+    st = call_ok(imp, "status", NULL);
+    ck_assert_msg(!cJSON_GetObjectItemCaseSensitive(st, "session"),
+                  "a new connection inherited the session of its routing id");
+    cJSON_Delete(st);
+    call_err(imp, "session.close", NULL, ESG_RPC_NO_SESSION, NULL);
+    call_err(imp, "surface.delete", parse("{\"name\":\"s\"}"), ESG_RPC_NO_SESSION, NULL);
+    if (curve)   /* another allowed key, with the token: still not its session */
+        call_err(imp, "session.resume", resume_params(sid, tok), ESG_RPC_NO_SESSION,
+                 "for this key");
+    esg_client_destroy(&imp);
+    /* The owner comes back with its token: the session is whole. */
+    esg_client_t *back = connect_as(ep, k, 0, NULL);
+    cJSON_Delete(call_ok(back, "session.resume", resume_params(sid, tok)));
+    st = call_ok(back, "status", NULL);
+    const cJSON *ss = cJSON_GetObjectItemCaseSensitive(st, "session");
+    ck_assert_int_eq(cJSON_GetArraySize(cJSON_GetObjectItemCaseSensitive(ss, "surfaces")), 1);
+    cJSON_Delete(st);
+    esg_client_destroy(&back);
+    /* A chosen routing id with a zero byte first. */
+    o = peer_opts(k, 0, NULL);
+    o.routing_id = "\0evil";
+    o.routing_id_len = 5 + 1;
+    esg_client_t *z = esg_client_connect_opts(ep, "zero-id", 5, &o, &f);
+    ck_assert_msg(z == NULL && f.code == ESG_RPC_IDENTITY, "a zero-led routing id: %d %s",
+                  f.code, f.msg);
+    fprintf(stderr, "session takeover (%s): refused while live, nothing inherited after, "
+                    "zero-led id refused (%d)\n", curve ? "CURVE" : "plain", f.code);
+}
+
+START_TEST(session_takeover_plain)
+{
+    session_takeover_case(0);
+}
+END_TEST
+
+START_TEST(session_takeover_curve)
+{
+    session_takeover_case(1);
+}
+END_TEST
+
+/* Under CURVE an engine of another allowed key cannot stand in for the
+   session's engine: not with its routing id, not with the token. */
+START_TEST(engine_takeover_curve)
+{
+    keys_t k;
+    start_curve_daemon(&k);
+    esg_case_t *c = NULL;
+    esg_surface_t *surf = t2_surface(&c);
+    cJSON *root = case_with_dims("examples/t2-p1.json", 33, 17);
+    esg_client_t *cl = connect_as(ep_tcp, &k, 0, NULL);
+    char sid[64], tok[64];
+    open_session(cl, sid, tok);
+    eng_t *e = calloc(1, sizeof *e);
+    e->rid = "cad-a";
+    e->define = 1;
+    e->close_after = 3;
+    e->keys = peer_opts(&k, 0, NULL);
+    eng_start(e, ep_tcp, sid, tok, surf);
+    send_case(cl, root);
+    call_err(cl, "solve", NULL, ESG_RPC_ENGINE, "remote surface 'wing'");
+    pthread_join(e->th, NULL);
+    /* Key B with the engine's routing id, and with the token. */
+    eng_t *imp = calloc(1, sizeof *imp);
+    imp->rid = "cad-a";
+    imp->keys = peer_opts(&k, 1, NULL);
+    eng_start(imp, ep_tcp, NULL, NULL, surf);
+    esg_client_t *b = connect_as(ep_tcp, &k, 1, NULL);
+    call_err(b, "session.resume", resume_params(sid, tok), ESG_RPC_NO_SESSION, "for this key");
+    call_err(cl, "solve", NULL, ESG_RPC_ENGINE, "no engine connection serves it");
+    ck_assert_int_eq(imp->calls, 0);
+    eng_stop(imp);
+    esg_client_destroy(&b);
+    /* Key A's engine back with the token serves it. */
+    eng_t *back = calloc(1, sizeof *back);
+    back->define = 1;
+    back->keys = peer_opts(&k, 0, NULL);
+    eng_start(back, ep_tcp, sid, tok, surf);
+    cJSON *res = call_ok(cl, "solve", NULL);
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "converged")));
+    ck_assert_int_gt(back->calls, 0);
+    cJSON_Delete(res);
+    eng_stop(back);
+    fprintf(stderr, "engine takeover (CURVE): key B with the routing id and the token got %d "
+                    "evals; key A back: %d\n", (int)imp->calls, (int)back->calls);
+    free(back);
+    free(imp);
+    free(e);
+    esg_client_destroy(&cl);
+    cJSON_Delete(root);
+    esg_case_destroy(&c);
+}
+END_TEST
+
 static Suite *fault_suite(void)
 {
     Suite *s = suite_create("fault");
@@ -1347,6 +1551,9 @@ static Suite *fault_suite(void)
     tcase_add_test(tc, restart_reads_older_and_damaged_state);
     tcase_add_test(tc, curve_allow_list);
     tcase_add_test(tc, curve_options_checked);
+    tcase_add_test(tc, session_takeover_plain);
+    tcase_add_test(tc, session_takeover_curve);
+    tcase_add_test(tc, engine_takeover_curve);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -58,10 +58,11 @@ typedef struct {
     /* The client's key pair (Z85). NULL: taken from the environment, or else
        a fresh ephemeral pair (which an --allow-keys daemon refuses). */
     const char *curve_public, *curve_secret;
-    /* ZMQ_ROUTING_ID of the connection (1..255 bytes), so that a process
-       that reconnects keeps its identity and the daemon's ROUTER_HANDOVER
-       gives it the old one's place (an engine that comes back). NULL: a
-       random id chosen by ZeroMQ. */
+    /* ZMQ_ROUTING_ID of the connection (1..255 bytes, not starting with a
+       zero byte). It gives no identity: the daemon refuses a second live
+       connection with an id in use, and a later one with the same id starts
+       from nothing (proto/PROTOCOL.md, "Identity"). NULL (the usual): an id
+       chosen by ZeroMQ. */
     const void *routing_id;
     size_t routing_id_len;
 } esg_client_opts_t;
