@@ -112,6 +112,34 @@ static size_t strict_scan(const char *buf, size_t len, const char **why)
     return len;
 }
 
+size_t esg_utf8_check(const char *buf, size_t len)
+{
+    const unsigned char *s = (const unsigned char *)buf;
+    size_t k = 0;
+    while (k < len) {
+        unsigned c = s[k];
+        if (c < 0x80) {
+            k++;
+            continue;
+        }
+        size_t n = (c >> 5) == 6 ? 1 : (c >> 4) == 14 ? 2 : (c >> 3) == 30 ? 3 : 0;
+        if (n == 0 || len - k <= n)
+            return k;
+        unsigned cp = c & (0x3fu >> n);
+        for (size_t q = 1; q <= n; q++) {
+            if ((s[k + q] & 0xc0) != 0x80)
+                return k;
+            cp = (cp << 6) | (s[k + q] & 0x3fu);
+        }
+        /* overlong forms, UTF-16 surrogates, past U+10FFFF */
+        if ((n == 1 && cp < 0x80) || (n == 2 && cp < 0x800) || (n == 3 && cp < 0x10000) ||
+            (cp >= 0xd800 && cp <= 0xdfff) || cp > 0x10ffff)
+            return k;
+        k += n + 1;
+    }
+    return len;
+}
+
 cJSON *esg_json_parse(const char *buf, size_t len, esg_error_t *err)
 {
     if (!buf) {
@@ -122,6 +150,12 @@ cJSON *esg_json_parse(const char *buf, size_t len, esg_error_t *err)
     const char *nul = memchr(buf, '\0', len);
     if (nul) {
         esg_error_set(err, ESG_EINVAL, "JSON: NUL byte at offset %zu", (size_t)(nul - buf));
+        return NULL;
+    }
+    /* RFC 8259: JSON text is UTF-8; what is not would be echoed back broken. */
+    size_t bad8 = esg_utf8_check(buf, len);
+    if (bad8 < len) {
+        esg_error_set(err, ESG_EINVAL, "JSON: invalid UTF-8 at byte offset %zu", bad8);
         return NULL;
     }
     size_t start = 0;

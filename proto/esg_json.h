@@ -14,6 +14,10 @@
    than whitespace, embedded NULs, or depth beyond cJSON's limit are errors
    (ESG_EINVAL, message gives the byte offset). Caller owns the result
    (cJSON_Delete). */
+/* The offset of the first byte of buf[0..len) that is not well-formed
+   UTF-8 (overlong forms and surrogates included), or len. */
+size_t esg_utf8_check(const char *buf, size_t len);
+
 cJSON *esg_json_parse(const char *buf, size_t len, esg_error_t *err);
 
 /* A number node that prints with %.17g, so doubles round-trip exactly

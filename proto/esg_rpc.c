@@ -80,7 +80,96 @@ void esg_msg_clear(esg_msg_t *m)
    message whose id could not be read). */
 static int valid_id(const cJSON *id)
 {
-    return cJSON_IsString(id) || cJSON_IsNumber(id) || cJSON_IsNull(id);
+    return cJSON_IsString(id) || cJSON_IsNumber(id) || cJSON_IsRaw(id) || cJSON_IsNull(id);
+}
+
+/* The end of the JSON value that starts at t[k] (text a strict parse has
+   accepted, so only strings need care). */
+static size_t skip_value(const char *t, size_t n, size_t k)
+{
+    int depth = 0;
+    do {
+        if (t[k] == '"') {
+            for (k++; k < n && t[k] != '"'; k++)
+                if (t[k] == '\\')
+                    k++;
+            k++;
+        } else {
+            if (t[k] == '{' || t[k] == '[')
+                depth++;
+            else if (t[k] == '}' || t[k] == ']')
+                depth--;
+            k++;
+            if (depth == 0)
+                while (k < n && !strchr(",}]", t[k]))
+                    k++;
+        }
+    } while (depth > 0 && k < n);
+    return k;
+}
+
+/* The text of the top-level member "id" of the object in t[0..n), when it
+   is a number: *len bytes at the returned pointer. NULL otherwise. */
+static const char *raw_id(const char *t, size_t n, size_t *len)
+{
+    size_t k = 0;
+    while (k < n && t[k] != '{')
+        k++;
+    for (k++; k < n;) {
+        while (k < n && (t[k] == ' ' || t[k] == '\t' || t[k] == '\n' || t[k] == '\r' ||
+                         t[k] == ','))
+            k++;
+        if (k >= n || t[k] != '"')
+            return NULL;
+        size_t key = k + 1, kend = skip_value(t, n, k) - 1;
+        k = kend + 1;
+        while (k < n && t[k] != ':')
+            k++;
+        for (k++; k < n && (t[k] == ' ' || t[k] == '\t' || t[k] == '\n' || t[k] == '\r');)
+            k++;
+        if (k >= n)
+            return NULL;
+        size_t v = k;
+        k = skip_value(t, n, k);
+        if (kend - key == 2 && memcmp(t + key, "id", 2) == 0) {
+            size_t e = k;
+            while (e > v && strchr(" \t\n\r", t[e - 1]))
+                e--;
+            *len = e - v;
+            return (t[v] == '-' || (t[v] >= '0' && t[v] <= '9')) ? t + v : NULL;
+        }
+    }
+    return NULL;
+}
+
+/* A numeric id becomes a Raw node with the text as sent (1e999, 2^64 + 1,
+   1.0 are echoed byte for byte; cJSON's double would not print them back),
+   its valuedouble kept for comparisons. */
+static int keep_id_text(esg_msg_t *m, const esg_frame_t *f0)
+{
+    size_t len = 0;
+    const char *t = raw_id(f0->data, f0->size, &len);
+    if (!t || len == 0)
+        return 0;   /* e.g. a key spelled with escapes: the number stays */
+    if (len > 1024)
+        return -1;
+    char *text = malloc(len + 1);
+    if (!text)
+        return -1;
+    memcpy(text, t, len);
+    text[len] = '\0';
+    cJSON *raw = cJSON_CreateRaw(text);
+    free(text);
+    if (!raw)
+        return -1;
+    raw->valuedouble = m->id->valuedouble;
+    raw->valueint = m->id->valueint;
+    if (!cJSON_ReplaceItemInObjectCaseSensitive(m->root, "id", raw)) {
+        cJSON_Delete(raw);
+        return -1;
+    }
+    m->id = raw;
+    return 0;
 }
 
 /* Members an object of a message may have; more is refused, so that the
@@ -140,6 +229,11 @@ int esg_msg_decode(const esg_frame_t *frames, size_t nframes, esg_msg_t *m, esg_
     const cJSON *id = cJSON_GetObjectItemCaseSensitive(root, "id");
     if (id && valid_id(id))
         m->id = id;
+    if (cJSON_IsNumber(id) && keep_id_text(m, &frames[0]))
+        return esg_rpc_fault(f, ESG_RPC_INVALID_REQUEST,
+                             "a numeric \"id\" must be at most 1024 characters");
+    if (m->id)
+        id = m->id;
     const cJSON *ver = cJSON_GetObjectItemCaseSensitive(root, "jsonrpc");
     if (!cJSON_IsString(ver) || strcmp(ver->valuestring, "2.0") != 0)
         return esg_rpc_fault(f, ESG_RPC_INVALID_REQUEST, "\"jsonrpc\" must be \"2.0\"");
@@ -549,6 +643,15 @@ int esg_out_error(esg_out_t *self, const cJSON *id, const esg_rpc_fault_t *f)
     }
     int code = f && f->code ? f->code : ESG_RPC_INTERNAL_ERROR;
     const char *msg = f && f->msg[0] ? f->msg : esg_rpc_code_name(code);
+    /* Messages quote what a peer sent: never echo bytes that are not UTF-8. */
+    char clean[sizeof f->msg];
+    size_t mlen = strlen(msg), at;
+    if (mlen < sizeof clean && (at = esg_utf8_check(msg, mlen)) < mlen) {
+        memcpy(clean, msg, mlen + 1);
+        while ((at = esg_utf8_check(clean, mlen)) < mlen)
+            clean[at] = '?';
+        msg = clean;
+    }
     if (!cJSON_AddNumberToObject(err, "code", code) ||
         !cJSON_AddStringToObject(err, "message", msg))
         goto fail;
@@ -801,7 +904,9 @@ int esg_rpc_id_equal(const cJSON *a, const cJSON *b)
         return 0;
     if (cJSON_IsString(a) && cJSON_IsString(b))
         return strcmp(a->valuestring, b->valuestring) == 0;
-    if (cJSON_IsNumber(a) && cJSON_IsNumber(b))
+    if (cJSON_IsRaw(a) && cJSON_IsRaw(b))
+        return strcmp(a->valuestring, b->valuestring) == 0;
+    if ((cJSON_IsNumber(a) || cJSON_IsRaw(a)) && (cJSON_IsNumber(b) || cJSON_IsRaw(b)))
         return a->valuedouble == b->valuedouble;
     return 0;
 }

@@ -60,7 +60,7 @@ START_TEST(request_and_notification)
                      0);
     ck_assert_int_eq(m.kind, ESG_MSG_REQUEST);
     ck_assert_str_eq(m.method, "hello");
-    ck_assert(cJSON_IsNumber(m.id) && m.id->valuedouble == 7);
+    ck_assert((cJSON_IsNumber(m.id) || cJSON_IsRaw(m.id)) && m.id->valuedouble == 7);
     ck_assert_ptr_nonnull(m.params);
     esg_msg_clear(&m);
     esg_msg_clear(&m); /* safe twice */
@@ -151,9 +151,68 @@ START_TEST(id_kept_on_error)
     ck_assert_int_eq(decode_text("{\"jsonrpc\":\"2.0\",\"id\":42,\"method\":\"x\",\"params\":[]}",
                                  &m, &f),
                      ESG_RPC_INVALID_PARAMS);
-    ck_assert(cJSON_IsNumber(m.id) && m.id->valuedouble == 42);
+    ck_assert((cJSON_IsNumber(m.id) || cJSON_IsRaw(m.id)) && m.id->valuedouble == 42);
     ck_assert(strstr(f.msg, "params") != NULL);
     esg_msg_clear(&m);
+}
+END_TEST
+
+static int has_bytes(const void *hay, size_t n, const char *needle)
+{
+    size_t m = strlen(needle);
+    for (size_t k = 0; k + m <= n; k++)
+        if (memcmp((const char *)hay + k, needle, m) == 0)
+            return 1;
+    return 0;
+}
+
+/* Ids are echoed byte for byte as sent, numbers included (1e999 is no
+   double, 2^64 + 1 is no exact one), and a reply is UTF-8 even when the
+   request quoted in its message was not (the request is a parse error). */
+START_TEST(ids_echoed_as_sent)
+{
+    static const char *const ids[] = {"1e999", "-1e309", "18446744073709551617", "1.0",
+                                      "-0", "1E+2", "0.30000000000000004", "\"ab c\""};
+    for (size_t k = 0; k < sizeof ids / sizeof ids[0]; k++) {
+        char req[256], want[64];
+        snprintf(req, sizeof req, "{\"jsonrpc\":\"2.0\",\"id\": %s ,\"method\":\"m\"}", ids[k]);
+        esg_msg_t m;
+        esg_rpc_fault_t f = {0};
+        ck_assert_int_eq(decode_text(req, &m, &f), 0);
+        esg_out_t *o = esg_out_new();
+        ck_assert_int_eq(esg_out_result(o, m.id, cJSON_CreateObject()), 0);
+        esg_frame_t fr = esg_out_frame(o, 0);
+        snprintf(want, sizeof want, "\"id\":%s", ids[k]);
+        ck_assert_msg(has_bytes(fr.data, fr.size, want),
+                      "id %s came back as %.*s", ids[k], (int)fr.size, (const char *)fr.data);
+        esg_rpc_fault_t e = {.code = ESG_RPC_METHOD_NOT_FOUND};
+        snprintf(e.msg, sizeof e.msg, "x");
+        ck_assert_int_eq(esg_out_error(o, m.id, &e), 0);
+        fr = esg_out_frame(o, 0);
+        ck_assert(has_bytes(fr.data, fr.size, want));
+        esg_out_destroy(&o);
+        esg_msg_clear(&m);
+    }
+    /* Invalid UTF-8 (a lone continuation byte, an overlong '/', a surrogate)
+       is a parse error, and an error message quoting such bytes is mended. */
+    static const char *const bad[] = {"\x80", "\xc0\xaf", "\xed\xa0\x80", "\xf4\x90\x80\x80"};
+    for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
+        char req[128];
+        snprintf(req, sizeof req, "{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"a%sb\"}", bad[k]);
+        esg_msg_t m;
+        esg_rpc_fault_t f = {0};
+        ck_assert_int_eq(decode_text(req, &m, &f), ESG_RPC_PARSE_ERROR);
+        esg_msg_clear(&m);
+        esg_rpc_fault_t e = {.code = ESG_RPC_METHOD_NOT_FOUND};
+        snprintf(e.msg, sizeof e.msg, "no method \"a%sb\"", bad[k]);
+        esg_out_t *o = esg_out_new();
+        ck_assert_int_eq(esg_out_error(o, NULL, &e), 0);
+        esg_frame_t fr = esg_out_frame(o, 0);
+        ck_assert_uint_eq(esg_utf8_check(fr.data, fr.size), fr.size);
+        esg_out_destroy(&o);
+    }
+    const char *good = "caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\x98\x80";
+    ck_assert_uint_eq(esg_utf8_check(good, strlen(good)), strlen(good));
 }
 END_TEST
 
@@ -498,6 +557,7 @@ static Suite *rpc_suite(void)
     TCase *tc = tcase_create("codec");
     tcase_set_timeout(tc, 30);
     tcase_add_test(tc, request_and_notification);
+    tcase_add_test(tc, ids_echoed_as_sent);
     tcase_add_test(tc, replies);
     tcase_add_test(tc, bad_envelopes);
     tcase_add_test(tc, id_kept_on_error);
