@@ -37,7 +37,7 @@ CFLAGS_ALL = -std=c11 $(OPT) $(WARN) -pthread -MMD -MP $(PKG_CFLAGS) $(HYPRE_CPP
 LA_LIBS := -Wl,--no-as-needed -lopenblas -Wl,--as-needed -lumfpack -lamd -lsuitesparseconfig
 # Debian's libcgns-dev ships no pkg-config file.
 CGNS_LIBS := -lcgns
-LDLIBS_ALL = $(PKG_LIBS) $(CGNS_LIBS) $(PETSC_LIBS) $(HYPRE_LIBS) $(LA_LIBS) -lm -pthread $(LDFLAGS)
+LDLIBS_ALL = $(PKG_LIBS) $(CGNS_LIBS) -lz $(PETSC_LIBS) $(HYPRE_LIBS) $(LA_LIBS) -lm -pthread $(LDFLAGS)
 
 # Krylov-AMG inside Newton (hypre's GMRES + BoomerAMG, esg_linsolve_hypre.c):
 # on by default (Debian's libhypre-dev, OpenMPI with it; scripts/deps.sh
@@ -69,7 +69,7 @@ SERVER_SRC := $(filter-out server/esgd_main.c,$(wildcard server/*.c))
 CLIENT_SRC := $(wildcard client/lib/*.c)
 TEST_SRC   := $(wildcard tests/test_*.c)
 # Python suites (Debian's /usr/bin/python3, run from the top directory).
-PY_TESTS   := $(wildcard client/python/tests/test_*.py)
+PY_TESTS   := $(wildcard client/python/tests/test_*.py tests/test_*.py)
 BENCH_SRC  := $(wildcard bench/bench_*.c)
 
 obj = $(patsubst %.c,$(BUILD)/%.o,$1)

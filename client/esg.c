@@ -49,7 +49,8 @@ static void usage(FILE *fp)
             "  --timeout S              longest silence from the daemon, seconds (default 60)\n"
             "  --session-file FILE      join the session named in FILE (esg-engine writes one)\n"
             "  --keep-session FILE      solve: keep the session open and write its FILE\n"
-            "  --format ascii|binary    solve: Plot3D flavour (default binary)\n"
+            "  --format binary|ascii|zlib  solve: grid files binary (default: Plot3D, VTK\n"
+            "                           appended raw), text, or VTK arrays zlib-compressed\n"
             "  --json                   solve: fetch the grids as JSON arrays, not binary frames\n"
             "  --fields a,b,...         get: among xyz, uv, f, g, quality (default all)\n"
             "  --summary                solve: print one summary line on stdout\n"
@@ -67,6 +68,7 @@ typedef struct {
     double timeout;
     int quiet, json, summary;
     esg_p3d_format p3d;
+    esg_vtk_format vtk;
 } args_t;
 
 /* ---- small helpers ---- */
@@ -392,8 +394,12 @@ static int cmd_solve(esg_client_t *cl, const args_t *a)
         if (fetch_patch(cl, a, c->patch[k]))
             goto done;
     snprintf(path, sizeof path, "%s/grid.xyz", a->out);
+    char meta[PATH_MAX];
+    snprintf(meta, sizeof meta, "%s/grid.p3d", a->out);
     if (esg_write_plot3d(path, (const esg_patch_t *const *)c->patch, c->npatch, a->p3d, &e) ||
-        esg_write_vtk(a->out, "grid", (const esg_patch_t *const *)c->patch, c->npatch, &e)) {
+        esg_write_plot3d_meta(meta, "grid.xyz", a->p3d, &e) ||
+        esg_write_vtk(a->out, "grid", (const esg_patch_t *const *)c->patch, c->npatch, a->vtk,
+                      &e)) {
         fprintf(stderr, PROG ": writing the grids: %s\n", e.msg);
         goto done;
     }
@@ -624,13 +630,9 @@ int main(int argc, char **argv)
         fprintf(stderr, PROG ": unknown command '%s' (esg --help)\n", cmd);
         return 2;
     }
-    if (!strcmp(cmd, "solve") && a.format) {
-        if (!strcmp(a.format, "ascii"))
-            a.p3d = ESG_P3D_ASCII;
-        else if (strcmp(a.format, "binary")) {
-            fprintf(stderr, PROG ": solve --format must be ascii or binary\n");
-            return 2;
-        }
+    if (!strcmp(cmd, "solve") && a.format && esg_grid_format_parse(a.format, &a.p3d, &a.vtk)) {
+        fprintf(stderr, PROG ": solve --format must be ascii, binary or zlib\n");
+        return 2;
     }
     if (!strcmp(cmd, "export") && (!a.format || !a.path)) {
         fprintf(stderr, PROG ": export needs --format F and --path REL\n");

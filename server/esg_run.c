@@ -24,10 +24,12 @@
 static void usage(FILE *fp)
 {
     fprintf(fp,
-            "usage: esgd run CASE.json --out DIR [--format ascii|binary] [--quiet]\n"
+            "usage: esgd run CASE.json --out DIR [--format binary|ascii|zlib] [--quiet]\n"
             "                [--solver auto|direct|krylov|petsc] [-- PETSC-OPTIONS...]\n"
             "  solves CASE.json in process and writes DIR/report.json, DIR/grid.xyz\n"
-            "  (Plot3D), DIR/grid.vtm and its .vts files, and DIR/grid.cgns (CGNS).\n"
+            "  (Plot3D; DIR/grid.p3d describes it), DIR/grid.vtm and its .vts files\n"
+            "  (VTK XML: appended binary, text with --format ascii, compressed with\n"
+            "  zlib), and DIR/grid.cgns (CGNS).\n"
             "  --solver overrides the case's solver.linear. With petsc (a PETSC=1\n"
             "  build), run it as `mpirun -n K esgd run ...`: the linear solves are\n"
             "  shared by the K processes, rank 0 prints and writes; the arguments\n"
@@ -95,6 +97,7 @@ static esg_status write_text(const char *path, const char *text, esg_error_t *er
 
 static esg_status write_outputs(const char *dir, const esg_case_t *c,
                                 const esg_solve_result_t *res, esg_p3d_format fmt,
+                                esg_vtk_format vfmt,
                                 esg_error_t *err)
 {
     size_t n = strlen(dir) + 32;
@@ -117,7 +120,10 @@ static esg_status write_outputs(const char *dir, const esg_case_t *c,
     if ((st = esg_write_plot3d(path, (const esg_patch_t *const *)c->patch, c->npatch, fmt,
                                err)) != ESG_OK)
         goto done;
-    if ((st = esg_write_vtk(dir, "grid", (const esg_patch_t *const *)c->patch, c->npatch,
+    snprintf(path, n, "%s/grid.p3d", dir);
+    if ((st = esg_write_plot3d_meta(path, "grid.xyz", fmt, err)) != ESG_OK)
+        goto done;
+    if ((st = esg_write_vtk(dir, "grid", (const esg_patch_t *const *)c->patch, c->npatch, vfmt,
                             err)) != ESG_OK)
         goto done;
     /* CGNS: one zone per patch, a 1-to-1 record from each side of every
@@ -140,6 +146,7 @@ int esg_run_main(int argc, char **argv)
 {
     const char *case_path = NULL, *out = NULL;
     esg_p3d_format fmt = ESG_P3D_BINARY;
+    esg_vtk_format vfmt = ESG_VTK_BINARY;
     int quiet = 0, solver = 0;   /* solver: 0, or 1 + the esg_linear of --solver */
     esg_linear linear = ESG_LINEAR_AUTO;
     int pargc = 1;               /* PETSc's options: argv[0] and those after -- */
@@ -179,12 +186,8 @@ int esg_run_main(int argc, char **argv)
             const char *v = argv[++k];
             if (strcmp(a, "--out") == 0) {
                 out = v;
-            } else if (strcmp(v, "ascii") == 0) {
-                fmt = ESG_P3D_ASCII;
-            } else if (strcmp(v, "binary") == 0) {
-                fmt = ESG_P3D_BINARY;
-            } else {
-                fprintf(stderr, PROG ": --format must be ascii or binary, got '%s'\n", v);
+            } else if (esg_grid_format_parse(v, &fmt, &vfmt)) {
+                fprintf(stderr, PROG ": --format must be ascii, binary or zlib, got '%s'\n", v);
                 return 2;
             }
         } else if (a[0] == '-' && a[1] != '\0') {
@@ -263,7 +266,7 @@ int esg_run_main(int argc, char **argv)
         snprintf(err.msg, sizeof err.msg, "residual %.3e above solver.tol", res.residual);
     }
     esg_error_t werr = {0};
-    if (rank == 0 && write_outputs(out, c, &res, fmt, &werr) != ESG_OK) {
+    if (rank == 0 && write_outputs(out, c, &res, fmt, vfmt, &werr) != ESG_OK) {
         fprintf(stderr, PROG ": %s: writing the results: %s\n", case_path, werr.msg);
         goto done;
     }

@@ -1591,15 +1591,18 @@ static int h_export(call_t *c)
               : strcmp(format, "cgns") == 0         ? 3
               : strcmp(format, "png") == 0          ? 4
               : strcmp(format, "svg") == 0          ? 5
+              : strcmp(format, "vtk-ascii") == 0    ? 6
+              : strcmp(format, "vtk-zlib") == 0     ? 7
                                                     : -1;
     if (fmt < 0)
         return fault(c, ESG_RPC_INVALID_PARAMS,
-                     "params.format must be \"plot3d\", \"plot3d-ascii\", \"vtk\", \"cgns\", "
-                     "\"png\" or \"svg\"");
+                     "params.format must be \"plot3d\", \"plot3d-ascii\", \"vtk\", "
+                     "\"vtk-ascii\", \"vtk-zlib\", \"cgns\", \"png\" or \"svg\"");
+    const int picture = fmt == 4 || fmt == 5;
     /* pictures: the view and the shading (the defaults of `esg plot`) */
     esg_plot_opts_t po;
     esg_plot_opts_default(&po);
-    if (fmt >= 4) {
+    if (picture) {
         esg_error_t pe = {0};
         long w = po.width, h = po.height;
         const char *color = NULL;
@@ -1647,10 +1650,11 @@ static int h_export(call_t *c)
     }
     esg_error_t e = {0};
     esg_status st;
-    if (fmt == 2) {
+    if (fmt == 2 || fmt == 6 || fmt == 7) {
         char *slash = strrchr(full, '/');
         *slash = '\0';
-        st = esg_write_vtk(full, slash + 1, (const esg_patch_t *const *)ps, np, &e);
+        esg_vtk_format vf = fmt == 6 ? ESG_VTK_ASCII : fmt == 7 ? ESG_VTK_ZLIB : ESG_VTK_BINARY;
+        st = esg_write_vtk(full, slash + 1, (const esg_patch_t *const *)ps, np, vf, &e);
         *slash = '/';
     } else if (fmt == 3) {
         /* 1-to-1 records from the session's shared edges among these patches */
@@ -1667,7 +1671,7 @@ static int h_export(call_t *c)
         st = esg_cgns_write(full, (const esg_patch_t *const *)ps, np, conn, nsh, &e);
         free(conn);
         free(sh);
-    } else if (fmt >= 4) {
+    } else if (picture) {
         esg_plot_block_t *pb = calloc(np, sizeof *pb);
         if (!pb) {
             free(ps);

@@ -501,6 +501,87 @@ START_TEST(hostile_files)
 }
 END_TEST
 
+/* What every reader opens: base "Base", a FlowSolution at the vertices with
+   f, g, u, v (the patch's doubles, bit for bit), one Family per zone named
+   by the zone's FamilyName; cgnscheck finds no error. */
+START_TEST(flow_solution_and_families)
+{
+    esg_patch_t *p[2] = {patch_new("wing", 5, 4, 0.5), patch_new("F_wing", 3, 4, 2.0)};
+    for (int b = 0; b < 2; b++) {
+        size_t n = (size_t)p[b]->I * (size_t)p[b]->J;
+        p[b]->uv = malloc(2 * n * sizeof(double));
+        p[b]->f = malloc(n * sizeof(double));
+        p[b]->g = malloc(n * sizeof(double));
+        for (size_t k = 0; k < n; k++) {
+            p[b]->uv[2 * k] = 0.1 * (double)k + b;
+            p[b]->uv[2 * k + 1] = 1.0 / (3.0 + (double)k);
+            p[b]->f[k] = 1.0 + sin((double)k) / 7;
+            p[b]->g[k] = 2.0 - cos((double)k) / 9;
+        }
+    }
+    esg_error_t err = {0};
+    ck_assert_int_eq(esg_cgns_write(path, (const esg_patch_t *const *)p, 2, NULL, 0, &err), ESG_OK);
+    int fn, nb, nz, nf;
+    ck_assert_int_eq(cg_open(path, CG_MODE_READ, &fn), 0);
+    ck_assert_int_eq(cg_nbases(fn, &nb), 0);
+    ck_assert_int_eq(nb, 1);
+    char bname[33];
+    int cell, phys;
+    ck_assert_int_eq(cg_base_read(fn, 1, bname, &cell, &phys), 0);
+    ck_assert_str_eq(bname, "Base");
+    ck_assert_int_eq(cg_nfamilies(fn, 1, &nf), 0);
+    ck_assert_int_eq(nf, 2);
+    ck_assert_int_eq(cg_nzones(fn, 1, &nz), 0);
+    ck_assert_int_eq(nz, 2);
+    int seen = 0;
+    for (int z = 1; z <= nz; z++) {
+        char zname[33];
+        cgsize_t size[6];
+        ck_assert_int_eq(cg_zone_read(fn, 1, z, zname, size), 0);
+        int b = strcmp(zname, "wing") == 0 ? 0 : 1;
+        seen |= 1 << b;
+        const esg_patch_t *q = p[b];
+        size_t n = (size_t)q->I * (size_t)q->J;
+        char fam[33], want[33];
+        ck_assert_int_eq(cg_goto(fn, 1, "Zone_t", z, "end"), 0);
+        ck_assert_int_eq(cg_famname_read(fam), 0);
+        /* zone "F_wing" exists, so patch "wing"'s family cannot be "F_wing" */
+        snprintf(want, sizeof want, "%s", b == 0 ? "Family.1" : "F_F_wing");
+        ck_assert_str_eq(fam, want);
+        int ns;
+        ck_assert_int_eq(cg_nsols(fn, 1, z, &ns), 0);
+        ck_assert_int_eq(ns, 1);
+        char sname[33];
+        CGNS_ENUMT(GridLocation_t) loc;
+        ck_assert_int_eq(cg_sol_info(fn, 1, z, 1, sname, &loc), 0);
+        ck_assert_str_eq(sname, "FlowSolution");
+        ck_assert_int_eq(loc, CGNS_ENUMV(Vertex));
+        static const char *const field[4] = {"f", "g", "u", "v"};
+        double *buf = malloc(n * sizeof *buf);
+        cgsize_t rmin[2] = {1, 1}, rmax[2] = {q->I, q->J};
+        for (int k = 0; k < 4; k++) {
+            ck_assert_int_eq(cg_field_read(fn, 1, z, 1, field[k], CGNS_ENUMV(RealDouble), rmin,
+                                           rmax, buf), 0);
+            for (size_t t = 0; t < n; t++) {
+                double w = k == 0 ? q->f[t] : k == 1 ? q->g[t] : q->uv[2 * t + (size_t)(k - 2)];
+                ck_assert_msg(memcmp(&buf[t], &w, sizeof w) == 0, "%s[%zu] of %s", field[k], t,
+                              zname);
+            }
+        }
+        free(buf);
+    }
+    ck_assert_int_eq(seen, 3);
+    ck_assert_int_eq(cg_close(fn), 0);
+    run_cgnscheck(path);
+    for (int b = 0; b < 2; b++) {
+        free(p[b]->uv);
+        free(p[b]->f);
+        free(p[b]->g);
+        patch_free(p[b]);
+    }
+}
+END_TEST
+
 static Suite *cgns_suite(void)
 {
     Suite *s = suite_create("cgns");
@@ -516,6 +597,7 @@ static Suite *cgns_suite(void)
     tcase_add_test(tc, bad_paths);
     tcase_add_test(tc, bad_arguments);
     tcase_add_test(tc, hostile_files);
+    tcase_add_test(tc, flow_solution_and_families);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -265,7 +265,7 @@ static void write_run_dir(esg_patch_t **p, size_t np, esg_p3d_format fmt, int vt
     ck_assert_int_eq(esg_write_plot3d(path, (const esg_patch_t *const *)p, np, fmt, &err),
                      ESG_OK);
     if (vtk)
-        ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", (const esg_patch_t *const *)p, np, &err),
+        ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", (const esg_patch_t *const *)p, np, ESG_VTK_BINARY, &err),
                          ESG_OK);
 }
 
@@ -327,7 +327,7 @@ START_TEST(load_mismatched_vtk)
 {
     esg_patch_t *p = saddle("m", 9, 9, 0), *q = saddle("m", 9, 8, 0);
     esg_error_t err = {0};
-    ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", (const esg_patch_t *const *)&q, 1, &err),
+    ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", (const esg_patch_t *const *)&q, 1, ESG_VTK_BINARY, &err),
                      ESG_OK);
     write_run_dir(&p, 1, ESG_P3D_BINARY, 0);
     esg_plot_grid_t g;

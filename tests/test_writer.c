@@ -690,7 +690,7 @@ START_TEST(vtk_files)
     };
     const esg_patch_t *const *pc = (const esg_patch_t *const *)p;
     esg_error_t err = {0};
-    ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", pc, 4, &err), ESG_OK);
+    ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", pc, 4, ESG_VTK_ASCII, &err), ESG_OK);
 
     const char *files[4] = {"grid_wing.vts", "grid_fuse_lage_____.vts", "grid_caf___.vts",
                             "grid_x___y___________.vts"};
@@ -735,7 +735,7 @@ START_TEST(vtk_name_collisions)
     };
     const esg_patch_t *const *pc = (const esg_patch_t *const *)p;
     esg_error_t err = {0};
-    ck_assert_int_eq(esg_write_vtk(tmpdir, "m", pc, 4, &err), ESG_OK);
+    ck_assert_int_eq(esg_write_vtk(tmpdir, "m", pc, 4, ESG_VTK_ASCII, &err), ESG_OK);
     const char *files[4] = {"m_a_b_0.vts", "m_a_b_1_1.vts", "m_a_b_1.vts", "m__3.vts"};
     char path[256];
     for (int b = 0; b < 4; b++) {
@@ -763,19 +763,83 @@ START_TEST(vtk_errors)
     esg_error_t err = {0};
     char dir[256];
     tpath(dir, sizeof dir, "missing");
-    ck_assert_int_eq(esg_write_vtk(dir, "grid", pc, 1, &err), ESG_EIO);
+    ck_assert_int_eq(esg_write_vtk(dir, "grid", pc, 1, ESG_VTK_ASCII, &err), ESG_EIO);
     ck_assert_ptr_nonnull(strstr(err.msg, "missing/grid_w.vts"));
-    ck_assert_int_eq(esg_write_vtk(tmpdir, "a/b", pc, 1, &err), ESG_EINVAL);
-    ck_assert_int_eq(esg_write_vtk(tmpdir, "", pc, 1, &err), ESG_EINVAL);
-    ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", pc, 0, &err), ESG_EINVAL);
+    ck_assert_int_eq(esg_write_vtk(tmpdir, "a/b", pc, 1, ESG_VTK_ASCII, &err), ESG_EINVAL);
+    ck_assert_int_eq(esg_write_vtk(tmpdir, "", pc, 1, ESG_VTK_ASCII, &err), ESG_EINVAL);
+    ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", pc, 0, ESG_VTK_ASCII, &err), ESG_EINVAL);
     p->f[4] = INFINITY;
-    ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", pc, 1, &err), ESG_EINVAL);
+    ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", pc, 1, ESG_VTK_ASCII, &err), ESG_EINVAL);
     ck_assert_ptr_nonnull(strstr(err.msg, "f[4]"));
     double *g = p->g;
     p->f[4] = 1.0;
     p->g = NULL;
-    ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", pc, 1, &err), ESG_EINVAL);
+    ck_assert_int_eq(esg_write_vtk(tmpdir, "grid", pc, 1, ESG_VTK_ASCII, &err), ESG_EINVAL);
     p->g = g;
+    patch_free(p);
+}
+END_TEST
+
+/* Every VTK format reads back bit for bit (esg_read_vts); the binary ones
+   are smaller than text, and zlib arrays span several 1 MiB blocks. */
+START_TEST(vtk_binary_round_trip)
+{
+    esg_patch_t *p = patch_new("wing", 301, 200, 0.25);   /* xyz: 1.4 MB, 2 zlib blocks */
+    size_t n = (size_t)p->I * (size_t)p->J;
+    for (size_t k = 0; k < n; k++)   /* patch_new's exp(k / 7) overflows this far */
+        p->xyz[3 * k + 1] = -exp(fmod((double)k, 50.0) / 7.0) * 1e-7;
+    p->xyz[0] = -0.0;
+    p->xyz[1] = 4.9e-324;            /* subnormal */
+    p->uv[3] = 1.7976931348623157e308;
+    const esg_patch_t *const *pc = (const esg_patch_t *const *)&p;
+    static const esg_vtk_format fmts[3] = {ESG_VTK_ASCII, ESG_VTK_BINARY, ESG_VTK_ZLIB};
+    static const char *const names[3] = {"ascii", "raw", "zlib"};
+    long size[3];
+    double *xyz = malloc(3 * n * sizeof *xyz), *uv = malloc(2 * n * sizeof *uv);
+    double *f = malloc(n * sizeof *f), *g = malloc(n * sizeof *g);
+    ck_assert(xyz && uv && f && g);
+    for (int q = 0; q < 3; q++) {
+        esg_error_t err = {0};
+        ck_assert_int_eq(esg_write_vtk(tmpdir, names[q], pc, 1, fmts[q], &err), ESG_OK);
+        char path[256];
+        snprintf(path, sizeof path, "%s/%s_wing.vts", tmpdir, names[q]);
+        struct stat sb;
+        ck_assert_int_eq(stat(path, &sb), 0);
+        size[q] = (long)sb.st_size;
+        memset(xyz, 0, 3 * n * sizeof *xyz);
+        ck_assert_msg(esg_read_vts(path, p->I, p->J, xyz, uv, f, g, &err) == ESG_OK, "%s: %s",
+                      names[q], err.msg);
+        ck_assert_msg(memcmp(xyz, p->xyz, 3 * n * sizeof *xyz) == 0, "%s: xyz", names[q]);
+        ck_assert_msg(memcmp(uv, p->uv, 2 * n * sizeof *uv) == 0, "%s: uv", names[q]);
+        ck_assert_msg(memcmp(f, p->f, n * sizeof *f) == 0, "%s: f", names[q]);
+        ck_assert_msg(memcmp(g, p->g, n * sizeof *g) == 0, "%s: g", names[q]);
+        /* the wrong dims are refused */
+        ck_assert_int_eq(esg_read_vts(path, p->I + 1, p->J, xyz, NULL, NULL, NULL, &err),
+                         ESG_EINVAL);
+        if (q > 0) {
+            /* a cut file is an error, not a crash */
+            char cut[256];
+            snprintf(cut, sizeof cut, "%s/cut_%s.vts", tmpdir, names[q]);
+            FILE *in = fopen(path, "rb"), *out = fopen(cut, "wb");
+            ck_assert(in && out);
+            for (long k = 0; k < size[q] / 2; k++)
+                fputc(fgetc(in), out);
+            fclose(in);
+            fclose(out);
+            ck_assert_int_eq(esg_read_vts(cut, p->I, p->J, xyz, uv, f, g, &err), ESG_EINVAL);
+        }
+    }
+    /* raw: 7 doubles a node + headers; text is more than twice that */
+    ck_assert_int_lt(size[1], (long)(7 * 8 * n + 2048));
+    ck_assert_int_gt(size[0], 2 * size[1]);
+    ck_assert_int_lt(size[2], size[1]);
+    fprintf(stderr, "vts 301x200: ascii %ld bytes (%.1f a node), raw %ld (%.1f), zlib %ld (%.1f)\n",
+            size[0], (double)size[0] / n, size[1], (double)size[1] / n, size[2],
+            (double)size[2] / n);
+    free(xyz);
+    free(uv);
+    free(f);
+    free(g);
     patch_free(p);
 }
 END_TEST
@@ -798,6 +862,7 @@ static Suite *writer_suite(void)
     tcase_add_test(tc, vtk_files);
     tcase_add_test(tc, vtk_name_collisions);
     tcase_add_test(tc, vtk_errors);
+    tcase_add_test(tc, vtk_binary_round_trip);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -444,30 +444,6 @@ static char *slurp(const char *path, size_t max)
     return buf;
 }
 
-/* The values of <DataArray ... Name="name" ...> in a .vts written by
-   esg_write_vtk: exactly n numbers into out. 0 on success. */
-static int vts_array(const char *text, const char *name, size_t n, double *out)
-{
-    char key[64];
-    snprintf(key, sizeof key, "Name=\"%s\"", name);
-    const char *p = strstr(text, key);
-    if (!p || !(p = strchr(p, '>')))
-        return -1;
-    p++;
-    for (size_t k = 0; k < n; k++) {
-        char *end;
-        errno = 0;
-        double v = strtod(p, &end);
-        if (end == p || errno == ERANGE || !isfinite(v))
-            return -1;
-        out[k] = v;
-        p = end;
-    }
-    while (*p == ' ' || *p == '\n' || *p == '\t' || *p == '\r')
-        p++;
-    return *p == '<' ? 0 : -1;
-}
-
 /* u,v,f,g of every block from DIR/grid.vtm; 0 if all were read. */
 static int load_vtk(const char *dir, esg_plot_grid_t *g)
 {
@@ -511,29 +487,18 @@ static int load_vtk(const char *dir, esg_plot_grid_t *g)
             break;
         }
         sprintf(vts_path, "%s/%.*s", dir, (int)fl, fi + 6);
-        char *vts = strstr(vts_path + strlen(dir) + 1, "..") ? NULL : slurp(vts_path, (size_t)4 << 30);
-        free(vts_path);
+        char *vts = strstr(vts_path + strlen(dir) + 1, "..") ? NULL : vts_path;
         int I = g->dims[2 * q], J = g->dims[2 * q + 1];
-        char ext[64];
-        snprintf(ext, sizeof ext, "WholeExtent=\"0 %d 0 %d 0 0\"", I - 1, J - 1);
         size_t nn = (size_t)I * (size_t)J;
-        if (!vts || !strstr(vts, ext)) {
+        if (!vts) {
             rc = -1;
         } else {
+            esg_error_t ve = {0};
             double *uvb = dst, *fb = dst + 2 * nn, *gb = dst + 3 * nn;
-            /* u and v are two arrays in the file, interleaved here */
-            double *tmp = malloc(2 * nn * sizeof *tmp);
-            if (!tmp || vts_array(vts, "u", nn, tmp) || vts_array(vts, "v", nn, tmp + nn) ||
-                vts_array(vts, "f", nn, fb) || vts_array(vts, "g", nn, gb))
+            if (esg_read_vts(vts, I, J, NULL, uvb, fb, gb, &ve) != ESG_OK)
                 rc = -1;
-            else
-                for (size_t k = 0; k < nn; k++) {
-                    uvb[2 * k] = tmp[k];
-                    uvb[2 * k + 1] = tmp[nn + k];
-                }
-            free(tmp);
         }
-        free(vts);
+        free(vts_path);
         dst += 4 * nn;
         p = fe;
     }

@@ -183,6 +183,14 @@ static esg_status check_input(const char *path, const esg_patch_t *const *patche
                 return esg_error_set(err, ESG_EINVAL,
                                      "CGNS: patch '%s': node %zu has a non-finite coordinate",
                                      p->name, k / 3);
+        if (!p->uv || !p->f || !p->g)   /* a grid without fields: no FlowSolution */
+            continue;
+        for (size_t k = 0; k < n; k++)
+            if (!isfinite(p->uv[2 * k]) || !isfinite(p->uv[2 * k + 1]) || !isfinite(p->f[k]) ||
+                !isfinite(p->g[k]))
+                return esg_error_set(err, ESG_EINVAL,
+                                     "CGNS: patch '%s': node %zu has a non-finite u, v, f or g",
+                                     p->name, k);
     }
     for (size_t c = 0; c < nconn; c++) {
         const esg_cgns_conn_t *e = &conn[c];
@@ -219,6 +227,24 @@ static esg_status write_1to1(int fn, int B, int Z, const char *name, const char 
                                                                                   : ESG_OK;
 }
 
+/* The family of zone b: "F_" + the zone name, cut to fit 32 bytes; zone
+   names are unique, and so are these unless the cut makes two equal, when
+   the zone's index decides ("F<b>_..."). */
+static void family_name(char (*names)[33], size_t np, size_t b, char fam[33])
+{
+    snprintf(fam, 33, "F_%.30s", names[b]);
+    if (strlen(names[b]) > 30) {
+        char tail[16];
+        int t = snprintf(tail, sizeof tail, "F%zu_", b);
+        snprintf(fam, 33, "%s%.*s", tail, 32 - t, names[b]);
+    }
+    for (size_t z = 0; z < np; z++)   /* a zone already named so ("F_wing") */
+        if (strcmp(names[z], fam) == 0) {
+            snprintf(fam, 33, "Family.%zu", b + 1);
+            return;
+        }
+}
+
 static esg_status write_locked(const char *path, const esg_patch_t *const *patches, size_t np,
                                const esg_cgns_conn_t *conn, size_t nconn, char (*names)[33],
                                double *buf, esg_error_t *err)
@@ -227,9 +253,21 @@ static esg_status write_locked(const char *path, const esg_patch_t *const *patch
     if (cg_open(path, CG_MODE_WRITE, &fn))
         return cg_fail(err, path, "cannot create the file");
     esg_status st = ESG_OK;
-    if (cg_base_write(fn, "ESG", 2, 3, &B)) {
+    /* "Base": the name meshio and others look for */
+    if (cg_base_write(fn, "Base", 2, 3, &B)) {
         st = cg_fail(err, path, "base");
         goto done;
+    }
+    /* one Family per patch, so that readers can select and colour blocks by
+       name; a family is a sibling of the zones, so its name must differ */
+    for (size_t b = 0; b < np; b++) {
+        char fam[33];
+        family_name(names, np, b, fam);
+        int F;
+        if (cg_family_write(fn, B, fam, &F)) {
+            st = cg_fail(err, path, "family");
+            goto done;
+        }
     }
     for (size_t b = 0; b < np; b++) {
         const esg_patch_t *p = patches[b];
@@ -251,11 +289,31 @@ static esg_status write_locked(const char *path, const esg_patch_t *const *patch
         }
         /* HDF5 gives zones back in name order: Ordinal keeps patch order */
         /* (CGNS cannot store an empty descriptor) */
+        char fam[33];
+        family_name(names, np, b, fam);
         if (cg_goto(fn, B, "Zone_t", Z, "end") ||
             (p->name[0] && cg_descriptor_write(DESCR_NAME, p->name)) ||
-            cg_ordinal_write((int)b + 1)) {
+            cg_ordinal_write((int)b + 1) || cg_famname_write(fam)) {
             st = cg_fail(err, path, "descriptor");
             goto done;
+        }
+        /* FlowSolution at the vertices: the control functions f, g and the
+           surface parameters u, v of every node */
+        int S, Fd;
+        if (!p->uv || !p->f || !p->g)
+            continue;
+        if (cg_sol_write(fn, B, Z, "FlowSolution", CGNS_ENUMV(Vertex), &S)) {
+            st = cg_fail(err, path, "FlowSolution");
+            goto done;
+        }
+        static const char *const field[4] = {"f", "g", "u", "v"};
+        for (int q = 0; q < 4; q++) {
+            for (size_t k = 0; k < n; k++)
+                buf[k] = q == 0 ? p->f[k] : q == 1 ? p->g[k] : p->uv[2 * k + (size_t)(q - 2)];
+            if (cg_field_write(fn, B, Z, S, CGNS_ENUMV(RealDouble), field[q], buf, &Fd)) {
+                st = cg_fail(err, path, field[q]);
+                goto done;
+            }
         }
     }
     for (size_t c = 0; c < nconn; c++) {

@@ -16,9 +16,14 @@ typedef struct {
     int reversed; /* 0 or 1, as above                                       */
 } esg_cgns_conn_t;
 
-/* Write `path` (HDF5-based CGNS, the library's default): base "ESG" with
+/* Write `path` (HDF5-based CGNS, the library's default): base "Base" with
    CellDimension 2, PhysicalDimension 3; zone b = patches[b], Structured,
-   I x J vertices, GridCoordinates CoordinateX/Y/Z in RealDouble (i fastest);
+   I x J vertices, GridCoordinates CoordinateX/Y/Z in RealDouble (i fastest),
+   a FlowSolution "FlowSolution" at Vertex with f, g, u, v in RealDouble
+   (when the patch has uv, f and g), and a FamilyName naming the Family_t
+   "F_<zone name>" of the base (one per zone; "F<b>_<cut name>" when the
+   zone name is longer than 30 bytes, "Family.<b+1>" if that is a zone's
+   name);
    for each conn[c], a GridConnectivity1to1 in zone pa (donor pb) and its
    mirror in zone pb (donor pa), named "edge<c>_<side>" after the receiving
    side. Zone names are the patch names with bytes outside [A-Za-z0-9_.-]

@@ -10,6 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <zlib.h>
 
 /* Values per line in ASCII output. */
 #define P3D_PER_LINE 4
@@ -696,36 +697,181 @@ static void vtk_array(FILE *f, const char *name, const double *a, size_t stride,
     fputs("        </DataArray>\n", f);
 }
 
-static esg_status vtk_write_vts(const char *path, const esg_patch_t *p, esg_error_t *err)
+#define VTK_ZBLOCK ((size_t)1 << 20)   /* uncompressed bytes per zlib block */
+
+/* Bytes [off, off + len) of the little-endian float64 stream of n records
+   of `comps` doubles taken `stride` apart from a, into raw. */
+static void vtk_pack(const double *a, size_t stride, size_t comps, size_t off, size_t len,
+                     unsigned char *raw)
 {
-    FILE *f = open_out(path, err);
-    if (!f)
-        return ESG_EIO;
+    for (size_t e = 0; e < len / 8; e++) {
+        size_t x = off / 8 + e, k = x / comps, c = x % comps;
+        uint64_t v;
+        memcpy(&v, &a[stride * k + c], 8);
+        for (int t = 0; t < 8; t++)
+            raw[8 * e + (size_t)t] = (unsigned char)(v >> (8 * t));
+    }
+}
+
+/* Block b of an array of `bytes` bytes, zlib-compressed into zbuf; its
+   compressed size, or 0 when zlib fails. */
+static size_t vtk_zblock(const double *a, size_t stride, size_t comps, size_t bytes, size_t b,
+                         unsigned char *raw, unsigned char *zbuf)
+{
+    size_t off = b * VTK_ZBLOCK, len = bytes - off < VTK_ZBLOCK ? bytes - off : VTK_ZBLOCK;
+    vtk_pack(a, stride, comps, off, len, raw);
+    uLongf zl = compressBound(VTK_ZBLOCK);
+    return compress2(zbuf, &zl, raw, (uLong)len, Z_DEFAULT_COMPRESSION) == Z_OK ? (size_t)zl : 0;
+}
+
+static void bs_u64(bsink_t *s, uint64_t v)
+{
+    bs_u32(s, (uint32_t)v);
+    bs_u32(s, (uint32_t)(v >> 32));
+}
+
+/* One array of the appended section: n records of `comps` doubles taken
+   `stride` apart from a. Raw: [uint64 bytes][float64 LE...]; zlib: the
+   vtkZLibDataCompressor header [uint64 nblocks, block size, last block
+   size, compressed size of each block (`sizes`)] then the blocks. */
+static esg_status vtk_appended(bsink_t *s, const double *a, size_t stride, size_t comps,
+                               size_t n, int zlib, unsigned char *raw, unsigned char *zbuf,
+                               const uint64_t *sizes)
+{
+    const size_t bytes = 8 * comps * n;
+    if (!zlib) {
+        bs_u64(s, bytes);
+        for (size_t k = 0; k < n; k++)
+            for (size_t c = 0; c < comps; c++)
+                bs_f64(s, a[stride * k + c]);
+        return ESG_OK;
+    }
+    const size_t nblk = (bytes + VTK_ZBLOCK - 1) / VTK_ZBLOCK;
+    bs_u64(s, nblk);
+    bs_u64(s, VTK_ZBLOCK);
+    bs_u64(s, nblk ? bytes - (nblk - 1) * VTK_ZBLOCK : 0);
+    for (size_t b = 0; b < nblk; b++)
+        bs_u64(s, sizes[b]);
+    bs_flush(s);
+    for (size_t b = 0; b < nblk; b++) {
+        size_t zl = vtk_zblock(a, stride, comps, bytes, b, raw, zbuf);
+        if (zl != sizes[b])
+            return ESG_ENOMEM;
+        fwrite(zbuf, 1, zl, s->f);
+    }
+    return ESG_OK;
+}
+
+/* Bytes the appended record of an array takes (offsets in the XML). */
+static size_t vtk_record_bytes(size_t bytes, int zlib, const uint64_t *sizes)
+{
+    if (!zlib)
+        return 8 + bytes;
+    size_t nblk = bytes ? (bytes + VTK_ZBLOCK - 1) / VTK_ZBLOCK : 0, t = 8 * (3 + nblk);
+    for (size_t b = 0; b < nblk; b++)
+        t += sizes[b];
+    return t;
+}
+
+static esg_status vtk_write_vts(const char *path, const esg_patch_t *p, esg_vtk_format fmt,
+                                esg_error_t *err)
+{
     size_t n = (size_t)p->I * (size_t)p->J;
-    fputs("<?xml version=\"1.0\"?>\n"
-          "<VTKFile type=\"StructuredGrid\" version=\"0.1\" byte_order=\"LittleEndian\">\n",
-          f);
+    const int zlib = fmt == ESG_VTK_ZLIB;
+    /* the arrays in file order: u, v, f, g (point data), then the points */
+    const struct {
+        const char *name;
+        const double *a;
+        size_t stride, comps;
+    } arr[5] = {{"u", p->uv, 2, 1}, {"v", p->uv + 1, 2, 1}, {"f", p->f, 1, 1},
+                {"g", p->g, 1, 1}, {NULL, p->xyz, 3, 3}};
+    unsigned char *raw = NULL, *zbuf = NULL;
+    uint64_t *sizes[5] = {NULL};
+    size_t offset[5] = {0};
+    esg_status st = ESG_OK;
+    if (zlib) {
+        raw = malloc(VTK_ZBLOCK);
+        zbuf = malloc(compressBound(VTK_ZBLOCK));
+        if (!raw || !zbuf)
+            st = esg_error_set(err, ESG_ENOMEM, "VTK: out of memory");
+        /* the compressed sizes, for the offsets: one dry compression pass */
+        for (int q = 0; st == ESG_OK && q < 5; q++) {
+            size_t bytes = 8 * arr[q].comps * n, nblk = (bytes + VTK_ZBLOCK - 1) / VTK_ZBLOCK;
+            sizes[q] = calloc(nblk ? nblk : 1, sizeof *sizes[q]);
+            if (!sizes[q]) {
+                st = esg_error_set(err, ESG_ENOMEM, "VTK: out of memory");
+                break;
+            }
+            for (size_t b = 0; b < nblk; b++)
+                if (!(sizes[q][b] = vtk_zblock(arr[q].a, arr[q].stride, arr[q].comps, bytes, b,
+                                               raw, zbuf))) {
+                    st = esg_error_set(err, ESG_ENOMEM, "VTK: zlib failed");
+                    break;
+                }
+        }
+    }
+    for (int q = 1; st == ESG_OK && q < 5; q++)
+        offset[q] = offset[q - 1] + vtk_record_bytes(8 * arr[q - 1].comps * n, zlib, sizes[q - 1]);
+    FILE *f = st == ESG_OK ? open_out(path, err) : NULL;
+    if (!f) {
+        st = st == ESG_OK ? ESG_EIO : st;
+        goto done;
+    }
+    fprintf(f, "<?xml version=\"1.0\"?>\n"
+               "<VTKFile type=\"StructuredGrid\" version=\"%s\" byte_order=\"LittleEndian\"%s%s>\n",
+            fmt == ESG_VTK_ASCII ? "0.1" : "1.0",
+            fmt == ESG_VTK_ASCII ? "" : " header_type=\"UInt64\"",
+            zlib ? " compressor=\"vtkZLibDataCompressor\"" : "");
     fprintf(f, "  <StructuredGrid WholeExtent=\"0 %d 0 %d 0 0\">\n", p->I - 1, p->J - 1);
     fprintf(f, "    <Piece Extent=\"0 %d 0 %d 0 0\">\n", p->I - 1, p->J - 1);
     fputs("      <PointData Scalars=\"f\">\n", f);
-    vtk_array(f, "u", p->uv, 2, n);
-    vtk_array(f, "v", p->uv + 1, 2, n);
-    vtk_array(f, "f", p->f, 1, n);
-    vtk_array(f, "g", p->g, 1, n);
-    fputs("      </PointData>\n"
-          "      <Points>\n"
-          "        <DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n",
-          f);
-    for (size_t k = 0; k < n; k++)
-        fprintf(f, "          %.17g %.17g %.17g\n", p->xyz[3 * k], p->xyz[3 * k + 1],
-                p->xyz[3 * k + 2]);
-    fputs("        </DataArray>\n"
-          "      </Points>\n"
-          "    </Piece>\n"
-          "  </StructuredGrid>\n"
-          "</VTKFile>\n",
-          f);
-    return close_out(f, path, err);
+    if (fmt == ESG_VTK_ASCII) {
+        for (int q = 0; q < 4; q++)
+            vtk_array(f, arr[q].name, arr[q].a, arr[q].stride, n);
+        fputs("      </PointData>\n"
+              "      <Points>\n"
+              "        <DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n",
+              f);
+        for (size_t k = 0; k < n; k++)
+            fprintf(f, "          %.17g %.17g %.17g\n", p->xyz[3 * k], p->xyz[3 * k + 1],
+                    p->xyz[3 * k + 2]);
+        fputs("        </DataArray>\n"
+              "      </Points>\n"
+              "    </Piece>\n"
+              "  </StructuredGrid>\n"
+              "</VTKFile>\n",
+              f);
+    } else {
+        for (int q = 0; q < 4; q++)
+            fprintf(f, "        <DataArray type=\"Float64\" Name=\"%s\" format=\"appended\" "
+                       "offset=\"%zu\"/>\n", arr[q].name, offset[q]);
+        fprintf(f, "      </PointData>\n"
+                   "      <Points>\n"
+                   "        <DataArray type=\"Float64\" NumberOfComponents=\"3\" "
+                   "format=\"appended\" offset=\"%zu\"/>\n"
+                   "      </Points>\n"
+                   "    </Piece>\n"
+                   "  </StructuredGrid>\n"
+                   "  <AppendedData encoding=\"raw\">\n   _",
+                offset[4]);
+        bsink_t s = {.f = f};
+        for (int q = 0; q < 5 && st == ESG_OK; q++)
+            if (vtk_appended(&s, arr[q].a, arr[q].stride, arr[q].comps, n, zlib, raw, zbuf,
+                             sizes[q]) != ESG_OK)
+                st = esg_error_set(err, ESG_ENOMEM, "VTK: zlib failed");
+        bs_flush(&s);
+        fputs("\n  </AppendedData>\n</VTKFile>\n", f);
+    }
+    if (st == ESG_OK)
+        st = close_out(f, path, err);
+    else
+        fclose(f);
+done:
+    for (int q = 0; q < 5; q++)
+        free(sizes[q]);
+    free(raw);
+    free(zbuf);
+    return st;
 }
 
 static esg_status vtk_write_vtm(const char *path, const char *base,
@@ -756,7 +902,7 @@ static esg_status vtk_write_vtm(const char *path, const char *base,
 }
 
 esg_status esg_write_vtk(const char *dir, const char *base, const esg_patch_t *const *patches,
-                         size_t np, esg_error_t *err)
+                         size_t np, esg_vtk_format fmt, esg_error_t *err)
 {
     if (!dir || !*dir)
         return esg_error_set(err, ESG_EINVAL, "no VTK output directory");
@@ -776,7 +922,7 @@ esg_status esg_write_vtk(const char *dir, const char *base, const esg_patch_t *c
     vtk_stems(patches, np, stems);
     for (size_t b = 0; b < np; b++) {
         snprintf(path, cap, "%s/%s_%s.vts", dir, base, stems + VTK_STEM * b);
-        if ((st = vtk_write_vts(path, patches[b], err)) != ESG_OK)
+        if ((st = vtk_write_vts(path, patches[b], fmt, err)) != ESG_OK)
             goto done;
     }
     snprintf(path, cap, "%s/%s.vtm", dir, base);
@@ -786,3 +932,204 @@ done:
     free(path);
     return st;
 }
+
+/* ------------------------------------------------------------------ */
+/* VTK reader (our own .vts files)                                     */
+
+static uint64_t le_u64(const unsigned char *b)
+{
+    uint64_t v = 0;
+    for (int k = 7; k >= 0; k--)
+        v = v << 8 | b[k];
+    return v;
+}
+
+/* The DataArray tag `tag` (pointing at "<DataArray") of a .vts: its values
+   (cnt doubles) into out[stride * (k / comps) + k % comps]. */
+static esg_status vts_values(const char *text, size_t len, const char *tag, const char *path,
+                             const char *what, size_t cnt, size_t comps, double *out,
+                             size_t stride, esg_error_t *err)
+{
+    const char *end = strchr(tag, '>');
+    if (!end)
+        return esg_error_set(err, ESG_EINVAL, "%s: %s: unterminated DataArray", path, what);
+    size_t taglen = (size_t)(end - tag);
+    char head[512];
+    snprintf(head, sizeof head, "%.*s", (int)(taglen < sizeof head ? taglen : sizeof head - 1),
+             tag);
+    if (!strstr(head, "type=\"Float64\""))
+        return esg_error_set(err, ESG_EINVAL, "%s: %s: not Float64", path, what);
+    if (strstr(head, "format=\"ascii\"")) {
+        const char *q = end + 1;
+        for (size_t k = 0; k < cnt; k++) {
+            char *e;
+            errno = 0;
+            double v = strtod(q, &e);
+            if (e == q || !isfinite(v))   /* ERANGE alone: a subnormal, read exactly */
+                return esg_error_set(err, ESG_EINVAL, "%s: %s: value %zu is not a finite number",
+                                     path, what, k);
+            out[stride * (k / comps) + k % comps] = v;
+            q = e;
+        }
+        return ESG_OK;
+    }
+    const char *o = strstr(head, "offset=\"");
+    if (!strstr(head, "format=\"appended\"") || !o)
+        return esg_error_set(err, ESG_EINVAL, "%s: %s: neither ascii nor appended", path, what);
+    char *oe;
+    unsigned long long off = strtoull(o + 8, &oe, 10);
+    const char *ad = strstr(text, "<AppendedData encoding=\"raw\">");
+    const char *us = ad ? strchr(ad, '_') : NULL;
+    if (!us)
+        return esg_error_set(err, ESG_EINVAL, "%s: no raw AppendedData", path);
+    const unsigned char *base = (const unsigned char *)us + 1;
+    size_t avail = len - (size_t)(base - (const unsigned char *)text);
+    const size_t bytes = 8 * cnt;
+    unsigned char *data = NULL;
+    int zlib = strstr(text, "compressor=\"vtkZLibDataCompressor\"") != NULL;
+    if (off > avail || avail - off < (zlib ? 24 : 8))
+        return esg_error_set(err, ESG_EINVAL, "%s: %s: offset %llu past the data", path, what, off);
+    const unsigned char *rec = base + off;
+    size_t left = avail - (size_t)off;
+    if (!zlib) {
+        if (le_u64(rec) != bytes || left - 8 < bytes)
+            return esg_error_set(err, ESG_EINVAL, "%s: %s: %llu bytes, expected %zu", path, what,
+                                 (unsigned long long)le_u64(rec), bytes);
+        for (size_t k = 0; k < cnt; k++) {
+            uint64_t v = le_u64(rec + 8 + 8 * k);
+            double x;
+            memcpy(&x, &v, 8);
+            out[stride * (k / comps) + k % comps] = x;
+        }
+        return ESG_OK;
+    }
+    uint64_t nblk = le_u64(rec), bsz = le_u64(rec + 8), last = le_u64(rec + 16);
+    if (nblk > left / 8 || 24 + 8 * nblk > left || bsz == 0 || bsz > ((uint64_t)1 << 30) ||
+        (nblk ? (nblk - 1) * bsz + last : 0) != bytes)
+        return esg_error_set(err, ESG_EINVAL, "%s: %s: bad zlib header", path, what);
+    data = malloc(bytes ? bytes : 1);
+    if (!data)
+        return esg_error_set(err, ESG_ENOMEM, "%s: out of memory", path);
+    size_t at = 24 + 8 * (size_t)nblk, got = 0;
+    esg_status st = ESG_OK;
+    for (uint64_t b = 0; b < nblk && st == ESG_OK; b++) {
+        uint64_t cz = le_u64(rec + 24 + 8 * b);
+        uLongf want = (uLongf)(b + 1 == nblk ? last : bsz);
+        if (cz > left - at || uncompress(data + got, &want, rec + at, (uLong)cz) != Z_OK ||
+            want != (b + 1 == nblk ? last : bsz))
+            st = esg_error_set(err, ESG_EINVAL, "%s: %s: zlib block %llu is corrupt", path, what,
+                               (unsigned long long)b);
+        at += (size_t)cz;
+        got += want;
+    }
+    for (size_t k = 0; st == ESG_OK && k < cnt; k++) {
+        uint64_t v = le_u64(data + 8 * k);
+        double x;
+        memcpy(&x, &v, 8);
+        out[stride * (k / comps) + k % comps] = x;
+    }
+    free(data);
+    return st;
+}
+
+esg_status esg_read_vts(const char *path, int I, int J, double *xyz, double *uv, double *f,
+                        double *g, esg_error_t *err)
+{
+    FILE *fp = fopen(path, "rb");
+    if (!fp)
+        return esg_error_set(err, ESG_EIO, "cannot open '%s': %s", path, strerror(errno));
+    struct stat sb;
+    char *text = NULL;
+    size_t len = 0;
+    if (fstat(fileno(fp), &sb) == 0 && S_ISREG(sb.st_mode) && sb.st_size > 0 &&
+        (uint64_t)sb.st_size < ((uint64_t)1 << 36)) {
+        len = (size_t)sb.st_size;
+        text = malloc(len + 1);
+        if (text && fread(text, 1, len, fp) != len) {
+            free(text);
+            text = NULL;
+        }
+    }
+    fclose(fp);
+    if (!text)
+        return esg_error_set(err, ESG_EIO, "cannot read '%s'", path);
+    text[len] = '\0';
+    esg_status st = ESG_OK;
+    char ext[96];
+    snprintf(ext, sizeof ext, "WholeExtent=\"0 %d 0 %d 0 0\"", I - 1, J - 1);
+    const size_t n = (size_t)I * (size_t)J;
+    /* only the XML part is searched for tags: it ends where the data begin */
+    const char *ad = strstr(text, "<AppendedData");
+    size_t xml_end = ad ? (size_t)(ad - text) : len;
+    char saved = text[xml_end];
+    text[xml_end] = '\0';
+    if (!strstr(text, ext))
+        st = esg_error_set(err, ESG_EINVAL, "%s: not a %d x %d StructuredGrid", path, I, J);
+    const char *tags[5] = {NULL};
+    static const char *const names[4] = {"u", "v", "f", "g"};
+    for (int q = 0; st == ESG_OK && q < 4; q++) {
+        char key[32];
+        snprintf(key, sizeof key, "Name=\"%s\"", names[q]);
+        const char *k = strstr(text, key);
+        const char *t = k ? k : NULL;
+        while (t && t > text && strncmp(t, "<DataArray", 10) != 0)
+            t--;
+        if (!t || t == text)
+            st = esg_error_set(err, ESG_EINVAL, "%s: no point array '%s'", path, names[q]);
+        tags[q] = t;
+    }
+    const char *pts = st == ESG_OK ? strstr(text, "<Points>") : NULL;
+    if (st == ESG_OK && (!pts || !(tags[4] = strstr(pts, "<DataArray"))))
+        st = esg_error_set(err, ESG_EINVAL, "%s: no Points", path);
+    text[xml_end] = saved;
+    double *outs[5] = {uv, uv ? uv + 1 : NULL, f, g, xyz};
+    const size_t stride[5] = {2, 2, 1, 1, 1}, comps[5] = {1, 1, 1, 1, 1};
+    for (int q = 0; st == ESG_OK && q < 5; q++)
+        if (outs[q])
+            st = vts_values(text, len, tags[q], path, q < 4 ? names[q] : "Points",
+                            q < 4 ? n : 3 * n, comps[q], outs[q], stride[q], err);
+    free(text);
+    return st;
+}
+
+int esg_grid_format_parse(const char *s, esg_p3d_format *p3d, esg_vtk_format *vtk)
+{
+    if (!s)
+        return -1;
+    if (strcmp(s, "ascii") == 0) {
+        *p3d = ESG_P3D_ASCII;
+        *vtk = ESG_VTK_ASCII;
+    } else if (strcmp(s, "binary") == 0 || strcmp(s, "zlib") == 0) {
+        *p3d = ESG_P3D_BINARY;
+        *vtk = s[0] == 'z' ? ESG_VTK_ZLIB : ESG_VTK_BINARY;
+    } else {
+        return -1;
+    }
+    return 0;
+}
+
+esg_status esg_write_plot3d_meta(const char *path, const char *xyz_name, esg_p3d_format fmt,
+                                 esg_error_t *err)
+{
+    if (strpbrk(xyz_name, "\"\\") || strlen(xyz_name) > 255)
+        return esg_error_set(err, ESG_EINVAL, "Plot3D meta file: bad grid file name");
+    FILE *f = open_out(path, err);
+    if (!f)
+        return ESG_EIO;
+    fprintf(f,
+            "{\n"
+            "  \"auto-detect-format\": false,\n"
+            "  \"format\": \"%s\",\n"
+            "  \"byte-order\": \"little\",\n"
+            "  \"precision\": 64,\n"
+            "  \"multi-grid\": true,\n"
+            "  \"language\": \"%s\",\n"
+            "  \"blanking\": false,\n"
+            "  \"2D\": false,\n"
+            "  \"filenames\": [{\"time\": 0, \"xyz\": \"%s\"}]\n"
+            "}\n",
+            fmt == ESG_P3D_ASCII ? "ascii" : "binary",
+            fmt == ESG_P3D_ASCII ? "C" : "fortran", xyz_name);
+    return close_out(f, path, err);
+}
+
