@@ -3,6 +3,7 @@
    SIGTERM. Requests are handled by esg_server.c; solves run in esg_pool.c. */
 #include "esg_daemon.h"
 
+#include "esg_accept.h"
 #include "esg_log.h"
 #include "esg_pool.h"
 #include "esg_rpc.h"
@@ -16,6 +17,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/socket.h>
 #include <unistd.h>
 #include <zmq.h>
 
@@ -60,6 +62,8 @@ static void usage(FILE *fp)
             "  --max-lattice-nodes N   nodes of one lattice surface (4194304)\n"
             "  --max-sessions N        open sessions (256)\n"
             "  --max-queue N           solves waiting for a worker (64)\n"
+            "  --max-connections N     open connections (4096; lower when RLIMIT_NOFILE\n"
+            "                          is: idle ones that never said hello are closed first)\n"
             "  --heartbeat-ms N        ZMTP heartbeat interval, 0 = off (2000); a peer\n"
             "                          silent for 3 intervals is dropped\n"
             "  --handshake-ms N        ZMTP handshake deadline, ZMQ_HANDSHAKE_IVL (10000)\n"
@@ -171,6 +175,8 @@ static int parse_args(int argc, char **argv, esg_server_opts_t *o, esg_log_level
             bad = parse_size(a, v, 1, 1 << 20, &o->max_sessions);
         } else if (!strcmp(a, "--max-queue")) {
             bad = parse_size(a, v, 1, 1 << 20, &o->max_queue);
+        } else if (!strcmp(a, "--max-connections")) {
+            bad = parse_size(a, v, 16, 1 << 20, &o->max_peers);
         } else if (!strcmp(a, "--heartbeat-ms")) {
             bad = parse_size(a, v, 0, 3600000, &z);
             o->heartbeat_ms = (int)z;
@@ -261,7 +267,47 @@ static int write_ready(const char *path, char ep[][256], size_t n)
     return 0;
 }
 
-/* Socket-monitor events: disconnections, by fd. */
+/* The open connections by fd, from the monitor's ACCEPTED and DISCONNECTED
+   events (the monitor's queue is unbounded on our side, so none is lost),
+   and the pressure rule: at 7/8 of the connection slots the oldest
+   connections that have not said hello are shut down until 3/4 are in use.
+   A flood of idle connections so costs its sender, and a new client that
+   says hello is served. */
+typedef struct {
+    double *t;       /* [cap] accept time of the connection on fd, 0: none */
+    int cap;         /* fds below cap are connections' (esg_accept cap)    */
+    int base;        /* the lowest fd a connection can have                */
+    int slots;       /* connections allowed: cap - base                    */
+    int open;        /* connections open now                               */
+} conns_t;
+
+static conns_t conns;
+
+static void evict_idle(esg_server_t *srv)
+{
+    /* the cap follows RLIMIT_NOFILE if it is lowered under us (prlimit) */
+    int slots = esg_accept_cap() - conns.base;
+    if (slots > conns.slots)
+        slots = conns.slots;
+    int high = slots - slots / 8, low = slots - slots / 4;
+    if (conns.open < high)
+        return;
+    while (conns.open > low) {
+        int old = -1;
+        for (int fd = conns.base; fd < conns.cap; fd++)
+            if (conns.t[fd] > 0 && (old < 0 || conns.t[fd] < conns.t[old]) &&
+                !esg_server_fd_trusted(srv, fd))
+                old = fd;
+        if (old < 0)
+            return;   /* every connection has said hello */
+        shutdown(old, SHUT_RDWR);   /* libzmq sees the end and closes it */
+        conns.t[old] = 0;
+        conns.open--;
+        srv->n.connections_evicted++;
+    }
+}
+
+/* Socket-monitor events: connections accepted and closed, by fd. */
 static void serve_monitor(esg_server_t *srv, void *mon)
 {
     for (int k = 0; k < ROUTER_BATCH; k++) {
@@ -288,8 +334,17 @@ static void serve_monitor(esg_server_t *srv, void *mon)
             more = zmq_msg_more(&addr);
             zmq_msg_close(&addr);
         }
-        if (id == ZMQ_EVENT_DISCONNECTED) {
+        if (id == ZMQ_EVENT_ACCEPTED && value >= 0 && value < conns.cap) {
+            if (conns.t[value] == 0)
+                conns.open++;
+            conns.t[value] = esg_rpc_now();
+            evict_idle(srv);
+        } else if (id == ZMQ_EVENT_DISCONNECTED) {
             esg_log(ESG_LOG_DEBUG, "connection on fd %d closed", (int)value);
+            if (value >= 0 && value < conns.cap && conns.t[value] > 0) {
+                conns.t[value] = 0;
+                conns.open--;
+            }
             esg_server_peer_gone(srv, value);
         } else if (id == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH ||
                    id == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL ||
@@ -356,6 +411,7 @@ int esg_daemon_main(int argc, char **argv)
         return 2;
     }
     esg_log_setup(PROG, level);
+    long fd_limit = esg_fd_raise_limit();
 
     int rc = 1;
     void *ctx = zmq_ctx_new();
@@ -400,11 +456,12 @@ int esg_daemon_main(int argc, char **argv)
         goto done;
     }
     if (zmq_socket_monitor(router, "inproc://esgd-monitor",
-                           ZMQ_EVENT_DISCONNECTED | ZMQ_EVENT_HANDSHAKE_FAILED_AUTH |
+                           ZMQ_EVENT_ACCEPTED | ZMQ_EVENT_DISCONNECTED |
+                               ZMQ_EVENT_HANDSHAKE_FAILED_AUTH |
                                ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL |
                                ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL) ||
         !(mon = zmq_socket(ctx, ZMQ_PAIR)) || set_int(mon, ZMQ_LINGER, 0) ||
-        zmq_connect(mon, "inproc://esgd-monitor")) {
+        set_int(mon, ZMQ_RCVHWM, 0) || zmq_connect(mon, "inproc://esgd-monitor")) {
         esg_log(ESG_LOG_ERROR, "cannot monitor the ROUTER: %s", zmq_strerror(errno));
         goto done;
     }
@@ -421,6 +478,22 @@ int esg_daemon_main(int argc, char **argv)
         esg_log(ESG_LOG_ERROR, "%s", err.msg);
         goto done;
     }
+    /* The descriptor budget: connections get fds from here to the cap. */
+    conns.base = esg_fd_lowest_free();
+    long room = fd_limit - ESG_FD_RESERVE - conns.base;
+    if (conns.base < 0 || room < 16) {
+        esg_log(ESG_LOG_ERROR, "RLIMIT_NOFILE %ld leaves no room for connections (need %d more)",
+                fd_limit, (int)(16 - room));
+        goto done;
+    }
+    conns.slots = room < (long)opt.max_peers ? (int)room : (int)opt.max_peers;
+    conns.cap = conns.base + conns.slots;
+    if (!(conns.t = calloc((size_t)conns.cap, sizeof *conns.t))) {
+        esg_log(ESG_LOG_ERROR, "out of memory");
+        goto done;
+    }
+    opt.max_peers = (size_t)conns.slots;
+    esg_accept_set_cap(conns.cap);
     if (esg_server_init(&srv, &opt, router, pool) != 0)
         goto done;
     srv_ok = 1;
@@ -452,6 +525,7 @@ int esg_daemon_main(int argc, char **argv)
             opt.export_dir ? opt.export_dir : "");
     if (zap)
         esg_log(ESG_LOG_INFO, "CURVE on: %zu client keys allowed", opt.curve_keys);
+    esg_log(ESG_LOG_INFO, "%d connections at most (RLIMIT_NOFILE %ld)", conns.slots, fd_limit);
 
     double stop_deadline = 0, next_sweep = 0;
     for (;;) {
@@ -500,6 +574,8 @@ done:
         esg_log(ESG_LOG_INFO, "stopped: %lu requests, %lu solves", srv.n.requests, srv.n.solves);
         esg_server_fini(&srv);
     }
+    esg_accept_set_cap(0);
+    free(conns.t);
     free(items);
     esg_in_destroy(&in);
     esg_in_destroy(&win);

@@ -2,6 +2,7 @@
    thread's side of solve jobs and engine calls. */
 #include "esg_server.h"
 
+#include "esg_accept.h"
 #include "esg_builtin.h"
 #include "esg_case.h"
 #include "esg_cgns.h"
@@ -1799,6 +1800,8 @@ static int h_stats(call_t *c)
     CNT(state_writes);
     CNT(state_errors);
     CNT(sessions_restored);
+    CNT(connections_evicted);
+    cJSON_AddNumberToObject(r, "connections_refused", (double)esg_accept_refused());
     CNT(bytes_in);
     CNT(bytes_out);
 #undef CNT
@@ -2056,6 +2059,14 @@ static void cancel_route(esg_server_t *srv, const void *route, size_t len)
             atomic_store(&job->cancel, 1);
         }
     }
+}
+
+int esg_server_fd_trusted(const esg_server_t *srv, int fd)
+{
+    for (size_t k = 0; k < srv->npeer; k++)
+        if (srv->peer[k].fd == fd && srv->peer[k].hello)
+            return 1;
+    return 0;
 }
 
 void esg_server_peer_gone(esg_server_t *srv, int fd)

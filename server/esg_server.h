@@ -79,6 +79,7 @@ typedef struct {
     unsigned long dropped_replies, stray_replies;
     unsigned long disconnects, orphan_cancels, timeouts, sessions_expired;
     unsigned long state_writes, state_errors, sessions_restored;
+    unsigned long connections_evicted;
     unsigned long long bytes_in, bytes_out;
 } esg_counters_t;
 
@@ -119,6 +120,9 @@ void esg_server_handle_in(esg_server_t *srv, const esg_in_t *in, int too_many);
    are cancelled (their resources freed when the worker reports) and the
    peer is forgotten. Its session stays, for a resume. */
 void esg_server_peer_gone(esg_server_t *srv, int fd);
+
+/* 1 when a connection on fd has said hello (never evicted for room). */
+int esg_server_fd_trusted(const esg_server_t *srv, int fd);
 
 /* Periodic duties, called about every poll wake-up: cancel solves past
    --solve-timeout, close sessions idle longer than --session-idle. */

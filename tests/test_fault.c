@@ -29,8 +29,11 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
+#include <sys/syscall.h>
+#include <sys/un.h>
 #include <sys/wait.h>
 #include <unistd.h>
 #include <zmq.h>
@@ -1531,6 +1534,138 @@ START_TEST(engine_takeover_curve)
 }
 END_TEST
 
+/* ================================================================== */
+/* Floods                                                              */
+
+static long rss_kb(pid_t pid)
+{
+    char path[64], line[256];
+    snprintf(path, sizeof path, "/proc/%d/status", (int)pid);
+    FILE *fp = fopen(path, "r");
+    long kb = -1;
+    while (fp && fgets(line, sizeof line, fp))
+        if (sscanf(line, "VmRSS: %ld kB", &kb) == 1)
+            break;
+    if (fp)
+        fclose(fp);
+    return kb;
+}
+
+/* 1,100 idle connections on ipc:// against a daemon held to 1024 open
+   files (prlimit on its pid, soft and hard): libzmq aborted on EMFILE
+   (ipc_listener.cpp) before; now the cap refuses the excess at accept and
+   the oldest connections that never said hello are closed, so the daemon
+   lives and a new client is served. The idle ones never finish a ZMTP
+   handshake (--handshake-ms 60000 keeps them). */
+START_TEST(connection_flood)
+{
+    struct rlimit own;
+    ck_assert_int_eq(getrlimit(RLIMIT_NOFILE, &own), 0);
+    ck_assert_msg(own.rlim_max >= 1400, "this test needs 1400 open files (hard limit %ld)",
+                  (long)own.rlim_max);
+    struct rlimit mine = {own.rlim_max, own.rlim_max};
+    ck_assert_int_eq(setrlimit(RLIMIT_NOFILE, &mine), 0);
+    const char *extra[] = {"--handshake-ms", "60000", NULL};
+    start_daemon(extra);
+    struct rlimit lim = {1024, 1024};
+    ck_assert_int_eq(syscall(SYS_prlimit64, daemon_pid, RLIMIT_NOFILE, &lim, NULL), 0);
+    struct sockaddr_un sa = {.sun_family = AF_UNIX};
+    ck_assert_uint_lt(strlen(ep_ipc + 6), sizeof sa.sun_path);
+    memcpy(sa.sun_path, ep_ipc + 6, strlen(ep_ipc + 6) + 1);
+    enum { FLOOD = 1100 };
+    int *fd = malloc(FLOOD * sizeof *fd);
+    int connected = 0;
+    for (int k = 0; k < FLOOD; k++) {
+        fd[k] = socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK, 0);
+        ck_assert_int_ge(fd[k], 0);
+        int ok = 0;
+        for (int tries = 0; tries < 200 && !ok; tries++) {   /* a full backlog: EAGAIN */
+            ok = connect(fd[k], (struct sockaddr *)&sa, sizeof sa) == 0;
+            if (!ok && errno != EAGAIN)
+                break;
+            if (!ok)
+                usleep(2000);
+        }
+        connected += ok;
+    }
+    usleep(500000);
+    ck_assert_msg(waitpid(daemon_pid, NULL, WNOHANG) == 0, "esgd died under the flood");
+    esg_client_t *cl = connect_to(ep_ipc);
+    char sid[64], tok[64];
+    open_session(cl, sid, tok);
+    cJSON *st = call_ok(cl, "stats", NULL);
+    double evicted = cJSON_GetNumberValue(cJSON_GetObjectItemCaseSensitive(st, "connections_evicted"));
+    double refused = cJSON_GetNumberValue(cJSON_GetObjectItemCaseSensitive(st, "connections_refused"));
+    ck_assert_msg(evicted + refused > 0, "1100 connections fit in 1024 files?");
+    cJSON_Delete(st);
+    char fdir[64];
+    snprintf(fdir, sizeof fdir, "/proc/%d/fd", (int)daemon_pid);
+    int nfd = 0;
+    DIR *d = opendir(fdir);
+    for (struct dirent *e; d && (e = readdir(d));)
+        nfd += e->d_name[0] != '.';
+    if (d)
+        closedir(d);
+    ck_assert_int_lt(nfd, 1024);
+    fprintf(stderr, "flood: %d of %d idle connections connected, %.0f refused at the cap, %.0f "
+                    "idle ones closed; esgd alive with %d fds (limit 1024), new client served\n",
+            connected, FLOOD, refused, evicted, nfd);
+    for (int k = 0; k < FLOOD; k++)
+        close(fd[k]);
+    free(fd);
+    esg_client_destroy(&cl);
+    setrlimit(RLIMIT_NOFILE, &own);
+}
+END_TEST
+
+/* Engine replies (ids "ev:...") from a peer that never said hello and has
+   no call outstanding: 100 of 2 MB each. They were passed into a worker's
+   inproc pipe and held there (RSS grew by their size, and stayed); now
+   they are dropped on arrival. */
+START_TEST(replies_before_hello_not_held)
+{
+    start_daemon(NULL);
+    long before = rss_kb(daemon_pid);
+    void *ctx = zmq_ctx_new();
+    void *d = zmq_socket(ctx, ZMQ_DEALER);
+    int linger = 0, hwm = 0;
+    zmq_setsockopt(d, ZMQ_LINGER, &linger, sizeof linger);
+    zmq_setsockopt(d, ZMQ_SNDHWM, &hwm, sizeof hwm);
+    ck_assert_int_eq(zmq_connect(d, ep_ipc), 0);
+    enum { N = 100, BYTES = 2 << 20 };
+    char *bulk = calloc(1, BYTES);
+    for (int k = 0; k < N; k++) {
+        char msg[256];
+        snprintf(msg, sizeof msg,
+                 "{\"jsonrpc\":\"2.0\",\"id\":\"ev:%d:%d\",\"result\":{\"out\":"
+                 "{\"frame\":1,\"shape\":[%d,18]}}}",
+                 k % 2, k + 1, BYTES / 8 / 18);
+        ck_assert_int_ge(zmq_send(d, msg, strlen(msg), ZMQ_SNDMORE), 0);
+        ck_assert_int_ge(zmq_send(d, bulk, BYTES, 0), 0);
+    }
+    /* Then a hello: its answer means every reply before it was read. */
+    const char *hello = "{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"hello\","
+                        "\"params\":{\"protocol\":\"esg/1.0\"}}";
+    int tmo = 20000;
+    zmq_setsockopt(d, ZMQ_RCVTIMEO, &tmo, sizeof tmo);
+    ck_assert_int_ge(zmq_send(d, hello, strlen(hello), 0), 0);
+    char buf[4096];
+    ck_assert_int_ge(zmq_recv(d, buf, sizeof buf, 0), 0);
+    long after = rss_kb(daemon_pid);
+    fprintf(stderr, "replies before hello: %d x %d MB sent; esgd RSS %ld -> %ld kB\n", N,
+            BYTES >> 20, before, after);
+    ck_assert_msg(after - before < 60 * 1024, "esgd RSS grew by %ld kB", after - before);
+    esg_client_t *cl = connect_to(ep_ipc);
+    cJSON *st = call_ok(cl, "stats", NULL);
+    ck_assert_int_eq((int)cJSON_GetNumberValue(cJSON_GetObjectItemCaseSensitive(st, "stray_replies")), N);
+    cJSON_Delete(st);
+    esg_client_destroy(&cl);
+    free(bulk);
+    zmq_close(d);
+    zmq_ctx_term(ctx);
+}
+END_TEST
+
 static Suite *fault_suite(void)
 {
     Suite *s = suite_create("fault");
@@ -1554,6 +1689,8 @@ static Suite *fault_suite(void)
     tcase_add_test(tc, session_takeover_plain);
     tcase_add_test(tc, session_takeover_curve);
     tcase_add_test(tc, engine_takeover_curve);
+    tcase_add_test(tc, connection_flood);
+    tcase_add_test(tc, replies_before_hello_not_held);
     suite_add_tcase(s, tc);
     return s;
 }
