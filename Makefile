@@ -31,7 +31,8 @@ CHECK_LIBS = $(call memo,CHECK_LIBS,pkg-config --libs check)
 
 CPPFLAGS := -Iserver/core -Iserver -Iproto -Iclient -I/usr/include/suitesparse \
             -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE
-CFLAGS_ALL = -std=c11 $(OPT) $(WARN) -pthread -MMD -MP $(PKG_CFLAGS) $(HYPRE_CPPFLAGS) \
+# -fPIC: the same objects make the static and the shared libraries.
+CFLAGS_ALL = -std=c11 $(OPT) $(WARN) -fPIC -pthread -MMD -MP $(PKG_CFLAGS) $(HYPRE_CPPFLAGS) \
              $(PETSC_CPPFLAGS) $(CFLAGS)
 # OpenBLAS is named before UMFPACK so that its BLAS symbols bind first.
 LA_LIBS := -Wl,--no-as-needed -lopenblas -Wl,--as-needed -lumfpack -lamd -lsuitesparseconfig
@@ -79,6 +80,10 @@ LIBPROTO  := $(LIB)/libesgproto.a
 LIBSERVER := $(LIB)/libesgserver.a
 LIBCLIENT := $(LIB)/libesgclient.a
 LIBS_ALL  := $(LIBSERVER) $(LIBCLIENT) $(LIBPROTO) $(LIBCORE)
+ESG_VERSION  := $(shell sed -n 's/^.define ESG_VERSION "\(.*\)"/\1/p' proto/esg_rpc.h)
+SOMAJOR      := $(firstword $(subst ., ,$(ESG_VERSION)))
+SHARED_NAMES := esgcore esgproto esgclient
+SHLIBS       := $(foreach n,$(SHARED_NAMES),$(LIB)/lib$(n).so.$(ESG_VERSION))
 
 PROGRAMS := $(if $(wildcard server/esgd_main.c),$(BIN)/esgd) $(if $(wildcard client/esg.c),$(BIN)/esg) \
             $(if $(wildcard client/esg_engine.c),$(BIN)/esg-engine) $(BIN)/esg-occt
@@ -87,8 +92,8 @@ BENCHES  := $(patsubst bench/%.c,$(BUILD)/bench/%,$(BENCH_SRC))
 
 DEPS_STAMP := $(BUILD)/.deps-ok
 
-.PHONY: all deps test test-run test-asan test-petsc bench bench-petsc demo clean install
-all: $(PROGRAMS) $(LIBS_ALL)
+.PHONY: FORCE all deps test test-run test-asan test-petsc bench bench-petsc demo clean install
+all: $(PROGRAMS) $(LIBS_ALL) $(SHLIBS)
 
 deps: $(DEPS_STAMP)
 $(DEPS_STAMP): scripts/deps.sh
@@ -96,7 +101,15 @@ $(DEPS_STAMP): scripts/deps.sh
 	HYPRE=$(HYPRE) PETSC=$(PETSC) sh scripts/deps.sh
 	@touch $@
 
-$(BUILD)/%.o: %.c | $(DEPS_STAMP)
+# Objects are rebuilt when the compile line changes (-fPIC, SAN, HYPRE...).
+FLAGS_STAMP := $(BUILD)/.cflags
+$(FLAGS_STAMP): FORCE | $(DEPS_STAMP)
+	@mkdir -p $(@D)
+	@printf '%s\n' "$(CC) $(CPPFLAGS) $(CFLAGS_ALL)" > $@.new
+	@if cmp -s $@.new $@; then rm -f $@.new; else mv $@.new $@; fi
+FORCE:
+
+$(BUILD)/%.o: %.c $(FLAGS_STAMP) | $(DEPS_STAMP)
 	@mkdir -p $(@D)
 	$(CC) $(CPPFLAGS) $(CFLAGS_ALL) -c $< -o $@
 
@@ -108,6 +121,25 @@ $(LIB)/%.a:
 	@mkdir -p $(@D)
 	rm -f $@
 	ar rcs $@ $^
+
+# Shared libraries beside the static ones: libesgX.so.VERSION with the soname
+# libesgX.so.MAJOR, and the two links. Each names the libraries it uses
+# (-Wl,--no-undefined: none is missing).
+SH_EXTERN = $(PKG_LIBS) $(CGNS_LIBS) -lz $(PETSC_LIBS) $(HYPRE_LIBS) $(LA_LIBS) -lm -pthread
+soname = $(firstword $(subst .so., ,$(notdir $1))).so.$(SOMAJOR)
+define shlib
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_ALL) -shared -Wl,-soname,$(call soname,$@) -Wl,--no-undefined -o $@ \
+	    $(filter %.o,$^) -L$(LIB) $1 $(SH_EXTERN) $(LDFLAGS)
+	ln -sf $(notdir $@) $(@D)/$(call soname,$@)
+	ln -sf $(notdir $@) $(@D)/$(firstword $(subst .so., ,$(notdir $@))).so
+endef
+$(LIB)/libesgcore.so.%: $(call obj,$(CORE_SRC))
+	$(call shlib,)
+$(LIB)/libesgproto.so.%: $(call obj,$(PROTO_SRC)) $(LIB)/libesgcore.so.%
+	$(call shlib,-lesgcore)
+$(LIB)/libesgclient.so.%: $(call obj,$(CLIENT_SRC)) $(LIB)/libesgproto.so.% $(LIB)/libesgcore.so.%
+	$(call shlib,-lesgproto -lesgcore)
 
 define link
 	@mkdir -p $(@D)
@@ -181,18 +213,24 @@ demo: $(PROGRAMS)
 # include/esg, esgclient.pc, man pages, and the example systemd unit under
 # share/doc/esg. Checked by scripts/check-install.sh (part of `make test`).
 INSTALL_HDRS = $(filter-out %_impl.h,$(wildcard client/lib/*.h proto/*.h server/core/*.h))
-ESG_VERSION  = $(call memo,ESG_VERSION,sed -n 's/^.define ESG_SERVER_VERSION "\(.*\)"/\1/p' server/esg_server.h)
 IDIR = $(DESTDIR)$(PREFIX)
-install: $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(BIN)/esg-occt $(LIBCLIENT) $(LIBPROTO) $(LIBCORE)
+install: $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(BIN)/esg-occt $(LIBCLIENT) $(LIBPROTO) $(LIBCORE) \
+         $(SHLIBS)
 	install -d $(IDIR)/bin $(IDIR)/lib/pkgconfig $(IDIR)/include/esg $(IDIR)/share/man/man1 \
-	    $(IDIR)/share/doc/esg
+	    $(IDIR)/share/doc/esg/examples
 	install -m 755 $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(BIN)/esg-occt $(IDIR)/bin/
 	install -m 644 $(LIBCLIENT) $(LIBPROTO) $(LIBCORE) $(IDIR)/lib/
+	install -m 755 $(SHLIBS) $(IDIR)/lib/
+	for n in $(SHARED_NAMES); do \
+	    ln -sf lib$$n.so.$(ESG_VERSION) $(IDIR)/lib/lib$$n.so.$(SOMAJOR) && \
+	    ln -sf lib$$n.so.$(ESG_VERSION) $(IDIR)/lib/lib$$n.so || exit 1; done
+	install -m 644 proto/PROTOCOL.md proto/GRIDFILES.md README.md $(IDIR)/share/doc/esg/
+	install -m 644 examples/*.json $(IDIR)/share/doc/esg/examples/
 	install -m 644 $(INSTALL_HDRS) $(IDIR)/include/esg/
 	for m in esgd esg esg-engine esg-occt; do \
 	    sed 's|@PREFIX@|$(PREFIX)|g' man/$$m.1 > $(IDIR)/share/man/man1/$$m.1 || exit 1; done
-	sed -e 's|@PREFIX@|$(PREFIX)|g' -e 's|@VERSION@|$(ESG_VERSION)|g' packaging/esgclient.pc.in \
-	    > $(IDIR)/lib/pkgconfig/esgclient.pc
+	sed -e 's|@VERSION@|$(ESG_VERSION)|g' -e 's|@LIBS_PRIVATE@|$(strip $(SH_EXTERN))|g' \
+	    packaging/esgclient.pc.in > $(IDIR)/lib/pkgconfig/esgclient.pc
 	sed 's|/usr/local|$(PREFIX)|g' packaging/esgd.service > $(IDIR)/share/doc/esg/esgd.service
 
 clean:

@@ -11,6 +11,7 @@
 #include "occt_model.h"
 
 #include "esg_json.h"
+#include "esg_rpc.h"
 #include "esg_surface.h"
 #include "lib/esg_engine_serve.h"
 
@@ -327,6 +328,10 @@ int main(int argc, char **argv)
 {
     if (argc >= 2 && (!strcmp(argv[1], "-h") || !strcmp(argv[1], "--help"))) {
         usage(stdout);
+        return 0;
+    }
+    if (argc >= 2 && !strcmp(argv[1], "--version")) {
+        printf("esg-occt %s (protocol %s)\n", ESG_VERSION, ESG_PROTO_NAME);
         return 0;
     }
     if (argc < 3) {

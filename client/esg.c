@@ -59,6 +59,7 @@ static void usage(FILE *fp)
             "                           auto (default): live when stderr is a terminal\n"
             "  --quiet, -q              no progress lines (--progress none)\n"
             "  --help, -h               this text\n"
+            "  --version                the program's version and protocol\n"
             "Exit status: 0 success; 1 failure (message on stderr); 2 usage error.\n");
 }
 
@@ -503,6 +504,10 @@ static int parse_args(int argc, char **argv, args_t *a)
         const char *s = argv[k];
         if (!strcmp(s, "-h") || !strcmp(s, "--help")) {
             usage(stdout);
+            return 1;
+        }
+        if (!strcmp(s, "--version")) {
+            printf("esg %s (protocol %s)\n", ESG_VERSION, ESG_PROTO_NAME);
             return 1;
         }
         if (!strcmp(s, "-q") || !strcmp(s, "--quiet")) {

@@ -44,7 +44,8 @@ static void usage(FILE *fp)
             "  --exit-after S        remote: exit after S seconds without a request\n"
             "  --timeout S           seconds to wait for each daemon reply (default 30)\n"
             "  --quiet, -q           no log lines\n"
-            "  --help, -h            this text\n");
+            "  --help, -h            this text\n"
+            "  --version             the program's version and protocol\n");
 }
 
 static int parse_seconds(const char *v, double *out)
@@ -69,6 +70,10 @@ int main(int argc, char **argv)
         const char *a = argv[k];
         if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
             usage(stdout);
+            return 0;
+        }
+        if (!strcmp(a, "--version")) {
+            printf("esg-engine %s (protocol %s)\n", ESG_VERSION, ESG_PROTO_NAME);
             return 0;
         }
         if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {

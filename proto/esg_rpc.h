@@ -10,6 +10,9 @@
 
 /* The protocol version this codec speaks; hello negotiates "esg/1.x". */
 #define ESG_PROTO_NAME "esg/1.0"
+/* The release of every ESG program and library (`--version`, the sonames'
+   version, esgclient.pc). */
+#define ESG_VERSION "0.1.0"
 #define ESG_PROTO_MAJOR 1
 #define ESG_PROTO_MINOR 0
 

@@ -18,6 +18,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #include <zmq.h>
 
@@ -248,6 +249,36 @@ static void *make_router(void *ctx, const esg_server_opts_t *o, const char *secr
 
 /* The endpoints actually bound (ports resolved), one a line, written to a
    temporary file and renamed so that a reader never sees half of it. */
+/* An ipc:// endpoint's socket file, as bound: removed at exit if it is
+   still the file this daemon made (another daemon may have taken the path). */
+typedef struct {
+    char path[512];
+    dev_t dev;
+    ino_t ino;
+} ipc_file_t;
+
+static void ipc_remember(const char *endpoint, ipc_file_t *f)
+{
+    struct stat sb;
+    f->path[0] = '\0';
+    /* "ipc://@name" is Linux's abstract namespace: no file */
+    if (strncmp(endpoint, "ipc://", 6) != 0 || endpoint[6] == '@' || endpoint[6] == '\0' ||
+        strlen(endpoint + 6) >= sizeof f->path || lstat(endpoint + 6, &sb) != 0 ||
+        !S_ISSOCK(sb.st_mode))
+        return;
+    snprintf(f->path, sizeof f->path, "%s", endpoint + 6);
+    f->dev = sb.st_dev;
+    f->ino = sb.st_ino;
+}
+
+static void ipc_forget(const ipc_file_t *f)
+{
+    struct stat sb;
+    if (f->path[0] && lstat(f->path, &sb) == 0 && S_ISSOCK(sb.st_mode) && sb.st_dev == f->dev &&
+        sb.st_ino == f->ino)
+        unlink(f->path);
+}
+
 static int write_ready(const char *path, char ep[][256], size_t n)
 {
     char tmp[PATH_MAX];
@@ -424,6 +455,8 @@ int esg_daemon_main(int argc, char **argv)
     esg_server_t srv;
     int srv_ok = 0;
     char bound[ESG_MAX_BINDS][256];
+    ipc_file_t ipc[ESG_MAX_BINDS];
+    size_t nipc = 0;
 
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);
@@ -473,6 +506,8 @@ int esg_daemon_main(int argc, char **argv)
         size_t len = sizeof bound[k];
         if (zmq_getsockopt(router, ZMQ_LAST_ENDPOINT, bound[k], &len) != 0)
             snprintf(bound[k], sizeof bound[k], "%s", opt.bind[k]);
+        ipc_remember(bound[k], &ipc[nipc]);
+        nipc += ipc[nipc].path[0] != '\0';
     }
     if (!(pool = esg_pool_new(ctx, opt.threads, opt.max_queue, &err))) {
         esg_log(ESG_LOG_ERROR, "%s", err.msg);
@@ -590,5 +625,7 @@ done:
         zmq_ctx_term(ctx);
     if (opt.ready_file && rc == 0)
         unlink(opt.ready_file);
+    for (size_t k = 0; k < nipc; k++)
+        ipc_forget(&ipc[k]);
     return rc;
 }

@@ -13,7 +13,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define ESG_SERVER_VERSION "0.1.0"
+#define ESG_SERVER_VERSION ESG_VERSION
 #define ESG_MAX_BINDS 16
 
 /* Options and limits; esg_server_opts_default fills the documented

@@ -1361,6 +1361,8 @@ START_TEST(cli_and_engine_programs)
     ck_assert_int_eq(run_prog("esgd", help, 10), 0);
     const char *version[] = {"--version", NULL};
     ck_assert_int_eq(run_prog("esgd", version, 10), 0);
+    ck_assert_int_eq(run_prog("esg", version, 10), 0);
+    ck_assert_int_eq(run_prog("esg-engine", version, 10), 0);
     const char *bogus[] = {"bogus", NULL};
     ck_assert_int_eq(run_prog("esg", bogus, 10), 2);
     const char *badopt[] = {"--threads", "0", NULL};
@@ -1514,9 +1516,12 @@ START_TEST(clean_shutdown_mid_solve)
     int st = stop_daemon();
     ck_assert_msg(st != -1 && WIFEXITED(st) && WEXITSTATUS(st) == 0, "status %d", st);
     ck_assert_msg(esg_rpc_now() - t0 < 6.0, "shutdown took %.2f s", esg_rpc_now() - t0);
-    char ready[512];
+    char ready[512], sock[512];
     tmp_path(ready, sizeof ready, "ready");
     ck_assert_int_eq(access(ready, F_OK), -1);
+    /* the ipc:// socket file goes with the daemon */
+    tmp_path(sock, sizeof sock, "esgd.sock");
+    ck_assert_msg(access(sock, F_OK) == -1, "%s is still there after SIGTERM", sock);
     cJSON_Delete(root);
     esg_client_destroy(&cl);
 }

@@ -37,8 +37,8 @@ from array import array
 import zmq
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from esg.wire import (FRAME_CHUNK, Client, Outgoing, RpcError,  # noqa: E402
-                      get_array, to_bytes)
+from esg.wire import (FRAME_CHUNK, PROTOCOL, VERSION, Client,  # noqa: E402
+                      Outgoing, RpcError, get_array, to_bytes)
 
 STRIDE = 18                    # r, ru, rv, ruu, ruv, rvv
 LATTICE_STRIDE = 12            # r, ru, rv, ruv
@@ -325,6 +325,8 @@ def main(argv):
     ap.add_argument("--timeout", type=float, default=30, metavar="S",
                     help="longest silence from the daemon during a call (default 30)")
     ap.add_argument("--quiet", "-q", action="store_true")
+    ap.add_argument("--version", action="version",
+                    version="esg_engine.py %s (protocol %s)" % (VERSION, PROTOCOL))
     a = ap.parse_args(argv)
     if bool(a.session) != bool(a.token):
         ap.error("--session and --token go together")

@@ -10,6 +10,7 @@ from array import array
 import zmq
 
 PROTOCOL = "esg/1.0"
+VERSION = "0.1.0"              # the ESG release (proto/esg_rpc.h, ESG_VERSION)
 FRAME_CHUNK = 1 << 20          # bytes per bulk frame we send (PROTOCOL.md)
 LITTLE = sys.byteorder == "little"
 
