@@ -4,6 +4,7 @@
 
 #include "esg_accept.h"
 #include "esg_builtin.h"
+#include "esg_export.h"
 #include "esg_case.h"
 #include "esg_cgns.h"
 #include "lib/esg_plot.h"
@@ -206,8 +207,10 @@ int esg_server_init(esg_server_t *srv, const esg_server_opts_t *opt, void *route
         free(srv->pending);
         return -1;
     }
-    if (opt->export_dir && !realpath(opt->export_dir, srv->export_real)) {
-        esg_log(ESG_LOG_ERROR, "--export-dir %s: %s", opt->export_dir, strerror(errno));
+    srv->export_fd = -1;
+    esg_error_t ee = {0};
+    if (opt->export_dir && (srv->export_fd = esg_export_open_root(opt->export_dir, &ee)) < 0) {
+        esg_log(ESG_LOG_ERROR, "%s", ee.msg);
         esg_out_destroy(&srv->out);
         free(srv->pending);
         return -1;
@@ -224,6 +227,8 @@ void esg_server_fini(esg_server_t *srv)
         esg_in_unpin(&srv->peer[k].pin);
     free(srv->peer);
     free(srv->pending);
+    if (srv->export_fd >= 0)
+        close(srv->export_fd);
     esg_out_destroy(&srv->out);
     memset(srv, 0, sizeof *srv);
 }
@@ -1537,12 +1542,12 @@ static int h_grid_get(call_t *c)
     return 0;
 }
 
-/* An export path: relative, no "..", no empty or dot-led components, its
-   directory inside --export-dir after resolving symlinks, and the file not a
-   symlink. full receives the absolute path. */
-static int export_path(call_t *c, const char *rel, char *full, size_t n)
+/* An export path: relative, no "..", no empty or dot-led components, only
+   [A-Za-z0-9_.-]; its directory opened under --export-dir without following
+   any symlink (esg_export.h). *dirfd (closed by the caller) and *base. */
+static int export_path(call_t *c, const char *rel, int *dirfd, const char **base)
 {
-    if (!c->srv->opt.export_dir)
+    if (c->srv->export_fd < 0)
         return fault(c, ESG_RPC_PATH, "export is off: the daemon was started without --export-dir");
     if (rel[0] == '/' || strlen(rel) > 200)
         return fault(c, ESG_RPC_PATH, "params.path must be a short relative path");
@@ -1563,19 +1568,11 @@ static int export_path(call_t *c, const char *rel, char *full, size_t n)
         if (*p == '/')
             p++;
     }
-    char dir[2 * PATH_MAX], real[PATH_MAX];
-    snprintf(dir, sizeof dir, "%s/%s", c->srv->export_real, rel);
-    char *slash = strrchr(dir, '/');
-    *slash = '\0';
-    if (!realpath(dir, real))
-        return fault(c, ESG_RPC_PATH, "params.path: directory does not exist in --export-dir");
-    size_t rl = strlen(c->srv->export_real);
-    if (strncmp(real, c->srv->export_real, rl) != 0 || (real[rl] != '\0' && real[rl] != '/'))
-        return fault(c, ESG_RPC_PATH, "params.path leaves --export-dir (through a symlink)");
-    snprintf(full, n, "%s/%s", real, slash + 1);
-    struct stat st;
-    if (lstat(full, &st) == 0 && !S_ISREG(st.st_mode))
-        return fault(c, ESG_RPC_PATH, "params.path exists and is not a regular file");
+    if (p > rel && p[-1] == '/')
+        return fault(c, ESG_RPC_PATH, "params.path must name a file, not a directory");
+    esg_error_t e = {0};
+    if ((*dirfd = esg_export_dir(c->srv->export_fd, rel, base, &e)) < 0)
+        return fault(c, ESG_RPC_PATH, "%s", e.msg);
     return 0;
 }
 
@@ -1634,22 +1631,35 @@ static int h_export(call_t *c)
                 return fault(c, ESG_RPC_INVALID_PARAMS,
                              "params.%s: only for the png and svg formats", plot_keys[k]);
     }
-    char full[PATH_MAX + 256];
-    int rc = export_path(c, rel, full, sizeof full);
+    size_t np = 0;
+    for (size_t k = 0; k < s->npatch; k++)
+        np += s->patch[k].solved != 0;
+    if (np == 0)
+        return fault(c, ESG_RPC_NOT_READY, "no patch of this session has a solved grid");
+    int dirfd = -1;
+    const char *base = NULL;
+    int rc = export_path(c, rel, &dirfd, &base);
     if (rc)
         return rc;
+    /* The writers write into a private staging directory; what they made
+       is then published into dirfd (esg_export.h). */
+    char stage[PATH_MAX], full[PATH_MAX + 256];
+    esg_error_t e = {0};
+    if (esg_export_stage(stage, sizeof stage, &e) != ESG_OK) {
+        close(dirfd);
+        return core_fault(&c->fault, ESG_RPC_IO, &e, e.status);
+    }
+    snprintf(full, sizeof full, "%s/%s", stage, base);
     esg_patch_t **ps = calloc(s->npatch ? s->npatch : 1, sizeof *ps);
-    if (!ps)
+    if (!ps) {
+        close(dirfd);
+        esg_export_unstage(stage);
         return oom(c);
-    size_t np = 0;
+    }
+    np = 0;
     for (size_t k = 0; k < s->npatch; k++)
         if (s->patch[k].solved)
             ps[np++] = s->patch[k].patch;
-    if (np == 0) {
-        free(ps);
-        return fault(c, ESG_RPC_NOT_READY, "no patch of this session has a solved grid");
-    }
-    esg_error_t e = {0};
     esg_status st;
     if (fmt == 2 || fmt == 6 || fmt == 7) {
         char *slash = strrchr(full, '/');
@@ -1665,6 +1675,8 @@ static int h_export(call_t *c)
         if (!conn) {
             free(sh);
             free(ps);
+            close(dirfd);
+            esg_export_unstage(stage);
             return oom(c);
         }
         for (size_t k = 0; k < nsh; k++)
@@ -1676,6 +1688,8 @@ static int h_export(call_t *c)
         esg_plot_block_t *pb = calloc(np, sizeof *pb);
         if (!pb) {
             free(ps);
+            close(dirfd);
+            esg_export_unstage(stage);
             return oom(c);
         }
         for (size_t k = 0; k < np; k++)
@@ -1688,6 +1702,16 @@ static int h_export(call_t *c)
                               fmt == 0 ? ESG_P3D_BINARY : ESG_P3D_ASCII, &e);
     }
     free(ps);
+    if (st == ESG_OK) {
+        st = esg_export_publish(stage, dirfd, &e);
+        if (st == ESG_EINVAL) {
+            close(dirfd);
+            return fault(c, ESG_RPC_PATH, "params.path: %s", e.msg);
+        }
+    } else {
+        esg_export_unstage(stage);
+    }
+    close(dirfd);
     if (st != ESG_OK) {
         core_fault(&c->fault, ESG_RPC_IO, &e, st);
         return ESG_RPC_IO;

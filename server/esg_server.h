@@ -85,7 +85,7 @@ typedef struct {
 
 typedef struct esg_server {
     esg_server_opts_t opt;
-    char export_real[PATH_MAX];      /* realpath of opt.export_dir                 */
+    int export_fd;                   /* opt.export_dir opened (O_DIRECTORY), or -1 */
     void *router;                    /* borrowed ROUTER (owned by esg_daemon.c)    */
     esg_pool_t *pool;                /* borrowed                                   */
     esg_out_t *out;                  /* reply builder, reused                      */

@@ -20,7 +20,9 @@
 #include <fcntl.h>
 #include <math.h>
 #include <pthread.h>
+#include <sched.h>
 #include <signal.h>
+#include <stdatomic.h>
 #include <spawn.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -1303,6 +1305,116 @@ START_TEST(export_confined)
 }
 END_TEST
 
+/* An outside file, its bytes, and whether they are still what they were. */
+static void outside_file(const char *path)
+{
+    FILE *fp = fopen(path, "w");
+    ck_assert_ptr_nonnull(fp);
+    fputs("outside --export-dir: must never be written\n", fp);
+    fclose(fp);
+}
+
+static int outside_intact(const char *path)
+{
+    char buf[128] = {0};
+    FILE *fp = fopen(path, "r");
+    if (!fp)
+        return 0;
+    size_t n = fread(buf, 1, sizeof buf - 1, fp);
+    fclose(fp);
+    return n > 0 && strcmp(buf, "outside --export-dir: must never be written\n") == 0;
+}
+
+typedef struct {
+    char target[2][600], outside[600];
+    atomic_int stop;
+    long swaps;
+} swapper_t;
+
+/* Swap each target between a symlink to the outside file and nothing, as
+   fast as it goes (bounded: 200000 swaps). */
+static void *swap_main(void *arg)
+{
+    swapper_t *w = arg;
+    while (!w->stop && w->swaps < 200000) {
+        for (int k = 0; k < 2; k++) {
+            unlink(w->target[k]);
+            if (symlink(w->outside, w->target[k]) == 0)
+                w->swaps++;
+        }
+        sched_yield();
+    }
+    return NULL;
+}
+
+/* Nothing outside --export-dir is written through the export directory: a
+   planted symlink at a VTK sidecar (.vts) or at the .vtm, a hard link to an
+   outside file, and targets swapped for symlinks in a loop while 40
+   exports run. Before, only the path itself was checked (lstat, then
+   fopen), and each of these wrote the outside file. */
+START_TEST(export_stays_inside)
+{
+    esg_client_t *cl = connect_to(ep_ipc);
+    char sid[64], tok[64];
+    open_session(cl, sid, tok);
+    cJSON *root = read_case("examples/t0.json");
+    cJSON_Delete(solve_case(cl, root));
+    char out[600], p[700];
+    snprintf(out, sizeof out, "%s/outside.txt", tmpdir);
+    outside_file(out);
+    /* symlinked sidecar and symlinked .vtm */
+    snprintf(p, sizeof p, "%s/export/v_plane.vts", tmpdir);
+    ck_assert_int_eq(symlink(out, p), 0);
+    call_err(cl, "export", parse("{\"format\":\"vtk\",\"path\":\"v\"}"), ESG_RPC_PATH,
+             "symlink");
+    ck_assert(outside_intact(out));
+    snprintf(p, sizeof p, "%s/export/w.vtm", tmpdir);
+    ck_assert_int_eq(symlink(out, p), 0);
+    call_err(cl, "export", parse("{\"format\":\"vtk-ascii\",\"path\":\"w\"}"), ESG_RPC_PATH,
+             "symlink");
+    ck_assert(outside_intact(out));
+    /* a hard link to the outside file */
+    snprintf(p, sizeof p, "%s/export/h.xyz", tmpdir);
+    ck_assert_int_eq(link(out, p), 0);
+    call_err(cl, "export", parse("{\"format\":\"plot3d\",\"path\":\"h.xyz\"}"), ESG_RPC_PATH,
+             "hard links");
+    call_err(cl, "export", parse("{\"format\":\"cgns\",\"path\":\"h.xyz\"}"), ESG_RPC_PATH,
+             "hard links");
+    ck_assert(outside_intact(out));
+    /* swapped in a loop during exports (plot3d, and VTK with its sidecar) */
+    swapper_t *w = calloc(1, sizeof *w);
+    snprintf(w->outside, sizeof w->outside, "%s", out);
+    snprintf(w->target[0], sizeof w->target[0], "%s/export/r.xyz", tmpdir);
+    snprintf(w->target[1], sizeof w->target[1], "%s/export/r_plane.vts", tmpdir);
+    pthread_t th;
+    ck_assert_int_eq(pthread_create(&th, NULL, swap_main, w), 0);
+    int ok = 0, refused = 0;
+    for (int k = 0; k < 40; k++) {
+        esg_rpc_fault_t f = {0};
+        esg_msg_t rep;
+        const char *req = k % 2 ? "{\"format\":\"vtk\",\"path\":\"r\"}"
+                                : "{\"format\":\"plot3d\",\"path\":\"r.xyz\"}";
+        int rc = esg_client_call(cl, "export", parse(req), 30, &rep, &f);
+        if (rc == 0) {
+            ok++;
+            esg_msg_clear(&rep);
+        } else {
+            ck_assert_msg(rc == ESG_RPC_PATH, "export under the swap: %d %s", rc, f.msg);
+            refused++;
+        }
+    }
+    w->stop = 1;
+    pthread_join(th, NULL);
+    ck_assert_msg(outside_intact(out), "the outside file was written through a swapped symlink");
+    fprintf(stderr, "export: symlinked sidecar/.vtm and hard link refused; 40 exports against %ld "
+                    "symlink swaps: %d written, %d refused, outside file intact\n",
+            w->swaps, ok, refused);
+    free(w);
+    cJSON_Delete(root);
+    esg_client_destroy(&cl);
+}
+END_TEST
+
 /* ---- the programs ---- */
 
 static int run_prog(const char *prog, const char *const *args, double timeout)
@@ -1544,6 +1656,7 @@ static Suite *daemon_suite(void)
     tcase_add_test(tc, bad_requests_do_not_hurt_others);
     tcase_add_test(tc, warm_resolve);
     tcase_add_test(tc, export_confined);
+    tcase_add_test(tc, export_stays_inside);
     tcase_add_test(tc, cli_and_engine_programs);
     tcase_add_test(tc, case_files_name_engine_surfaces);
     tcase_add_test(tc, cancel_keeps_last_grid);
