@@ -1078,26 +1078,32 @@ static esg_status decode_shared(const cJSON *obj, const char *path, const esg_ca
                                  kind);
     }
     /* Patches on different surfaces share the curve where the surfaces
-       meet (issue 4): each side must be the intersection with the other's
-       surface, and the interface is fixed. */
+       meet (each side the intersection with the other's surface, fixed:
+       T9), or a seam: a curve that one side defines as a parameter line,
+       fixed or floating, at any angle (METHOD §9). */
     if (pa->surf != pb->surf) {
-        if (sh->kind == ESG_SHARE_FLOATING)
+        const esg_edge_t *ea = &pa->edge[sh->sa], *eb = &pb->edge[sh->sb];
+        const int mutual = ea->kind == ESG_EDGE_INTERSECT && ea->other == pb->surf &&
+                           eb->kind == ESG_EDGE_INTERSECT && eb->other == pa->surf;
+        if (mutual && sh->kind == ESG_SHARE_FLOATING)
             return esg_error_set(err, ESG_EINVAL,
-                                 "%s.kind: a floating interface needs both patches on one "
-                                 "surface ('%s' is on '%s', '%s' on '%s')",
-                                 path, pa->name, esg_surface_name(pa->surf), pb->name,
-                                 esg_surface_name(pb->surf));
-        for (int end = 0; end < 2; end++) {
-            const esg_patch_t *x = end ? pb : pa, *y = end ? pa : pb;
-            const esg_edge_t *e = &x->edge[end ? sh->sb : sh->sa];
-            if (e->kind != ESG_EDGE_INTERSECT || e->other != y->surf)
-                return esg_error_set(err, ESG_EINVAL,
-                                     "%s.%s: patches '%s' and '%s' lie on different surfaces, so "
-                                     "%s.%s must be {\"intersect\": \"%s\"}",
-                                     path, end ? "b" : "a", pa->name, pb->name, x->name,
-                                     esg_edge_side_name(end ? sh->sb : sh->sa),
-                                     esg_surface_name(y->surf));
-        }
+                                 "%s.kind: a floating interface along the intersection of "
+                                 "'%s' and '%s' is not supported (fixed, or a seam on a "
+                                 "parameter line)",
+                                 path, esg_surface_name(pa->surf), esg_surface_name(pb->surf));
+        const int la = ea->kind == ESG_EDGE_ULINE || ea->kind == ESG_EDGE_VLINE;
+        const int lb = eb->kind == ESG_EDGE_ULINE || eb->kind == ESG_EDGE_VLINE;
+        if (!mutual && !la && !lb)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s: patches '%s' and '%s' lie on different surfaces, so %s.%s "
+                                 "or %s.%s must be a parameter line (the seam's curve), or "
+                                 "%s.%s must be {\"intersect\": \"%s\"} and %s.%s "
+                                 "{\"intersect\": \"%s\"}",
+                                 path, pa->name, pb->name, pa->name, esg_edge_side_name(sh->sa),
+                                 pb->name, esg_edge_side_name(sh->sb), pa->name,
+                                 esg_edge_side_name(sh->sa), esg_surface_name(pb->surf),
+                                 pb->name, esg_edge_side_name(sh->sb),
+                                 esg_surface_name(pa->surf));
     }
     return ESG_OK;
 }

@@ -121,6 +121,8 @@ START_TEST(test_fd_params)
             val = 0;
         else if (strcmp(key, "amp") == 0)
             val = 0.1;
+        else if (strcmp(key, "side") == 0)
+            val = -1;
         p[np++] = (esg_param_t){key, val};
     }
     p[np++] = (esg_param_t){"scale", 2.5};
@@ -234,7 +236,8 @@ END_TEST
 
 START_TEST(test_registry)
 {
-    const char *expect[] = {"plane", "distorted_plane", "polar_plane", "wing_p1", "wing_p2",
+    const char *expect[] = {"plane", "distorted_plane", "polar_plane", "wing_p1", "wing_side",
+                            "wing_p2",
                             "saddle", "wavy_plane", "monkey_saddle",
                             "monkey_saddle_reparam", "sphere", "sphere_warped", "hyperboloid",
                             "mobius",
@@ -389,6 +392,8 @@ START_TEST(test_ranges)
     expect_reject("torus", t1, 2, "'r'");
     esg_param_t t2[2] = {{"R", 1}, {"r", 1.5}};
     expect_reject("torus", t2, 2, "'r'");
+    esg_param_t ws1[1] = {{"side", 0.5}};
+    expect_reject("wing_side", ws1, 1, "'side'");
     esg_param_t sw1[1] = {{"a", 0.3}};
     expect_reject("sphere_warped", sw1, 1, "'a'");
     esg_param_t t3[1] = {{"r", 2}};   /* default R = 2 */

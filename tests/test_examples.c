@@ -591,6 +591,130 @@ START_TEST(cap_pole)
 }
 END_TEST
 
+/* The unit sphere's band |lat| <= 45 deg as two patches on two differently
+   parameterized surfaces (the usual angles; sphere_warped), both seams
+   floating: the grid of one periodic patch on one surface (written here),
+   node for node. */
+START_TEST(sphere_two_surfaces)
+{
+    char dir[512], one_path[600], one_dir[600];
+    cJSON *rep = run_example("sphere-two-surfaces", dir, sizeof dir);
+    snprintf(one_path, sizeof one_path, "%s/band.json", tmpdir);
+    snprintf(one_dir, sizeof one_dir, "%s/band", tmpdir);
+    FILE *fp = fopen(one_path, "w");
+    fputs("{\"name\": \"band\", \"surfaces\": [{\"name\": \"s\", \"kind\": \"builtin\", "
+          "\"builtin\": \"sphere\"}], \"patches\": [{\"name\": \"band\", \"surface\": \"s\", "
+          "\"dims\": [33, 13], \"edges\": {\"imin\": {\"v\": -3.141592653589793}, \"imax\": "
+          "{\"v\": 3.141592653589793}, \"jmin\": {\"u\": -0.7853981633974483}, \"jmax\": {\"u\": "
+          "0.7853981633974483}}}], \"shared_edges\": [{\"a\": {\"patch\": \"band\", \"edge\": "
+          "\"imin\"}, \"b\": {\"patch\": \"band\", \"edge\": \"imax\"}, \"kind\": \"floating\"}]}\n",
+          fp);
+    fclose(fp);
+    cJSON *rone = run_case(one_path, one_dir);
+    block_t one = get_block(rone, 0);
+    double worst = 0, gap = 0;
+    for (int q = 0; q < 2; q++) {
+        block_t b = get_block(rep, q);
+        for (int j = 0; j < b.J; j++)
+            for (int i = 0; i < b.I; i++)
+                worst = fmax(worst, dist3(node(&b, i, j), node(&one, i + (b.I - 1) * q, j)));
+        ck_assert(num(b.quality, "folded") == 0);
+        free(b.xyz);
+    }
+    for (const cJSON *sh = cJSON_GetObjectItemCaseSensitive(rep, "shared_edges")->child; sh;
+         sh = sh->next) {
+        ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(sh, "kind")->valuestring, "floating");
+        gap = fmax(gap, num(sh, "gap_max"));
+    }
+    printf("examples/sphere-two-surfaces: %d iterations (one periodic patch %d), max node "
+           "distance to the one-patch grid %.3g, seam gap %.3g\n",
+           (int)num(rep, "iterations"), (int)num(rone, "iterations"), worst, gap);
+    ck_assert_double_lt(worst, 1e-10);
+    ck_assert_double_lt(gap, 1e-12);
+    check_outputs(dir, rep);
+    free(one.xyz);
+    cJSON_Delete(rone);
+    cJSON_Delete(rep);
+}
+END_TEST
+
+/* The largest difference, over the leading edge's inner nodes, between
+   the angles that the xi grid line makes with the seam (its chord through
+   the neighbouring seam nodes) arriving on the upper and leaving on the
+   lower side: 0 when the line crosses smoothly. */
+static double le_angle_jump(const cJSON *rep)
+{
+    block_t U = get_block(rep, 0), L = get_block(rep, 1);
+    double worst = 0;
+    for (int j = 1; j < U.J - 1; j++) {
+        double T[3], a[3], b[3];
+        for (int x = 0; x < 3; x++) {
+            T[x] = node(&U, 0, j + 1)[x] - node(&U, 0, j - 1)[x];
+            a[x] = node(&U, 0, j)[x] - node(&U, 1, j)[x];
+            b[x] = node(&L, 1, j)[x] - node(&L, 0, j)[x];
+        }
+        double ca = (a[0] * T[0] + a[1] * T[1] + a[2] * T[2]) /
+                    sqrt((a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) *
+                         (T[0] * T[0] + T[1] * T[1] + T[2] * T[2]));
+        double cb = (b[0] * T[0] + b[1] * T[1] + b[2] * T[2]) /
+                    sqrt((b[0] * b[0] + b[1] * b[1] + b[2] * b[2]) *
+                         (T[0] * T[0] + T[1] * T[1] + T[2] * T[2]));
+        worst = fmax(worst, fabs(acos(ca) - acos(cb)) * 180 / M_PI);
+    }
+    free(U.xyz);
+    free(L.xyz);
+    return worst;
+}
+
+/* A swept wing whose upper and lower surfaces are separate builtins
+   (wing_side) meeting tangentially at the leading edge (floating) and at an
+   angle at the trailing edge (fixed), with 129 and 193 chordwise nodes:
+   shared nodes coincide, CGNS has the 1-to-1 records of both seams, and the
+   grid lines cross the leading edge smoothly, which the same case with a
+   fixed leading edge (written here) does not. */
+START_TEST(wing_seam)
+{
+    char dir[512], fx_path[600], fx_dir[600];
+    cJSON *rep = run_example("wing-seam", dir, sizeof dir);
+    block_t U = get_block(rep, 0), L = get_block(rep, 1);
+    double gap = 0;
+    for (int j = 0; j < U.J; j++)
+        gap = fmax(gap, fmax(dist3(node(&U, 0, j), node(&L, 0, j)),
+                             dist3(node(&U, U.I - 1, j), node(&L, L.I - 1, j))));
+    const double jump = le_angle_jump(rep);
+    /* the same with the leading edge fixed */
+    char *text = slurp("examples/wing-seam.json");
+    char *k = strstr(text, "\"floating\"");
+    ck_assert_ptr_nonnull(k);
+    memcpy(k, "\"fixed\"   ", 10);
+    snprintf(fx_path, sizeof fx_path, "%s/wing-fixed.json", tmpdir);
+    snprintf(fx_dir, sizeof fx_dir, "%s/wing-fixed", tmpdir);
+    FILE *fp = fopen(fx_path, "w");
+    fputs(text, fp);
+    fclose(fp);
+    free(text);
+    cJSON *rfx = run_case(fx_path, fx_dir);
+    const double jump_fixed = le_angle_jump(rfx);
+    const cJSON *sh = cJSON_GetObjectItemCaseSensitive(rep, "shared_edges");
+    printf("examples/wing-seam: %d iterations, %.0f unknowns, shared nodes apart <= %.3g "
+           "(report %.3g, %.3g), kinks %.2f (LE) and %.2f (TE) deg, folded %.0f + %.0f, "
+           "line-to-seam angle jump at the LE %.3f deg (fixed LE: %.3f deg)\n",
+           (int)num(rep, "iterations"), num(rep, "unknowns"), gap,
+           num(cJSON_GetArrayItem(sh, 0), "gap_max"), num(cJSON_GetArrayItem(sh, 1), "gap_max"),
+           num(cJSON_GetArrayItem(sh, 0), "kink_max"), num(cJSON_GetArrayItem(sh, 1), "kink_max"),
+           num(U.quality, "folded"), num(L.quality, "folded"), jump, jump_fixed);
+    ck_assert_double_lt(gap, 1e-12);
+    ck_assert(num(U.quality, "folded") == 0 && num(L.quality, "folded") == 0);
+    ck_assert_double_lt(jump, 1.0);
+    ck_assert_double_gt(jump_fixed, 10.0);
+    check_outputs(dir, rep);
+    free(U.xyz);
+    free(L.xyz);
+    cJSON_Delete(rfx);
+    cJSON_Delete(rep);
+}
+END_TEST
+
 /* A plane with a curved edge (the circle of radius 3 about (0,-1.5), from
    a cylinder) and orthogonality along it: the grid line leaving each inner
    node of jmax is at 90 +- 0.5 degrees to the circle's exact tangent. */
@@ -773,6 +897,8 @@ static Suite *suite(void)
     tcase_add_test(tc, split_saddle_equals_single_block);
     tcase_add_test(tc, cylinder_ogrid);
     tcase_add_test(tc, cap_pole);
+    tcase_add_test(tc, sphere_two_surfaces);
+    tcase_add_test(tc, wing_seam);
     tcase_add_test(tc, orthogonal_curved_edge);
     tcase_add_test(tc, t9_through_the_daemon);
     tcase_add_test(tc, t0_curves_through_the_daemon);

@@ -1246,6 +1246,145 @@ START_TEST(jacobian_collapsed)
 }
 END_TEST
 
+/* ---- seams between two surfaces (METHOD §9) ------------------------- */
+
+/* The monkey saddle's u <= 0 half on the saddle itself (A) and its u >= 0
+   half on monkey_saddle_reparam (B, (p+p^3)/2, (3q+q^3)/4: another
+   parameterization), sharing the line u = 0 = p. layout 0: B's imin is the
+   seam; layout 1: B's xi runs along v and its jmin is the seam, reversed. */
+static void saddle_seam(const esg_surface_t *s, const esg_surface_t *r, int n, int J, int layout,
+                        esg_share_kind kind, esg_patch_t *b[2], esg_shared_t *sh)
+{
+    esg_error_t err = {0};
+    b[0] = esg_patch_new("A", s, n, J, &err);
+    b[1] = layout ? esg_patch_new("B", r, J, n, &err) : esg_patch_new("B", r, n, J, &err);
+    ck_assert_msg(b[0] && b[1], "%s", err.msg);
+    b[0]->edge[ESG_IMIN] = uline(-1), b[0]->edge[ESG_IMAX] = uline(0);
+    b[0]->edge[ESG_JMIN] = vline(-1), b[0]->edge[ESG_JMAX] = vline(1);
+    if (layout) {
+        b[1]->edge[ESG_IMIN] = vline(1), b[1]->edge[ESG_IMAX] = vline(-1);
+        b[1]->edge[ESG_JMIN] = uline(0), b[1]->edge[ESG_JMAX] = uline(1);
+    } else {
+        b[1]->edge[ESG_IMIN] = uline(0), b[1]->edge[ESG_IMAX] = uline(1);
+        b[1]->edge[ESG_JMIN] = vline(-1), b[1]->edge[ESG_JMAX] = vline(1);
+    }
+    for (int q = 0; q < 2; q++)
+        ck_assert_msg(esg_patch_init_tfi(b[q], &err) == ESG_OK, "%s", err.msg);
+    *sh = (esg_shared_t){0, ESG_IMAX, 1, layout ? ESG_JMIN : ESG_IMIN, layout, 0.5, 0.5, kind};
+}
+
+START_TEST(seam_floating_matches_single_block)
+{
+    esg_surface_t *s = builtin("monkey_saddle", NULL, NULL, 0);
+    esg_surface_t *r = builtin("monkey_saddle_reparam", NULL, NULL, 0);
+    esg_error_t err = {0};
+    const int N = 27, n = 14;
+    esg_patch_t *one = esg_patch_new("one", s, N, N, &err);
+    one->edge[ESG_IMIN] = uline(-1), one->edge[ESG_IMAX] = uline(1);
+    one->edge[ESG_JMIN] = vline(-1), one->edge[ESG_JMAX] = vline(1);
+    ck_assert_msg(esg_patch_init_tfi(one, &err) == ESG_OK, "%s", err.msg);
+    esg_solve_result_t r1 = solve_n(&one, 1, NULL, 0);
+    for (int layout = 0; layout < 2; layout++) {
+        esg_patch_t *b[2];
+        esg_shared_t sh;
+        saddle_seam(s, r, n, N, layout, ESG_SHARE_FLOATING, b, &sh);
+        esg_solve_result_t r2 = solve_n(b, 2, &sh, 1);
+        double worst = 0, gap = 0;
+        for (int q = 0; q < 2; q++)
+            for (size_t k = 0; k < (size_t)n * N; k++) {
+                double best = INFINITY;
+                for (size_t m = 0; m < (size_t)N * N; m++)
+                    best = fmin(best, dist3(b[q]->xyz + 3 * k, one->xyz + 3 * m));
+                worst = fmax(worst, best);
+            }
+        for (int t = 0; t < N; t++)
+            gap = fmax(gap, dist3(b[0]->xyz + 3 * esg_patch_side_node(b[0], sh.sa, t, 0),
+                                  b[1]->xyz + 3 * esg_patch_side_node(b[1], sh.sb,
+                                                                      layout ? N - 1 - t : t, 0)));
+        printf("floating seam between two parameterizations (layout %d): %d iterations, %zu "
+               "unknowns, max node distance to the single block %.3g, seam gap %.3g\n",
+               layout, r2.iterations, r2.unknowns, worst, gap);
+        ck_assert_uint_eq(r2.unknowns, 2 * (size_t)N * N + 2 * (size_t)N);   /* + (u2,v2) */
+        ck_assert_double_lt(worst, 1e-10);
+        ck_assert_double_lt(gap, 1e-12);
+        esg_solve_result_free(&r2);
+        esg_patch_destroy(&b[0]);
+        esg_patch_destroy(&b[1]);
+    }
+    esg_solve_result_free(&r1);
+    esg_patch_destroy(&one);
+    esg_surface_destroy(&s);
+    esg_surface_destroy(&r);
+}
+END_TEST
+
+START_TEST(jacobian_seams)
+{
+    esg_surface_t *s = builtin("monkey_saddle", NULL, NULL, 0);
+    esg_surface_t *r = builtin("monkey_saddle_reparam", NULL, NULL, 0);
+    static const char *const what[3] = {"fixed", "floating", "fixed, orthogonal"};
+    for (int layout = 0; layout < 2; layout++)
+        for (int kind = 0; kind < 3; kind++) {
+            esg_patch_t *b[2];
+            esg_shared_t sh;
+            saddle_seam(s, r, 5, 6, layout, kind == 1 ? ESG_SHARE_FLOATING : ESG_SHARE_FIXED, b,
+                        &sh);
+            sh.wa = 0.3, sh.wb = 0.7;
+            b[0]->edge[ESG_IMAX].orthogonal = kind == 2;
+            for (int q = 0; q < 2; q++)   /* unequal control: f and g trade places */
+                for (size_t k = 0; k < 30; k++) {
+                    b[q]->f[k] = b[q]->fman[k] = 1 + 0.1 * q + 0.01 * (double)k;
+                    b[q]->g[k] = b[q]->gman[k] = 1.5 - 0.05 * q - 0.005 * (double)k;
+                }
+            double e = jacobian_error(b, 2, &sh, 1);
+            printf("Jacobian vs FD, seam between two surfaces (%s, layout %d): %.2e\n",
+                   what[kind], layout, e);
+            ck_assert_double_lt(e, 1e-6);
+            esg_patch_destroy(&b[0]);
+            esg_patch_destroy(&b[1]);
+        }
+    esg_surface_destroy(&s);
+    esg_surface_destroy(&r);
+}
+END_TEST
+
+START_TEST(seam_errors)
+{
+    esg_surface_t *s = builtin("monkey_saddle", NULL, NULL, 0);
+    esg_surface_t *r = builtin("monkey_saddle_reparam", NULL, NULL, 0);
+    esg_patch_t *b[2];
+    esg_shared_t sh;
+    saddle_seam(s, r, 6, 6, 0, ESG_SHARE_FIXED, b, &sh);
+    b[1]->edge[ESG_IMIN].orthogonal = 1;
+    expect_system_error(b, 2, &sh, 1,
+                        "shared edge 0 (A.imax - B.imin): orthogonality cannot hold on B.imin: "
+                        "the seam's nodes lie on A.imax's curve, and only that side can ask for "
+                        "it");
+    b[1]->edge[ESG_IMIN].orthogonal = 0;
+    b[0]->edge[ESG_IMAX].orthogonal = 1;
+    sh.kind = ESG_SHARE_FLOATING;
+    expect_system_error(b, 2, &sh, 1, "orthogonality cannot hold on a floating seam");
+    esg_patch_destroy(&b[0]);
+    esg_patch_destroy(&b[1]);
+    /* B's side a curve through the same corners, not the line u = 0: the
+       intersection with the cylinder about (-2, 0) through (0, +-1) */
+    esg_param_t cp[2] = {{"R", sqrt(5.0)}, {"x0", -2}};
+    esg_surface_t *cyl = builtin("cylinder", "bulge", cp, 2);
+    saddle_seam(s, r, 6, 6, 0, ESG_SHARE_FIXED, b, &sh);
+    b[1]->edge[ESG_IMIN] = cut(cyl);
+    esg_error_t err = {0};
+    ck_assert_msg(esg_patch_init_tfi(b[1], &err) == ESG_OK, "%s", err.msg);
+    expect_system_error(b, 2, &sh, 1,
+                        "shared edge 0 (A.imax - B.imin): the sides lie on different curves: "
+                        "node 2 of A.imax is 0.148 from B.imin");
+    esg_patch_destroy(&b[0]);
+    esg_patch_destroy(&b[1]);
+    esg_surface_destroy(&cyl);
+    esg_surface_destroy(&s);
+    esg_surface_destroy(&r);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *su = suite_create("multiblock");
@@ -1274,6 +1413,9 @@ static Suite *suite(void)
     tcase_add_test(tc, periodic_errors);
     tcase_add_test(tc, collapsed_sides);
     tcase_add_test(tc, jacobian_collapsed);
+    tcase_add_test(tc, seam_floating_matches_single_block);
+    tcase_add_test(tc, jacobian_seams);
+    tcase_add_test(tc, seam_errors);
     suite_add_tcase(su, tc);
     return su;
 }

@@ -51,14 +51,18 @@ static const struct {
     {"nan-string.json", "patches[0].edges.imin.u"},
     {"negative-f.json", "patches[0].control.boxes[0].f"},
     {"not-converged.json", "solver.max_iter"},
-    {"shared-floating-surfaces.json", "shared_edges[0].kind: a floating interface needs both "
-                                      "patches on one surface"},
+    {"shared-different-curves.json", "shared edge 0 (A.imax - B.imin): the sides lie on "
+                                     "different curves: node 2 of A.imax is 0.148 from B.imin"},
+    {"shared-floating-surfaces.json", "shared_edges[0].kind: a floating interface along the "
+                                      "intersection of 'wing' and 'body' is not supported"},
     {"shared-missing-patch.json", "shared_edges[0].b.patch: unknown patch 'Z'"},
     {"shared-node-counts.json", "shared_edges[0]: edge a has 6 nodes but edge b has 7"},
     {"shared-nodes-apart.json", "shared edge 0 (A.imax - B.imin): node 1 of A.imax and node 1 of "
                                 "B.imin do not coincide"},
-    {"shared-not-intersection.json", "shared_edges[0].a: patches 'A' and 'B' lie on different "
-                                     "surfaces, so A.imax must be {\"intersect\": \"t\"}"},
+    {"shared-no-curve.json", "shared_edges[0]: patches 'A' and 'B' lie on different surfaces, so "
+                             "A.imax or B.imin must be a parameter line (the seam's curve)"},
+    {"shared-orthogonal-partner.json", "shared edge 0 (A.imax - B.imin): orthogonality cannot "
+                                       "hold on B.imin: the seam's nodes lie on A.imax's curve"},
     {"shared-twice.json", "shared_edges[1].b: edge A.imax is shared twice (also by "
                           "shared_edges[0])"},
     {"shared-weights.json", "shared_edges[0].weights: must be two numbers >= 0 with sum 1, got "

@@ -135,6 +135,19 @@ static void ev_wing_p1(const double *p, double u, double v, double *o)
     wing(p, X, Y, v, o);
 }
 
+/* p: t, span, sweep, p, side. One side of the T2/T3 wing (its
+   coefficients close the trailing edge, Y(1) = 0), x = u^2, Y times side:
+   the sides +1 and -1 meet tangentially at the leading edge u = 0 and at
+   an angle at u = 1. */
+static void ev_wing_side(const double *p, double u, double v, double *o)
+{
+    double X[3], Y[3];
+    airfoil_p1(p[0], u, X, Y);
+    for (int k = 0; k < 3; k++)
+        Y[k] *= p[4];
+    wing(p, X, Y, v, o);
+}
+
 static void ev_wing_p2(const double *p, double u, double v, double *o)
 {
     double X[3], Y[3];
@@ -324,6 +337,18 @@ static esg_status ck_wing(const char *name, const double *p, const double dom[4]
     return ESG_OK;
 }
 
+static esg_status ck_wing_side(const char *name, const double *p, const double dom[4],
+                               esg_error_t *err)
+{
+    esg_status st = ck_wing(name, p, dom, err);
+    if (st == ESG_OK && p[4] != 1 && p[4] != -1)
+        return esg_error_set(err, ESG_EINVAL,
+                             "builtin '%s': parameter 'side' = %g must be 1 (upper) or -1 "
+                             "(lower)",
+                             name, p[4]);
+    return st;
+}
+
 /* x = u^2 is smooth through u = 0 (u < 0 gives the lower surface), so
    wing_p1 takes any u; x = u has sqrt(u), so wing_p2 needs u > 0. */
 static esg_status ck_wing_p2(const char *name, const double *p, const double dom[4],
@@ -421,6 +446,10 @@ static const builtin_t table[] = {
       "r = (q x + 1 - q + v, q Y, span v)",
       {0.1, 1, 0, 1}, 4, {"t", "span", "sweep", "p"}, {0.12, 2, 0, 2}},
      ev_wing_p1, ck_wing},
+    {{"wing_side",
+      "wing_p1 with Y times side (1 upper, -1 lower; Y(1) = 0: they meet at u = 0 and 1)",
+      {0, 1, 0, 1}, 5, {"t", "span", "sweep", "p", "side"}, {0.12, 2, 0, 2, 1}},
+     ev_wing_side, ck_wing_side},
     {{"wing_p2",
       "NACA 00t, x = u; unswept r = (x, Y, span v); swept q = (1+v)^-p, "
       "r = (q x + 1 - q + v, q Y, span v)",

@@ -1,8 +1,10 @@
 /* esg_seam.c: the B-rep edge kinds of the global system (METHOD §9):
-   periodic sides (a patch whose opposite sides are one seam) and collapsed
-   sides (all nodes of a side one point). The layout code in esg_system.c
-   calls these; the unknowns stay one (u,v) block per owner node. */
+   periodic sides (a patch whose opposite sides are one seam) and the
+   initial projection of seams between two surfaces. The layout code in
+   esg_system.c calls these; their rows are in esg_system.c's kernels. */
 #include "esg_seam.h"
+
+#include "esg_intersect.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -97,4 +99,75 @@ esg_status esg_seam_shifts(esg_system_t *S, const esg_shared_t *sh, size_t nsh, 
     }
     free(known);
     return ESG_OK;
+}
+
+/* Put the partner's nodes of every seam between two surfaces on the foot
+   points of the owner's (the owner's side is the curve; METHOD §9), refill
+   by TFI the interior of a patch whose seam nodes moved by more than 1e-2
+   of the mean cell size (a fresh TFI grid; a warm start stays), and refuse
+   a seam whose sides lie on different curves, with the distance. */
+esg_status esg_seam_project(esg_system_t *S, const esg_shared_t *sh, size_t nsh,
+                            esg_error_t *err)
+{
+    unsigned char *moved = calloc(S->np, 1);
+    if (!moved)
+        return esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
+    esg_status st = ESG_OK;
+    const double tol = 1e-8 * (1 + S->h);
+    for (size_t e = 0; e < nsh && st == ESG_OK; e++) {
+        const esg_shared_t *E = &sh[e];
+        const esg_link_t *La = &S->link[E->pa][E->sa];
+        if (!La->seam)
+            continue;
+        const int q = La->owner ? E->pa : E->pb, s = La->owner ? E->sa : E->sb;
+        const esg_link_t *L = &S->link[q][s];
+        const esg_patch_t *o = S->patch[q];
+        esg_patch_t *b = S->patch[L->q];
+        const esg_edge_t *eb = &b->edge[L->s];
+        const int n = esg_patch_side_nodes(o, s);
+        for (int t = 1; t < n - 1 && st == ESG_OK; t++) {
+            const size_t ko = esg_patch_side_node(o, s, t, 0);
+            const int tb = L->rev ? n - 1 - t : t;
+            const size_t kb = esg_patch_side_node(b, L->s, tb, 0);
+            double uv2[2] = {b->uv[2 * kb], b->uv[2 * kb + 1]}, d = 0, rb[18];
+            const double *x = o->xyz + 3 * ko;
+            if ((st = esg_surface_project(b->surf, x, uv2, &d, err)) != ESG_OK)
+                break;
+            double gap = d;
+            if (eb->kind != ESG_EDGE_INTERSECT) {
+                /* and on the partner's own line */
+                double on[2] = {uv2[0], uv2[1]};
+                on[eb->kind == ESG_EDGE_ULINE ? 0 : 1] = eb->value;
+                if ((st = esg_surface_eval(b->surf, 1, on, rb, err)) != ESG_OK)
+                    break;
+                gap = fmax(gap, dist3(rb, x));
+            } else {
+                /* and on the partner's other surface */
+                double w[2] = {NAN, NAN}, d3 = 0;
+                if ((st = esg_surface_project(eb->other, x, w, &d3, err)) != ESG_OK)
+                    break;
+                gap = fmax(gap, d3);
+            }
+            if (!(gap <= tol)) {
+                st = esg_error_set(err, ESG_EINVAL,
+                                   "solve: shared edge %zu (%s.%s - %s.%s): the sides lie on "
+                                   "different curves: node %d of %s.%s is %.3g from %s.%s",
+                                   e, S->patch[E->pa]->name, esg_edge_side_name(E->sa),
+                                   S->patch[E->pb]->name, esg_edge_side_name(E->sb), t + 1,
+                                   o->name, esg_edge_side_name(s), gap, b->name,
+                                   esg_edge_side_name(L->s));
+                break;
+            }
+            if (dist3(b->xyz + 3 * kb, x) > 1e-2 * S->h)
+                moved[L->q] = 1;
+            b->uv[2 * kb] = uv2[0];
+            b->uv[2 * kb + 1] = uv2[1];
+            memcpy(b->xyz + 3 * kb, x, 3 * sizeof(double));
+        }
+    }
+    for (size_t q = 0; q < S->np && st == ESG_OK; q++)
+        if (moved[q])
+            st = esg_patch_fill_interior(S->patch[q], err);
+    free(moved);
+    return st;
 }

@@ -16,4 +16,10 @@ esg_status esg_seam_check_periodic(const esg_system_t *S, const esg_shared_t *E,
 esg_status esg_seam_shifts(esg_system_t *S, const esg_shared_t *sh, size_t nsh,
                            esg_error_t *err);
 
+/* Seams between two surfaces (after the links are set): the partner's
+   side nodes onto the foot points of the owner's, ESG_EINVAL naming the
+   node and the distance when the sides lie on different curves. */
+esg_status esg_seam_project(esg_system_t *S, const esg_shared_t *sh, size_t nsh,
+                            esg_error_t *err);
+
 #endif

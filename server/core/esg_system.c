@@ -153,6 +153,23 @@ static void curve_layout(esg_system_t *S, size_t *ncol)
             S->scol[id] = S->scol[S->owner[id]];
 }
 
+/* Does node id carry the rows of a seam node between two surfaces (its own
+   u, v and the partner's, METHOD §9)? */
+static int on_seam(const esg_system_t *S, size_t id)
+{
+    unsigned c = S->cls[id];
+    if (c < NODE_EDGE)
+        return 0;
+    const esg_link_t *L = &S->link[patch_of(S, id)][c - NODE_EDGE];
+    return L->kind >= 0 && L->seam && L->owner;
+}
+
+/* Four unknowns and four rows (esg_system_blocks). */
+static int four_rows(const esg_system_t *S, size_t id)
+{
+    return on_intersection(S, id) || on_seam(S, id);
+}
+
 /* The node at index (i,j) of patch q, where i may be -1 or I and j -1 or J:
    beyond a floating side, the partner's node one row in. Returns the id, or
    -1 when there is none; *swap says whether the partner's xi and eta are
@@ -268,8 +285,12 @@ static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t n
                 }
                 int si = i == 0 ? ESG_IMIN : i == p->I - 1 ? ESG_IMAX : -1;
                 int sj = j == 0 ? ESG_JMIN : j == p->J - 1 ? ESG_JMAX : -1;
-                int oi = si >= 0 && S->link[q][si].kind != ESG_SHARE_FLOATING;
-                int oj = sj >= 0 && S->link[q][sj].kind != ESG_SHARE_FLOATING;
+                /* a side floating across surfaces stays a side: its nodes
+                   keep to the curve (METHOD §9) */
+                int oi = si >= 0 && (S->link[q][si].kind != ESG_SHARE_FLOATING ||
+                                     S->link[q][si].cross);
+                int oj = sj >= 0 && (S->link[q][sj].kind != ESG_SHARE_FLOATING ||
+                                     S->link[q][sj].cross);
                 /* where a floating periodic side ends on another side the
                    node is held (else the whole ring could turn: METHOD §9);
                    on a patch periodic both ways, its first node */
@@ -304,6 +325,8 @@ static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t n
             const int n = esg_patch_side_nodes(p, s);
             for (int t = 0; t < n; t++) {
                 size_t id = S->nbase[q] + esg_patch_side_node(p, s, t, 0);
+                if (L->kind >= 0 && L->seam)
+                    continue;   /* the partner's side is the curve */
                 if (L->kind >= 0 && L->cross) {
                     const esg_patch_t *b = S->patch[L->q];
                     size_t kb = esg_patch_side_node(b, L->s, L->rev ? n - 1 - t : t, 0);
@@ -312,6 +335,22 @@ static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t n
                     S->x2col[id] = ncol;
                     ncol += 2;
                 }
+            }
+        }
+    }
+    /* seam nodes: the partner's (u, v) are their other two unknowns */
+    for (size_t q = 0; q < S->np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        for (int s = 0; s < 4; s++) {
+            const esg_link_t *L = &S->link[q][s];
+            if (L->kind < 0 || !L->seam || !L->owner)
+                continue;
+            const esg_patch_t *b = S->patch[L->q];
+            const int n = esg_patch_side_nodes(p, s);
+            for (int t = 0; t < n; t++) {
+                size_t id = S->nbase[q] + esg_patch_side_node(p, s, t, 0);
+                size_t kb = esg_patch_side_node(b, L->s, L->rev ? n - 1 - t : t, 0);
+                S->x2col[id] = S->col[S->nbase[L->q] + kb];
             }
         }
     }
@@ -345,6 +384,8 @@ static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t n
                                      "without the other surface's parameters",
                                      S->patch[patch_of(S, id)]->name,
                                      esg_edge_side_name((int)(c - NODE_EDGE)));
+            rows += 2;
+        } else if (on_seam(S, id)) {
             rows += 2;
         }
         if (on_curve(S, id))
@@ -421,26 +462,58 @@ static esg_status check_shared(esg_system_t *S, const esg_shared_t *sh, size_t n
                                  esg_edge_side_name(S->link[E->pa][E->sa].kind >= 0 ? E->sa
                                                                                     : E->sb));
         const int cross = a->surf != b->surf;
-        if (cross && E->kind == ESG_SHARE_FLOATING)
+        /* across surfaces: their mutual intersection (T9: r1 = r2), or a
+           seam whose curve is one side's parameter line (METHOD §9) */
+        const int mutual = cross && a->edge[E->sa].kind == ESG_EDGE_INTERSECT &&
+                           a->edge[E->sa].other == b->surf &&
+                           b->edge[E->sb].kind == ESG_EDGE_INTERSECT &&
+                           b->edge[E->sb].other == a->surf;
+        const int seam = cross && !mutual;
+        int own_a = 1;   /* which side carries the rows */
+        if (seam) {
+            /* the curve: a u or v line (a curve side is not yet a seam's curve) */
+            const esg_edge_kind ka = a->edge[E->sa].kind, kb = b->edge[E->sb].kind;
+            own_a = ka == ESG_EDGE_ULINE || ka == ESG_EDGE_VLINE;
+            if (!own_a && kb != ESG_EDGE_ULINE && kb != ESG_EDGE_VLINE)
+                return esg_error_set(err, ESG_EINVAL,
+                                     "solve: %s: patches on different surfaces share a curve "
+                                     "that one side defines: %s.%s or %s.%s must be a parameter "
+                                     "line, or they must be each other's intersection (%s.%s the "
+                                     "intersection with '%s' and %s.%s with '%s')",
+                                     tag, a->name, esg_edge_side_name(E->sa), b->name,
+                                     esg_edge_side_name(E->sb), a->name,
+                                     esg_edge_side_name(E->sa), esg_surface_name(b->surf),
+                                     b->name, esg_edge_side_name(E->sb),
+                                     esg_surface_name(a->surf));
+        }
+        if (mutual && E->kind == ESG_SHARE_FLOATING)
             return esg_error_set(err, ESG_EINVAL,
-                                 "solve: %s: a floating interface needs both patches on one "
-                                 "surface ('%s' and '%s' differ)",
+                                 "solve: %s: a floating interface along the intersection of two "
+                                 "surfaces ('%s' and '%s') is not supported: make it fixed, or "
+                                 "a seam on a parameter line",
                                  tag, esg_surface_name(a->surf), esg_surface_name(b->surf));
-        if (cross && (a->edge[E->sa].kind != ESG_EDGE_INTERSECT ||
-                      a->edge[E->sa].other != b->surf ||
-                      b->edge[E->sb].kind != ESG_EDGE_INTERSECT ||
-                      b->edge[E->sb].other != a->surf))
-            return esg_error_set(err, ESG_EINVAL,
-                                 "solve: %s: patches on different surfaces share their "
-                                 "intersection curve, so %s.%s must be the intersection with "
-                                 "'%s' and %s.%s the intersection with '%s'",
-                                 tag, a->name, esg_edge_side_name(E->sa),
-                                 esg_surface_name(b->surf), b->name, esg_edge_side_name(E->sb),
-                                 esg_surface_name(a->surf));
         if (a->edge[E->sa].collapsed || b->edge[E->sb].collapsed)
             return esg_error_set(err, ESG_EINVAL,
                                  "solve: %s: a collapsed side (one point) cannot be shared", tag);
-        if (E->kind == ESG_SHARE_FIXED && (a->edge[E->sa].orthogonal || b->edge[E->sb].orthogonal))
+        if (seam && (a->edge[E->sa].orthogonal || b->edge[E->sb].orthogonal)) {
+            /* one row places a seam node: orthogonality on the side that
+               defines the curve, with fixed spacing, or nowhere */
+            const esg_patch_t *o = own_a ? a : b, *x = own_a ? b : a;
+            const int so = own_a ? E->sa : E->sb, sx = own_a ? E->sb : E->sa;
+            if (x->edge[sx].orthogonal)
+                return esg_error_set(err, ESG_EINVAL,
+                                     "solve: %s: orthogonality cannot hold on %s.%s: the seam's "
+                                     "nodes lie on %s.%s's curve, and only that side can ask "
+                                     "for it",
+                                     tag, x->name, esg_edge_side_name(sx), o->name,
+                                     esg_edge_side_name(so));
+            if (E->kind == ESG_SHARE_FLOATING)
+                return esg_error_set(err, ESG_EINVAL,
+                                     "solve: %s: orthogonality cannot hold on a floating seam "
+                                     "(the interior equation places its nodes)",
+                                     tag);
+        } else if (E->kind == ESG_SHARE_FIXED &&
+                   (a->edge[E->sa].orthogonal || b->edge[E->sb].orthogonal))
             return esg_error_set(err, ESG_EINVAL,
                                  "solve: %s: orthogonality cannot be asked of a shared edge",
                                  tag);
@@ -475,8 +548,10 @@ static esg_status check_shared(esg_system_t *S, const esg_shared_t *sh, size_t n
                                      cross ? "corners" : "parameters", d);
         }
         esg_link_t *La = &S->link[E->pa][E->sa], *Lb = &S->link[E->pb][E->sb];
-        *La = (esg_link_t){E->kind, E->pb, E->sb, E->reversed, E->wa, E->wb, cross, 1, periodic};
-        *Lb = (esg_link_t){E->kind, E->pa, E->sa, E->reversed, E->wb, E->wa, cross, 0, periodic};
+        *La = (esg_link_t){E->kind, E->pb,  E->sb,    E->reversed, E->wa,
+                           E->wb,   cross, own_a, periodic,    seam};
+        *Lb = (esg_link_t){E->kind, E->pa,  E->sa,     E->reversed, E->wb,
+                           E->wa,   cross, !own_a, periodic,    seam};
     }
     return ESG_OK;
 }
@@ -489,7 +564,7 @@ static esg_status find_blocks(esg_system_t *S)
     for (int pass = 0; pass < 2; pass++) {
         S->nblk = 0;
         for (size_t id = 0; id < S->nnode; id++) {
-            if (!on_intersection(S, id))
+            if (!four_rows(S, id))
                 continue;
             if (pass) {
                 S->blk[2 * S->nblk] = S->col[id];
@@ -588,6 +663,7 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
         goto fail;
     }
     if (check_shared(S, shared, nshared, err) != ESG_OK ||
+        esg_seam_project(S, shared, nshared, err) != ESG_OK ||
         build_layout(S, shared, nshared, err) != ESG_OK ||
         esg_seam_shifts(S, shared, nshared, err) != ESG_OK)
         goto fail;
@@ -1058,6 +1134,79 @@ static void curve_rows(esg_system_t *S, const esg_patch_t *p, int s, int t, cons
     }
 }
 
+/* Seam rows (METHOD §9) of a node whose (u1,v1) columns are c1 and whose
+   partner on the other surface has (u2,v2) columns c2: the partner is the
+   foot of the node on its surface,
+     (r2 - r1) . r2u = 0,   (r2 - r1) . r2v = 0,
+   rows c2 and c2+1, each scaled by 1 / (h |r2u|) (|r2v|), so that the test
+   is a length. Well posed at any dihedral angle: the Jacobian in (u2,v2) is
+   the partner's first fundamental form where the points meet. */
+static void seam_projection(esg_system_t *S, const double *d1, size_t c1, const double *d2,
+                            size_t c2, double *R, int jac)
+{
+    double g[3];
+    for (int x = 0; x < 3; x++)
+        g[x] = d2[x] - d1[x];
+    for (int w = 0; w < 2; w++) {
+        const double *t2 = d2 + (w ? ESG_RV : ESG_RU);
+        const size_t row = c2 + (size_t)w;
+        R[row] = dot3(g, t2);
+        S->rscale[row] = 1.0 / (S->h * sqrt(dot3(t2, t2)));
+        if (!jac)
+            continue;
+        TRIP(row, c1, -dot3(d1 + ESG_RU, t2));
+        TRIP(row, c1 + 1, -dot3(d1 + ESG_RV, t2));
+        TRIP(row, c2, dot3(d2 + ESG_RU, t2) + dot3(g, d2 + (w ? ESG_RUV : ESG_RUU)));
+        TRIP(row, c2 + 1, dot3(d2 + ESG_RV, t2) + dot3(g, d2 + (w ? ESG_RVV : ESG_RUV)));
+    }
+}
+
+/* A floating seam node's placement row srow (METHOD §9): the interior
+   residual (W.ex, W.ey) of the stencil that reaches into both patches,
+   taken along the curve's unit tangent tv (derivatives dt per u1, v1):
+     R = (tv.ex) (W.ex) + (tv.ey) (W.ey) = tv . P W. */
+static void seam_float_row(esg_system_t *S, const stencil_t *st, size_t srow, const double tv[3],
+                           const double dt[2][3], double *R, int jac)
+{
+    const size_t base = st->col[0], nz0 = S->nz;
+    interior(S, st, R, jac);
+    const double Rx = R[base], Ry = R[base + 1];
+    const double *d = st->D[0], *ru = d + ESG_RU;
+    double n[3], dn[2][3], ex[3], ey[3];
+    normal_and_derivs(d, n, dn);
+    const double rul = sqrt(dot3(ru, ru));
+    for (int x = 0; x < 3; x++)
+        ex[x] = ru[x] / rul;
+    cross3(n, ex, ey);
+    const double cx = dot3(tv, ex), cy = dot3(tv, ey);
+    R[srow] = cx * Rx + cy * Ry;
+    if (!jac)
+        return;
+    for (size_t k = nz0; k < S->nz; k++) {
+        if ((size_t)S->ti[k] == base) {
+            S->ti[k] = (int32_t)srow;
+            S->tx[k] *= cx;
+        } else if ((size_t)S->ti[k] == base + 1) {
+            S->ti[k] = (int32_t)srow;
+            S->tx[k] *= cy;
+        }
+    }
+    for (int v = 0; v < 2; v++) {
+        const double *dru = d + (v ? ESG_RUV : ESG_RUU);
+        double dex[3], dey[3], t1[3], t2[3];
+        const double exdru = dot3(ex, dru);
+        for (int x = 0; x < 3; x++)
+            dex[x] = (dru[x] - ex[x] * exdru) / rul;
+        cross3(dn[v], ex, t1);
+        cross3(n, dex, t2);
+        for (int x = 0; x < 3; x++)
+            dey[x] = t1[x] + t2[x];
+        const double dcx = dot3(dt[v], ex) + dot3(tv, dex);
+        const double dcy = dot3(dt[v], ey) + dot3(tv, dey);
+        TRIP(srow, base + (size_t)v, Rx * dcx + Ry * dcy);
+    }
+}
+
 /* Sliding edge node at position t of side s of patch q (METHOD §3): the
    edge equation -- u - c or v - d, or r1 - r2 = 0 on an intersection,
    whose node then also carries the other surface's (u2,v2) -- and the 1-D
@@ -1184,27 +1333,45 @@ static void edge_node(esg_system_t *S, size_t q, int s, int t, const stencil_t *
         if (jac)
             TRIP(crow, base + (size_t)fixed, 1.0);
     }
-    double Dv[3];
-    for (int x = 0; x < 3; x++)
-        Dv[x] = e->orthogonal ? ri[x] - rk[x] : wp * (rn[x] - rk[x]) - wm * (rk[x] - rp[x]);
-    R[srow] = dot3(tv, Dv);
-    if (!jac)
-        return;
-    for (int v = 0; v < 2; v++) {
-        const int d = v ? ESG_RV : ESG_RU;
-        if (e->orthogonal) {
-            TRIP(srow, st->col[mi] + (size_t)v, dot3(tv, ri + d));
-        } else {
-            TRIP(srow, st->col[mn] + (size_t)v, wp * dot3(tv, rn + d));
-            TRIP(srow, st->col[mp] + (size_t)v, wm * dot3(tv, rp + d));
+    /* a seam between two surfaces: this side's line is the curve, the
+       partner's node its projection (METHOD §9) */
+    const esg_link_t *Ls = &S->link[q][s];
+    const int seam = Ls->kind >= 0 && Ls->seam && Ls->owner;
+    if (seam && Ls->kind == ESG_SHARE_FLOATING) {
+        const size_t crow = srow == base ? base + 1 : base;
+        const double keep = R[crow];
+        seam_float_row(S, st, srow, tv, (const double(*)[3])dt, R, jac);
+        R[crow] = keep;
+        S->rscale[srow] = 1.0 / (S->h * S->h * S->h);
+    } else {
+        double Dv[3];
+        for (int x = 0; x < 3; x++)
+            Dv[x] = e->orthogonal ? ri[x] - rk[x] : wp * (rn[x] - rk[x]) - wm * (rk[x] - rp[x]);
+        R[srow] = dot3(tv, Dv);
+        if (jac) {
+            for (int v = 0; v < 2; v++) {
+                const int d = v ? ESG_RV : ESG_RU;
+                if (e->orthogonal) {
+                    TRIP(srow, st->col[mi] + (size_t)v, dot3(tv, ri + d));
+                } else {
+                    TRIP(srow, st->col[mn] + (size_t)v, wp * dot3(tv, rn + d));
+                    TRIP(srow, st->col[mp] + (size_t)v, wm * dot3(tv, rp + d));
+                }
+            }
+            const double self = e->orthogonal ? -1.0 : -(wp + wm);
+            for (int v = 0; v < nun; v++) {
+                double val = dot3(Dv, dt[v]);
+                if (v < 2)
+                    val += self * dot3(tv, dk + (v ? ESG_RV : ESG_RU));
+                TRIP(srow, cols[v], val);
+            }
         }
     }
-    const double self = e->orthogonal ? -1.0 : -(wp + wm);
-    for (int v = 0; v < nun; v++) {
-        double val = dot3(Dv, dt[v]);
-        if (v < 2)
-            val += self * dot3(tv, dk + (v ? ESG_RV : ESG_RU));
-        TRIP(srow, cols[v], val);
+    if (seam) {
+        const esg_patch_t *b = S->patch[Ls->q];
+        const int n = esg_patch_side_nodes(p, s);
+        const size_t kb = esg_patch_side_node(b, Ls->s, Ls->rev ? n - 1 - t : t, 0);
+        seam_projection(S, dk, base, S->dat[Ls->q] + 18 * kb, S->x2col[st->id[0]], R, jac);
     }
 }
 
@@ -1244,8 +1411,9 @@ esg_status esg_system_eval(esg_system_t *S, double *R, esg_triplets_t *trip, esg
                     S->rscale[row] = S->rscale[row + 1] = 1.0 / h3;
                 } else {
                     const int s = (int)(cls - NODE_EDGE);
-                    edge_node(S, q, s, is_iside(s) ? j : i, &st, R, jac);
+                    /* before: seam rows set their own scales */
                     S->rscale[row] = S->rscale[row + 1] = 1.0 / h;
+                    edge_node(S, q, s, is_iside(s) ? j : i, &st, R, jac);
                     if (p->edge[s].kind == ESG_EDGE_INTERSECT) {
                         size_t c2 = S->x2col[id];
                         S->rscale[c2] = S->rscale[c2 + 1] = 1.0 / h;

@@ -26,6 +26,9 @@ typedef struct {
     int cross;          /* the partner lies on another surface                */
     int owner;          /* this side carries the rows of the shared nodes     */
     int periodic;       /* the partner is this patch's opposite side (O-grid)  */
+    int seam;           /* across surfaces, not their mutual intersection: the */
+                        /* owner's side (a parameter line) is the curve, the   */
+                        /* partner's node its projection (METHOD §9)          */
 } esg_link_t;
 
 struct esg_system {
