@@ -164,12 +164,6 @@ static int on_seam(const esg_system_t *S, size_t id)
     return L->kind >= 0 && L->seam && L->owner;
 }
 
-/* Four unknowns and four rows (esg_system_blocks). */
-static int four_rows(const esg_system_t *S, size_t id)
-{
-    return on_intersection(S, id) || on_seam(S, id);
-}
-
 /* The node at index (i,j) of patch q, where i may be -1 or I and j -1 or J:
    beyond a floating side, the partner's node one row in. Returns the id, or
    -1 when there is none; *swap says whether the partner's xi and eta are
@@ -564,7 +558,9 @@ static esg_status find_blocks(esg_system_t *S)
     for (int pass = 0; pass < 2; pass++) {
         S->nblk = 0;
         for (size_t id = 0; id < S->nnode; id++) {
-            if (!four_rows(S, id))
+            /* seam nodes' rows have their own diagonals: blocking them
+               made GMRES fail on wing-seam */
+            if (!on_intersection(S, id))
                 continue;
             if (pass) {
                 S->blk[2 * S->nblk] = S->col[id];
