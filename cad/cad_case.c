@@ -45,6 +45,8 @@ typedef struct {
 void cad_case_opts_default(cad_case_opts_t *o)
 {
     memset(o, 0, sizeof *o);
+    o->periodic = 1;
+    o->collapsed = 1;
     o->tangent_deg = 2;
     o->corner_deg = 20;
 }
@@ -259,8 +261,8 @@ static int analyse_face(const occt_model_t *m, const cad_case_opts_t *o, fdata_t
             return 0;
         }
         if (sd->collapsed && !o->collapsed) {
-            skip(F, "side %d (%s) is collapsed to a point (a pole); collapsed sides need "
-                 "--collapsed (the solver's seams work)", s + 1, names);
+            skip(F, "side %d (%s) is collapsed to a point (a pole), and --no-collapsed "
+                 "was given", s + 1, names);
             return 0;
         }
     }
@@ -414,11 +416,20 @@ int cad_case_build(const occt_model_t *m, const cad_case_opts_t *o, cJSON **case
                     }
                     j->floating = a == b || j->kink < o->tangent_deg;
                     j->shared = 1;
+                    int pole = 0;
+                    for (int q = 0; q < 4; q++)
+                        pole |= F[a].side[q].collapsed;
                     if (a == b && !o->periodic) {
                         j->shared = 0;
+                        snprintf(j->reason, sizeof j->reason, "a periodic seam: left open "
+                                 "(--no-periodic)");
+                    } else if (a == b && pole) {
+                        /* Seen on fuse.brep's F9 (a sphere cap): with both the
+                           solver stagnates at 1e-2..1e-6; open, it converges. */
+                        j->shared = 0;
                         snprintf(j->reason, sizeof j->reason,
-                                 "a periodic seam: left open (--periodic joins it as an O-grid, "
-                                 "with the seams solver)");
+                                 "a periodic seam on a face with a collapsed side: left open "
+                                 "(the solver does not converge with both)");
                     } else if (a != b && o->joins == CAD_JOINS_NONE) {
                         j->shared = 0;
                         snprintf(j->reason, sizeof j->reason, "--joins none");

@@ -41,10 +41,11 @@ typedef struct {
                            /* tangent seam (default 2)                               */
     double corner_deg;     /* the four corners must turn by more than this (20)    */
     cad_joins joins;
-    int periodic;          /* 1: periodic seams as periodic shared edges (needs    */
-                           /* the seams solver); 0: the seam's two sides stay open */
-    int collapsed;         /* 1: collapsed sides as {"collapsed": true}; 0: faces  */
-                           /* with one are skipped                                   */
+    int periodic;          /* 1 (default): periodic seams as periodic shared edges */
+                           /* (an O-grid), except on a face with a collapsed side; */
+                           /* 0: the seam's two sides stay open                     */
+    int collapsed;         /* 1 (default): collapsed sides as {"collapsed": true}; */
+                           /* 0: faces with one are skipped                          */
     const char *name;      /* the case's name (default from the model's file name) */
 } cad_case_opts_t;
 

@@ -44,11 +44,12 @@ static void usage(FILE *fp)
             "                         (vertices, faces, kink angle), vertices, sewing: JSON\n"
             "  case MODEL [-o CASE.json] [--map FILE] [--faces F1,F3,...]\n"
             "       [--spacing H | --dims IxJ] [--control auto] [--joins intersect|lines|none]\n"
-            "       [--periodic] [--collapsed] [--tangent DEG] [--flip F2,...] [--name NAME]\n"
+            "       [--no-periodic] [--no-collapsed] [--tangent DEG] [--flip F2,...] [--name NAME]\n"
             "                         a case file: one patch per four-sided face, shared\n"
             "                         edges from the B-rep adjacency (stdout without -o);\n"
             "                         the map (skipped faces with reasons, joins) to --map;\n"
-            "                         --flip runs those faces' i index against u\n"
+            "                         --flip runs those faces' i index against u; periodic\n"
+            "                         seams are O-grids and poles collapsed sides unless --no-...\n"
             "  serve MODEL [--server EP] [--as remote|lattice] [--case CASE.json | --faces ...]\n"
             "       [--session ID --token T] [--session-file FILE] [--lattice NUxNV]\n"
             "       [--chunk-rows N] [--transport binary|json] [--exit-after S]\n"
@@ -361,12 +362,12 @@ int main(int argc, char **argv)
             eo.quiet = 1;
             continue;
         }
-        if (!strcmp(a, "--periodic")) {
-            co.periodic = 1;
+        if (!strcmp(a, "--periodic") || !strcmp(a, "--no-periodic")) {
+            co.periodic = a[2] != 'n';
             continue;
         }
-        if (!strcmp(a, "--collapsed")) {
-            co.collapsed = 1;
+        if (!strcmp(a, "--collapsed") || !strcmp(a, "--no-collapsed")) {
+            co.collapsed = a[2] != 'n';
             continue;
         }
         if (a[0] != '-' && !strcmp(cmd, "check") && !dir) {

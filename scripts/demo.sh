@@ -6,7 +6,9 @@
 # more from the Python engine (client/python), write each run's grid files
 # and report into out/demo/, draw a picture of every example's grid into
 # doc/gallery/<case>.png (f+g shading), plus one (u,v) plane and one
-# quality-shaded picture, print a summary table, stop everything.
+# quality-shaded picture, grid OpenCASCADE's wing.brep through esg cad
+# and esg-occt into out/demo/wing-brep/ (doc/gallery/wing-brep.png), print
+# a summary table, stop everything.
 #
 # Exit status: 0 when every run wrote its grid files and every picture was
 # drawn, even if some case did not converge (its row says "no" and the
@@ -85,7 +87,8 @@ ROWS="$RUN/rows"
 
 # solve CASE GEOMETRY [engine args]: one run into out/demo/NAME-GEOMETRY.
 # GEOMETRY: builtin, remote and lattice (bin/esg-engine), python (the
-# Python engine, remote). Adds a row to the table; never exits.
+# Python engine, remote), brep (bin/esg-occt serving $CAD_MODEL, remote).
+# Adds a row to the table; never exits.
 solve() {
     case_file=$1
     geom=$2
@@ -97,8 +100,12 @@ solve() {
     session=""
     case "$geom" in
     builtin) ;;
-    remote | python)
-        if [ "$geom" = python ]; then
+    remote | python | brep)
+        if [ "$geom" = brep ]; then
+            # a CAD model's faces, served live by bin/esg-occt
+            "$BIN/esg-occt" serve "$CAD_MODEL" --server "$EP" --case "$case_file" --quiet \
+                --session-file "$sfile" 2>>"$OUT/engine.log" &
+        elif [ "$geom" = python ]; then
             "$PYTHON" client/python/esg_engine.py "$case_file" --server "$EP" --as remote \
                 --quiet --session-file "$sfile" "$@" 2>>"$OUT/engine.log" &
         else
@@ -179,6 +186,27 @@ if "$PYTHON" -c 'import zmq' 2>/dev/null; then
     solve examples/t2-p1.json python
 else
     echo "demo: note: $PYTHON has no zmq (apt-get install python3-zmq): Python engine skipped" >&2
+fi
+# A CAD model end to end: OpenCASCADE's sample wing.brep (four unsewn
+# B-spline faces), sewn and turned into a case by esg cad, its faces served
+# live by esg-occt, solved, checked against OCCT's surfaces, drawn.
+WING=/usr/share/opencascade/data/occ/wing.brep
+if [ -f "$WING" ]; then
+    if "$BIN/esg" cad "$WING" --dims 41x21 --flip F2,F4 -o "$RUN/wing.json" \
+        --map "$RUN/wing.map.json" 2>"$OUT/cad.log"; then
+        CAD_MODEL=$WING solve "$RUN/wing.json" brep
+        if [ -s "$OUT/wing-brep/report.json" ]; then
+            cp "$RUN/wing.json" "$RUN/wing.map.json" "$OUT/wing-brep/"
+            cp "$OUT/cad.log" "$OUT/wing-brep/cad.log"
+            "$BIN/esg-occt" check "$WING" "$OUT/wing-brep" >"$OUT/wing-brep/check.log" 2>&1 ||
+                failed "wing (brep)" "nodes off the OCCT surfaces (see $OUT/wing-brep/check.log)"
+            picture wing-brep "$OUT/wing-brep" --az -130 --el 35
+        fi
+    else
+        failed "wing (brep)" "esg cad failed (see $OUT/cad.log)"
+    fi
+else
+    echo "demo: note: $WING missing (apt-get install occt-misc): CAD demo skipped" >&2
 fi
 # The thesis compares the parameters before and after; and grid quality.
 [ -f examples/t5.json ] && picture t5-uv "$OUT/t5-builtin" --uv

@@ -287,6 +287,16 @@ static double grid_diff(const char *d1, const char *d2)
     return worst;
 }
 
+static int cgns_1to1(const char *dir);
+
+/* The same for a directory under tmpdir. */
+static int cgns_1to1_in(const char *name)
+{
+    char d[512];
+    tmp_path(d, sizeof d, name);
+    return cgns_1to1(d);
+}
+
 /* 1-to-1 connectivity records in dir/grid.cgns. */
 static int cgns_1to1(const char *dir)
 {
@@ -499,6 +509,86 @@ START_TEST(unserved_face_and_killed_engine)
 }
 END_TEST
 
+/* Grid one face of a model alone; its report (caller frees). */
+static cJSON *grid_face(const char *model, const char *face, const char *dims, const char *tag)
+{
+    char c[512], sf[600], out[600], log[64], p[700];
+    tmp_path(c, sizeof c, tag);
+    snprintf(sf, sizeof sf, "%s.s", c);
+    snprintf(out, sizeof out, "%s.out", c);
+    const char *args[] = {"case", model, "--faces", face, "--dims", dims, "--joins", "none",
+                          "-o", c, NULL};
+    snprintf(log, sizeof log, "%s.cad.log", tag);
+    ck_assert_int_eq(run("esg-occt", args, log, 60), 0);
+    snprintf(log, sizeof log, "%s.serve.log", tag);
+    pid_t e = serve(model, c, sf, "remote", "2x2", log);
+    snprintf(log, sizeof log, "%s.solve.log", tag);
+    ck_assert_int_eq(solve(c, sf, out, log), 0);
+    stop(e);
+    const char *chk[] = {"check", model, out, "--tol", "1e-12", NULL};
+    snprintf(log, sizeof log, "%s.check.log", tag);
+    ck_assert_int_eq(run("esg-occt", chk, log, 60), 0);
+    snprintf(p, sizeof p, "%s/report.json", out);
+    cJSON *r = read_json(p);
+    ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(r, "converged")));
+    const cJSON *b = cJSON_GetObjectItemCaseSensitive(r, "blocks")->child;
+    ck_assert_int_eq((int)num(cJSON_GetObjectItemCaseSensitive(b, "quality"), "folded"), 0);
+    return r;
+}
+
+/* Node (i, j), 1-based, of a report block. */
+static void node(const cJSON *b, int i, int j, double x[3])
+{
+    int I = (int)num(b, "I");
+    const cJSON *xyz = cJSON_GetObjectItemCaseSensitive(b, "xyz");
+    for (int k = 0; k < 3; k++)
+        x[k] = cJSON_GetArrayItem(xyz, 3 * ((i - 1) + I * (j - 1)) + k)->valuedouble;
+}
+
+START_TEST(periodic_and_collapsed)
+{
+    /* screw.step's cylinder F8: its seam joined, an O-grid */
+    cJSON *r = grid_face(DATA "/step/screw.step", "F8", "33x9", "cyl.json");
+    const cJSON *sh = cJSON_GetObjectItemCaseSensitive(r, "shared_edges");
+    ck_assert_int_eq(cJSON_GetArraySize(sh), 1);
+    const cJSON *s0 = sh->child;
+    ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(s0, "a"),
+                                                      "patch")->valuestring, "F8");
+    ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(s0, "b"),
+                                                      "patch")->valuestring, "F8");
+    ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(s0, "kind")->valuestring, "floating");
+    const cJSON *b = cJSON_GetObjectItemCaseSensitive(r, "blocks")->child;
+    int I = (int)num(b, "I"), J = (int)num(b, "J");
+    /* imin and imax are one line of nodes, to the model's own gap: the STEP
+       file stores the seam at u = 6.28318530718, 3.6e-12 short of 2 pi, so
+       on this radius its two sides are 2.07e-12 apart */
+    for (int j = 1; j <= J; j++) {
+        double p[3], q[3];
+        node(b, 1, j, p);
+        node(b, I, j, q);
+        ck_assert_double_lt(fabs(p[0] - q[0]) + fabs(p[1] - q[1]) + fabs(p[2] - q[2]), 3e-12);
+    }
+    cJSON_Delete(r);
+    ck_assert_int_eq(cgns_1to1_in("cyl.json.out"), 2);
+    /* fuse.brep's sphere cap F9: its pole a collapsed side */
+    r = grid_face(DATA "/occ/fuse.brep", "F9", "17x9", "cap.json");
+    b = cJSON_GetObjectItemCaseSensitive(r, "blocks")->child;
+    I = (int)num(b, "I");
+    J = (int)num(b, "J");
+    double p0[3];
+    node(b, 1, J, p0);
+    for (int i = 2; i <= I; i++) { /* jmax is one point */
+        double p[3];
+        node(b, i, J, p);
+        ck_assert_double_lt(fabs(p[0] - p0[0]) + fabs(p[1] - p0[1]) + fabs(p[2] - p0[2]), 1e-12);
+    }
+    double q[3];
+    node(b, 1, 1, q); /* and the grid is not all one point */
+    ck_assert_double_gt(fabs(q[2] - p0[2]) + fabs(q[0] - p0[0]), 1e-3);
+    cJSON_Delete(r);
+}
+END_TEST
+
 static Suite *cad_suite(void)
 {
     Suite *s = suite_create("cad");
@@ -509,6 +599,7 @@ static Suite *cad_suite(void)
     tcase_add_test(t, wing_case_topology);
     tcase_add_test(t, wing_solved_live_and_lattice);
     tcase_add_test(t, step_and_iges);
+    tcase_add_test(t, periodic_and_collapsed);
     tcase_add_test(t, bad_files);
     tcase_add_test(t, unserved_face_and_killed_engine);
     suite_add_tcase(s, t);
