@@ -92,7 +92,7 @@ BENCHES  := $(patsubst bench/%.c,$(BUILD)/bench/%,$(BENCH_SRC))
 
 DEPS_STAMP := $(BUILD)/.deps-ok
 
-.PHONY: FORCE all deps test test-run test-asan test-petsc bench bench-petsc demo clean install
+.PHONY: FORCE all deps test test-run test-asan test-petsc bench bench-petsc bench-cad demo clean install
 all: $(PROGRAMS) $(LIBS_ALL) $(SHLIBS)
 
 deps: $(DEPS_STAMP)
@@ -196,6 +196,12 @@ test-petsc:
 
 bench: $(BENCHES) $(PROGRAMS)
 	@for b in $(BENCHES); do echo "== $$b"; ESG_BIN=$(abspath $(BIN)) $$b || exit 1; done
+
+# OpenCASCADE's wing.brep through the whole chain, live engine against the
+# lattice route, and beside Gmsh's transfinite mesh (bench/bench_cad.sh;
+# installs python3-gmsh on first use). make bench-cad [RUNS=3].
+bench-cad: $(PROGRAMS)
+	ESG_BIN=$(abspath $(BIN)) sh bench/bench_cad.sh $(or $(RUNS),3)
 
 # The PETSc rows of the scaling table (bench/bench_petsc.sh): the PETSc build
 # as for test-petsc, mpirun -n 1 and -n 2, beside the release esgd's direct

@@ -17,7 +17,9 @@ static const char *const slot_name[4] = {"imin", "imax", "jmin", "jmax"};
 
 typedef struct {
     int first, count;    /* wire edges first .. first+count-1 (cyclic)      */
-    int kind;            /* 0: u = value, 1: v = value                      */
+    int kind;            /* 0: u = value, 1: v = value, 2: on its CAD edges' */
+                         /* curves (a chain when several), with pcurves      */
+    int forward;         /* the wire runs along the side from its node 1     */
     double value;
     int collapsed;       /* every edge degenerate: one point in 3-D          */
     int slot;            /* S_IMIN ..                                         */
@@ -54,7 +56,7 @@ void cad_case_opts_default(cad_case_opts_t *o)
 void cad_served_domain(const occt_face_info_t *fi, double dom[4])
 {
     double du = fi->dom[1] - fi->dom[0], dv = fi->dom[3] - fi->dom[2];
-    double eu = fi->uperiodic ? 0 : CAD_EXTEND * du, ev = fi->vperiodic ? 0 : CAD_EXTEND * dv;
+    double eu = CAD_EXTEND * du, ev = CAD_EXTEND * dv;
     dom[0] = fi->dom[0] - eu;
     dom[1] = fi->dom[1] + eu;
     dom[2] = fi->dom[2] - ev;
@@ -169,6 +171,14 @@ static double snap(double v, double lo, double hi)
     return v;
 }
 
+/* Nodes 0 and n-1 of a slot: corner indices into F->xyz. */
+static void slot_ends(int slot, int *c0, int *c1)
+{
+    static const int ends[4][2] = {{0, 2}, {1, 3}, {0, 1}, {2, 3}};
+    *c0 = ends[slot][0];
+    *c1 = ends[slot][1];
+}
+
 /* Analyse one face: corners, sides, slots. Sets F->ok or F->reason. */
 static int analyse_face(const occt_model_t *m, const cad_case_opts_t *o, fdata_t *F, char *err)
 {
@@ -256,9 +266,11 @@ static int analyse_face(const occt_model_t *m, const cad_case_opts_t *o, fdata_t
             sd->kind = 1;
             sd->value = snap(v0, dom[2], dom[3]);
         } else {
-            skip(F, "side %d (%s) is not a parameter line of its surface (a trimmed face: "
-                 "sides on curves are not supported yet)", s + 1, names);
-            return 0;
+            sd->kind = 2;
+            if (sd->collapsed) {
+                skip(F, "side %d (%s) is collapsed but not a parameter line", s + 1, names);
+                return 0;
+            }
         }
         if (sd->collapsed && !o->collapsed) {
             skip(F, "side %d (%s) is collapsed to a point (a pole), and --no-collapsed "
@@ -266,45 +278,81 @@ static int analyse_face(const occt_model_t *m, const cad_case_opts_t *o, fdata_t
             return 0;
         }
     }
-    if (F->side[0].kind != F->side[2].kind || F->side[1].kind != F->side[3].kind ||
-        F->side[0].kind == F->side[1].kind) {
-        skip(F, "its four sides are not two u lines facing two v lines");
+    /* Slots in the wire's order: counter-clockwise in served (u, v) a patch
+       runs jmin, imax, jmax, imin; clockwise jmin, imin, jmax, imax. Of the
+       four rotations take one that puts u lines on imin/imax and v lines on
+       jmin/jmax, preferring imin below imax (and jmin below jmax) in value. */
+    double area = 0;
+    for (size_t k = 0; k < F->nw; k++)
+        for (int i = 0; i + 1 < NSAMP; i++)
+            area += S[k][2 * i] * S[k][2 * i + 3] - S[k][2 * i + 2] * S[k][2 * i + 1];
+    static const int ccw[4] = {S_JMIN, S_IMAX, S_JMAX, S_IMIN}, cw[4] = {S_JMIN, S_IMIN, S_JMAX, S_IMAX};
+    const int *seq = area > 0 ? ccw : cw;
+    int best = -1, best_score = -1;
+    for (int shift = 0; shift < 4; shift++) {
+        int score = 0, ok = 1;
+        for (int q = 0; q < 4 && ok; q++) {
+            const side_t *sd = &F->side[q], *op = &F->side[(q + 2) % 4];
+            int slot = seq[(q + shift) % 4];
+            int islot = slot <= S_IMAX;
+            if (sd->kind != 2 && sd->kind != (islot ? 0 : 1))
+                ok = 0;
+            else if (sd->kind != 2 && op->kind == sd->kind)
+                score += (sd->value < op->value) == (slot == S_IMIN || slot == S_JMIN);
+        }
+        if (ok && score > best_score) {
+            best = shift;
+            best_score = score;
+        }
+    }
+    if (best < 0) {
+        skip(F, "its parameter-line sides do not face each other (u lines facing v lines)");
         return 0;
     }
-    for (int s = 0; s < 4; s++) {
-        side_t *sd = &F->side[s], *op = &F->side[(s + 2) % 4];
-        if (sd->value == op->value) {
+    int flip = 0;
+    for (size_t q = 0; q < o->nflip; q++)
+        flip |= o->flip[q] == F->face;
+    for (int q = 0; q < 4; q++) {
+        side_t *sd = &F->side[q], *op = &F->side[(q + 2) % 4];
+        int slot = seq[(q + best) % 4];
+        if (flip && slot <= S_IMAX)
+            slot = slot == S_IMIN ? S_IMAX : S_IMIN;
+        if (sd->kind != 2 && op->kind == sd->kind && sd->value == op->value) {
             skip(F, "two opposite sides lie on the same %c = %.17g line", sd->kind ? 'v' : 'u',
                  sd->value);
             return 0;
         }
-        int flip = 0;
-        for (size_t q = 0; q < o->nflip; q++)
-            flip |= o->flip[q] == F->face;
-        sd->slot = sd->kind == 0 ? ((sd->value < op->value) != flip ? S_IMIN : S_IMAX)
-                                 : (sd->value < op->value ? S_JMIN : S_JMAX);
-        F->by_slot[sd->slot] = s;
+        sd->slot = slot;
+        F->by_slot[slot] = q;
     }
-    double ui = F->side[F->by_slot[S_IMIN]].value, ua = F->side[F->by_slot[S_IMAX]].value;
-    double vi = F->side[F->by_slot[S_JMIN]].value, va = F->side[F->by_slot[S_JMAX]].value;
-    const double cuv[4][2] = {{ui, vi}, {ua, vi}, {ui, va}, {ua, va}};
-    for (int c = 0; c < 4; c++) {
-        double out[18];
-        F->uv[c][0] = cuv[c][0];
-        F->uv[c][1] = cuv[c][1];
-        if (occt_face_eval(m, F->face, 1, cuv[c], out, err))
+    /* Patch corners: where side q-1 ends and side q begins. */
+    int junction[4];
+    for (int q = 0; q < 4; q++) {
+        int a = F->side[(q + 3) % 4].slot, b = F->side[q].slot;
+        int is = a <= S_IMAX ? a : b, js = a <= S_IMAX ? b : a;
+        int c = (is == S_IMAX) + 2 * (js == S_JMAX);
+        junction[q] = c;
+        double uv[2] = {S[F->side[q].first][0], S[F->side[q].first][1]}, out[18];
+        /* on parameter lines, the lines' own values */
+        for (int t = 0; t < 2; t++) {
+            const side_t *sd = &F->side[t ? q : (q + 3) % 4];
+            if (sd->kind == 0)
+                uv[0] = sd->value;
+            else if (sd->kind == 1)
+                uv[1] = sd->value;
+        }
+        F->uv[c][0] = uv[0];
+        F->uv[c][1] = uv[1];
+        if (occt_face_eval(m, F->face, 1, uv, out, err))
             return -1;
         memcpy(F->xyz[c], out, 3 * sizeof(double));
     }
+    for (int q = 0; q < 4; q++) {
+        int c0, c1;
+        slot_ends(F->side[q].slot, &c0, &c1);
+        F->side[q].forward = junction[q] == c0;
+    }
     return 0;
-}
-
-/* Nodes 0 and n-1 of a slot: corner indices into F->xyz. */
-static void slot_ends(int slot, int *c0, int *c1)
-{
-    static const int ends[4][2] = {{0, 2}, {1, 3}, {0, 1}, {2, 3}};
-    *c0 = ends[slot][0];
-    *c1 = ends[slot][1];
 }
 
 static int same_edges(const fdata_t *A, const side_t *a, const fdata_t *B, const side_t *b)
@@ -341,6 +389,84 @@ static int find(int *par, int x)
     while (par[x] != x)
         x = par[x] = par[par[x]];
     return x;
+}
+
+#define NCURVE 65   /* lattice points per CAD edge curve and pcurve */
+
+/* A lattice curve object of n points of 9 numbers. */
+static cJSON *lattice_curve(const char *name, const double *t, const double *pts, size_t n)
+{
+    cJSON *c = cJSON_CreateObject();
+    cJSON_AddStringToObject(c, "name", name);
+    cJSON_AddStringToObject(c, "kind", "lattice");
+    cJSON_AddItemToObject(c, "t", esg_json_array(t, n));
+    cJSON *p = cJSON_AddArrayToObject(c, "points");
+    for (size_t i = 0; i < n; i++)
+        cJSON_AddItemToArray(p, esg_json_array(pts + 9 * i, 9));
+    return c;
+}
+
+/* A curve side: for each of its CAD edges, the face's own boundary
+   curve r(u(t), v(t)) (its pcurve on its surface: on the surface by
+   construction, even where a file's 3-D curve strays from it by the edge's
+   tolerance) as a lattice F<face>_E<id>_<k> of c, c', c'' by the chain
+   rule, and the pcurve F<face>_E<id>_<k>_uv ((u, v, 0) and derivatives),
+   chained in the order of the side's nodes. */
+static int add_curve_side(const occt_model_t *m, const fdata_t *F, const side_t *sd,
+                          cJSON *curves, cJSON *e, char *err)
+{
+    cJSON *cn = cJSON_CreateArray(), *pn = cJSON_CreateArray();
+    for (int q = 0; q < sd->count; q++) {
+        int qq = sd->forward ? q : sd->count - 1 - q;
+        size_t k = (size_t)(sd->first + qq) % F->nw;
+        const occt_wire_edge_t *w = &F->w[k];
+        double t[NCURVE], p6[6 * NCURVE], p9[9 * NCURVE], c9[9 * NCURVE];
+        double uv[2 * NCURVE], r[18 * NCURVE];
+        for (int i = 0; i < NCURVE; i++)
+            t[i] = i + 1 == NCURVE ? w->t1 : w->t0 + (w->t1 - w->t0) * i / (NCURVE - 1.0);
+        if (occt_wire_pcurve_eval(m, F->face, k, NCURVE, t, p6, err))
+            goto fail;
+        for (int i = 0; i < NCURVE; i++) {
+            uv[2 * i] = p6[6 * i];
+            uv[2 * i + 1] = p6[6 * i + 1];
+        }
+        if (occt_face_eval(m, F->face, NCURVE, uv, r, err))
+            goto fail;
+        for (int i = 0; i < NCURVE; i++) {
+            const double *o = r + 18 * i, *d = p6 + 6 * i;
+            double u1 = d[2], v1 = d[3], u2 = d[4], v2 = d[5];
+            for (int x = 0; x < 3; x++) {
+                c9[9 * i + x] = o[x];
+                c9[9 * i + 3 + x] = o[3 + x] * u1 + o[6 + x] * v1;
+                c9[9 * i + 6 + x] = o[9 + x] * u1 * u1 + 2 * o[12 + x] * u1 * v1 +
+                                    o[15 + x] * v1 * v1 + o[3 + x] * u2 + o[6 + x] * v2;
+                p9[9 * i + 3 * x] = d[2 * x];
+                p9[9 * i + 3 * x + 1] = d[2 * x + 1];
+                p9[9 * i + 3 * x + 2] = 0;
+            }
+        }
+        char name[48], pname[56];
+        snprintf(name, sizeof name, "F%d_E%d_%zu", F->face, w->edge, k);
+        snprintf(pname, sizeof pname, "%s_uv", name);
+        cJSON_AddItemToArray(curves, lattice_curve(name, t, c9, NCURVE));
+        cJSON_AddItemToArray(curves, lattice_curve(pname, t, p9, NCURVE));
+        cJSON_AddItemToArray(cn, cJSON_CreateString(name));
+        cJSON_AddItemToArray(pn, cJSON_CreateString(pname));
+    }
+    if (sd->count == 1) {
+        cJSON_AddItemToObject(e, "curve", cJSON_Duplicate(cn->child, 1));
+        cJSON_AddItemToObject(e, "pcurve", cJSON_Duplicate(pn->child, 1));
+        cJSON_Delete(cn);
+        cJSON_Delete(pn);
+    } else {
+        cJSON_AddItemToObject(e, "curve", cn);
+        cJSON_AddItemToObject(e, "pcurve", pn);
+    }
+    return 0;
+fail:
+    cJSON_Delete(cn);
+    cJSON_Delete(pn);
+    return -1;
 }
 
 int cad_case_build(const occt_model_t *m, const cad_case_opts_t *o, cJSON **case_out,
@@ -505,6 +631,7 @@ int cad_case_build(const occt_model_t *m, const cad_case_opts_t *o, cJSON **case
     cJSON *surfs = cJSON_AddArrayToObject(cs, "surfaces");
     cJSON *patches = cJSON_AddArrayToObject(cs, "patches");
     cJSON *shared = cJSON_AddArrayToObject(cs, "shared_edges");
+    cJSON *curves = cJSON_CreateArray();
     char fname[16];
     for (size_t k = 0; k < nsel; k++) {
         if (!F[k].ok)
@@ -535,6 +662,9 @@ int cad_case_build(const occt_model_t *m, const cad_case_opts_t *o, cJSON **case
                         snprintf(other, sizeof other, "F%d", F[q].face);
                 cJSON_AddStringToObject(e, "intersect", other);
                 any_intersect = 1;
+            } else if (sd->kind == 2) {
+                if (add_curve_side(m, &F[k], sd, curves, e, err))
+                    goto done;
             } else {
                 cJSON_AddItemToObject(e, sd->kind ? "v" : "u", esg_json_number(sd->value));
                 if (sd->collapsed)
@@ -575,6 +705,11 @@ int cad_case_build(const occt_model_t *m, const cad_case_opts_t *o, cJSON **case
         cJSON_AddStringToObject(e, "kind", J[q].floating ? "floating" : "fixed");
         cJSON_AddItemToArray(shared, e);
     }
+    if (cJSON_GetArraySize(curves) > 0)
+        cJSON_AddItemToObject(cs, "curves", curves);
+    else
+        cJSON_Delete(curves);
+    curves = NULL;
     cJSON_AddObjectToObject(cs, "solver");
 
     /* The map. */
@@ -619,8 +754,9 @@ int cad_case_build(const occt_model_t *m, const cad_case_opts_t *o, cJSON **case
                 snprintf(en, sizeof en, "E%d", F[k].w[(size_t)(sd->first + q) % F[k].nw].edge);
                 cJSON_AddItemToArray(el, cJSON_CreateString(en));
             }
-            cJSON_AddStringToObject(so, "line", sd->kind ? "v" : "u");
-            esg_json_add_number(so, "value", sd->value);
+            cJSON_AddStringToObject(so, "line", sd->kind == 2 ? "curve" : sd->kind ? "v" : "u");
+            if (sd->kind != 2)
+                esg_json_add_number(so, "value", sd->value);
             esg_json_add_number(so, "length", sd->len);
             if (sd->collapsed)
                 cJSON_AddBoolToObject(so, "collapsed", 1);

@@ -53,9 +53,8 @@ void cad_case_opts_default(cad_case_opts_t *o);
 
 /* The domain a face's surface is served on (the case's surface domains and
    esg-occt serve agree through this): the face's (u, v) bounds widened by
-   CAD_EXTEND of their extent on each side in every direction the surface
-   is not periodic in, so that corner solves and intersection tracing may
-   step a little past a face's edge (OCCT evaluates its surfaces beyond the
+   CAD_EXTEND of their extent on each side, so that corner solves, point
+   inversions and intersection tracing may step a little past a face's edge (OCCT evaluates its surfaces beyond the
    face: B-splines by their end spans' polynomials). The patches' edges are
    the face's own bounds. */
 #define CAD_EXTEND 0.05
