@@ -3,6 +3,7 @@
    get (a solved grid as JSON) and export (grid files into the daemon's
    --export-dir). */
 #include "esg_cgns.h"
+#include "esg_file.h"
 #include "esg_json.h"
 #include "esg_writer.h"
 #include "lib/esg_client.h"
@@ -15,7 +16,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
 #include <unistd.h>
 
 /* Under LeakSanitizer: fontconfig (loaded by cairo's text, for pictures)
@@ -89,44 +89,6 @@ static void print_json(const cJSON *x)
     free(t);
 }
 
-static int make_dirs(const char *dir)
-{
-    char p[PATH_MAX];
-    if (snprintf(p, sizeof p, "%s", dir) >= (int)sizeof p) {
-        errno = ENAMETOOLONG;
-        return -1;
-    }
-    size_t n = strlen(p);
-    for (size_t k = 1; k <= n; k++) {
-        if (p[k] != '/' && p[k] != '\0')
-            continue;
-        char c = p[k];
-        p[k] = '\0';
-        if (mkdir(p, 0777) != 0 && errno != EEXIST)
-            return -1;
-        p[k] = c;
-    }
-    struct stat sb;
-    if (stat(dir, &sb) != 0)
-        return -1;
-    if (!S_ISDIR(sb.st_mode)) {
-        errno = ENOTDIR;
-        return -1;
-    }
-    return 0;
-}
-
-static int write_text(const char *path, const char *text)
-{
-    FILE *fp = fopen(path, "wb");
-    if (!fp)
-        return -1;
-    size_t n = strlen(text);
-    int bad = fwrite(text, 1, n, fp) != n || fputc('\n', fp) == EOF;
-    bad |= fclose(fp) != 0;
-    return bad ? -1 : 0;
-}
-
 /* Join the session of a session file, or open a new one. *opened says
    which. */
 static int bind_session(esg_client_t *cl, const args_t *a, int *opened, char *sid, char *tok,
@@ -137,17 +99,17 @@ static int bind_session(esg_client_t *cl, const args_t *a, int *opened, char *si
     cJSON *p = NULL;
     *opened = !a->session_file;
     if (a->session_file) {
-        FILE *fp = fopen(a->session_file, "rb");
-        char buf[1024];
-        size_t len = fp ? fread(buf, 1, sizeof buf, fp) : 0;
-        if (fp)
-            fclose(fp);
+        char *buf = NULL;
+        size_t len = 0;
         esg_error_t e = {0};
-        cJSON *sf = len ? esg_json_parse(buf, len, &e) : NULL;
+        cJSON *sf = esg_file_read(a->session_file, 4096, &buf, &len, &e) == ESG_OK
+                        ? esg_json_parse(buf, len, &e)
+                        : NULL;
+        free(buf);
         const char *id = esg_client_str(sf, "session"), *t = esg_client_str(sf, "token");
         if (!id || !t) {
             fprintf(stderr, PROG ": --session-file %s: not a session file (%s)\n",
-                    a->session_file, fp ? e.msg : strerror(errno));
+                    a->session_file, e.msg[0] ? e.msg : "no session and token");
             cJSON_Delete(sf);
             return 1;
         }
@@ -164,20 +126,6 @@ static int bind_session(esg_client_t *cl, const args_t *a, int *opened, char *si
     snprintf(tok, n, "%s", esg_client_str(rep.result, "token"));
     esg_msg_clear(&rep);
     return 0;
-}
-
-static int write_session_file(const char *path, const char *id, const char *token,
-                              const char *server)
-{
-    cJSON *o = cJSON_CreateObject();
-    cJSON_AddStringToObject(o, "session", id);
-    cJSON_AddStringToObject(o, "token", token);
-    cJSON_AddStringToObject(o, "server", server);
-    char *text = esg_json_print(o);
-    cJSON_Delete(o);
-    int rc = text ? write_text(path, text) : -1;
-    free(text);
-    return rc;
 }
 
 /* ---- progress ---- */
@@ -338,9 +286,8 @@ static int cmd_solve(esg_client_t *cl, const args_t *a)
         fprintf(stderr, PROG ": %s: %s\n", a->case_path, e.msg);
         return 1;
     }
-    if (make_dirs(a->out) != 0) {
-        fprintf(stderr, PROG ": --out %s: cannot create the directory: %s\n", a->out,
-                strerror(errno));
+    if (esg_file_mkdirs(a->out, &e) != ESG_OK) {
+        fprintf(stderr, PROG ": --out %s: cannot create the directory: %s\n", a->out, e.msg);
         goto done;
     }
     if (bind_session(cl, a, &opened, sid, tok, sizeof sid))
@@ -385,8 +332,8 @@ static int cmd_solve(esg_client_t *cl, const args_t *a)
     esg_msg_clear(&rep);
     char *text = report ? esg_json_print(report) : NULL;
     snprintf(path, sizeof path, "%s/report.json", a->out);
-    if (!text || write_text(path, text)) {
-        fprintf(stderr, PROG ": %s: cannot write: %s\n", path, strerror(errno));
+    if (!text || esg_file_write_text(path, text, &e) != ESG_OK) {
+        fprintf(stderr, PROG ": %s: cannot write: %s\n", path, text ? e.msg : "out of memory");
         free(text);
         goto done;
     }
@@ -405,17 +352,9 @@ static int cmd_solve(esg_client_t *cl, const args_t *a)
         goto done;
     }
     /* grid.cgns, connectivity from the case's shared edges (as esgd run) */
-    esg_cgns_conn_t *conn = calloc(c->nshared ? c->nshared : 1, sizeof *conn);
-    for (size_t k = 0; conn && k < c->nshared; k++)
-        conn[k] = (esg_cgns_conn_t){c->shared[k].pa, c->shared[k].sa, c->shared[k].pb,
-                                    c->shared[k].sb, c->shared[k].reversed};
     snprintf(path, sizeof path, "%s/grid.cgns", a->out);
-    if (!conn)
-        snprintf(e.msg, sizeof e.msg, "out of memory");
-    int cgns_bad = !conn || esg_cgns_write(path, (const esg_patch_t *const *)c->patch, c->npatch,
-                                           conn, c->nshared, &e) != ESG_OK;
-    free(conn);
-    if (cgns_bad) {
+    if (esg_cgns_write_shared(path, (const esg_patch_t *const *)c->patch, c->npatch, c->shared,
+                              c->nshared, &e) != ESG_OK) {
         fprintf(stderr, PROG ": writing the grids: %s\n", e.msg);
         goto done;
     }
@@ -438,9 +377,10 @@ static int cmd_solve(esg_client_t *cl, const args_t *a)
 done:
     if (opened && sid[0]) {
         if (a->keep_session) {
-            if (write_session_file(a->keep_session, sid, tok, a->server)) {
-                fprintf(stderr, PROG ": --keep-session %s: %s\n", a->keep_session,
-                        strerror(errno));
+            esg_error_t we = {0};
+            if (esg_client_session_file_write(a->keep_session, sid, tok, a->server, &we) !=
+                ESG_OK) {
+                fprintf(stderr, PROG ": --keep-session %s: %s\n", a->keep_session, we.msg);
                 rc = 1;
             }
         } else if (esg_client_call(cl, "session.close", NULL, a->timeout, &rep, &f) == 0) {

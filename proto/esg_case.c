@@ -5,6 +5,7 @@
 #include "esg_case.h"
 
 #include "esg_builtin.h"
+#include "esg_file.h"
 #include "esg_json.h"
 
 #include <errno.h>
@@ -24,9 +25,6 @@
 #ifndef ESG_CASE_OBJECTS_MAX
 #define ESG_CASE_OBJECTS_MAX 1024L        /* surfaces, patches, shared edges     */
 #endif
-#ifndef ESG_CASE_FILE_MAX
-#define ESG_CASE_FILE_MAX (64L << 20)     /* bytes of a case file                */
-#endif
 
 /* Defaults of an "auto" control object (METHOD §8, T3 and T5). */
 #define AUTO_C_DEFAULT 0.2
@@ -41,11 +39,13 @@ static esg_status oom(esg_error_t *err, const char *path)
     return esg_error_set(err, ESG_ENOMEM, "%s: out of memory", path && path[0] ? path : "case");
 }
 
-/* Names end up in file names (grid_<patch>.vts): a conservative alphabet. */
-static esg_status check_name(const char *s, const char *field, esg_error_t *err)
+esg_status esg_name_check(const char *s, const char *field, esg_error_t *err)
 {
-    if (!s[0])
+    if (!s || !s[0])
         return esg_error_set(err, ESG_EINVAL, "%s: must not be empty", field);
+    size_t n = strlen(s);
+    if (n > ESG_NAME_MAX)
+        return esg_error_set(err, ESG_EINVAL, "%s: longer than %d bytes", field, ESG_NAME_MAX);
     if (s[0] == '.' || s[0] == '-')
         return esg_error_set(err, ESG_EINVAL, "%s: '%s' must not start with '%c'", field, s,
                              s[0]);
@@ -54,23 +54,23 @@ static esg_status check_name(const char *s, const char *field, esg_error_t *err)
                  *c == '_' || *c == '-' || *c == '.';
         if (!ok)
             return esg_error_set(err, ESG_EINVAL,
-                                 "%s: '%s' may hold only letters, digits, '_', '-' and '.'",
-                                 field, s);
+                                 "%s: '%.*s' may hold only letters, digits, '_', '-' and '.'",
+                                 field, ESG_NAME_MAX, s);
     }
     return ESG_OK;
 }
 
-/* A name field: required string of 1..ESG_NAME_MAX safe bytes. */
+/* A name field: a required string that passes esg_name_check. */
 static esg_status get_name(const cJSON *obj, const char *key, const char *path,
                            const char **out, esg_error_t *err)
 {
-    esg_status st = esg_json_get_string(obj, key, path, 1, ESG_NAME_MAX, out, err);
+    esg_status st = esg_json_get_string(obj, key, path, 1, 4 * ESG_NAME_MAX, out, err);
     if (st != ESG_OK)
         return st;
     char field[PATH_MAX_LEN + 16];
     snprintf(field, sizeof field, "%s%s%s", path && path[0] ? path : "", path && path[0] ? "." : "",
              key);
-    return check_name(*out, field, err);
+    return esg_name_check(*out, field, err);
 }
 
 static const char *kind_of(const cJSON *x)
@@ -524,8 +524,7 @@ static esg_status decode_edge(const cJSON *obj, const char *path, const double d
     }
     if (has_x) {
         const char *on = NULL;
-        if ((st = esg_json_get_string(obj, "intersect", path, 1, ESG_NAME_MAX, &on, err)) !=
-            ESG_OK)
+        if ((st = get_name(obj, "intersect", path, &on, err)) != ESG_OK)
             return st;
         const esg_surface_t *other = lk->fn(lk->ctx, on);
         if (!other)
@@ -805,7 +804,7 @@ esg_status esg_patch_from_json_curves(const cJSON *obj, const char *path,
         return st;
     const char *name = NULL, *sname = NULL;
     if ((st = get_name(obj, "name", path, &name, err)) != ESG_OK ||
-        (st = esg_json_get_string(obj, "surface", path, 1, ESG_NAME_MAX, &sname, err)) != ESG_OK)
+        (st = get_name(obj, "surface", path, &sname, err)) != ESG_OK)
         return st;
     const esg_surface_t *surf = lookup(lookup_ctx, sname);
     if (!surf)
@@ -983,7 +982,7 @@ static esg_status decode_edge_ref(const cJSON *obj, const char *path, const esg_
     if (st != ESG_OK)
         return st;
     const char *pn = NULL, *en = NULL;
-    if ((st = esg_json_get_string(obj, "patch", path, 1, ESG_NAME_MAX, &pn, err)) != ESG_OK ||
+    if ((st = get_name(obj, "patch", path, &pn, err)) != ESG_OK ||
         (st = esg_json_get_string(obj, "edge", path, 1, 8, &en, err)) != ESG_OK)
         return st;
     *pi = -1;
@@ -1240,63 +1239,34 @@ fail:
     return st;
 }
 
-esg_status esg_case_load(const char *path, esg_case_t **out, esg_error_t *err)
+esg_status esg_case_read(const char *path, cJSON **root, esg_case_t **out, esg_error_t *err)
 {
-    if (!out)
+    if (!out || !root)
         return esg_error_set(err, ESG_EINVAL, "case: no output pointer");
     *out = NULL;
-    FILE *fp = fopen(path, "rb");
-    if (!fp)
-        return esg_error_set(err, ESG_EIO, "cannot open: %s", strerror(errno));
-    size_t cap = 1 << 16, len = 0;
-    char *buf = malloc(cap);
-    esg_status st = ESG_OK;
-    if (!buf) {
-        st = oom(err, "case file");
-        goto done;
-    }
-    for (;;) {
-        if (len == cap) {
-            if (cap > (size_t)ESG_CASE_FILE_MAX) {
-                st = esg_error_set(err, ESG_ELIMIT, "file is larger than %ld bytes",
-                                   (long)ESG_CASE_FILE_MAX);
-                goto done;
-            }
-            char *nb = realloc(buf, cap * 2);
-            if (!nb) {
-                st = oom(err, "case file");
-                goto done;
-            }
-            buf = nb;
-            cap *= 2;
-        }
-        size_t got = fread(buf + len, 1, cap - len, fp);
-        len += got;
-        if (got == 0) {
-            if (ferror(fp)) {
-                st = esg_error_set(err, ESG_EIO, "cannot read: %s", strerror(errno));
-                goto done;
-            }
-            break;
-        }
-    }
-    if (len > (size_t)ESG_CASE_FILE_MAX) {
-        st = esg_error_set(err, ESG_ELIMIT, "file is larger than %ld bytes",
-                           (long)ESG_CASE_FILE_MAX);
-        goto done;
-    }
-    cJSON *root = esg_json_parse(buf, len, err);
-    if (!root) {
-        st = err ? err->status : ESG_EINVAL;
-        goto done;
-    }
+    *root = NULL;
+    char *buf = NULL;
+    size_t len = 0;
+    esg_status st = esg_file_read(path, ESG_CASE_FILE_MAX, &buf, &len, err);
+    if (st != ESG_OK)
+        return st;
+    *root = esg_json_parse(buf, len, err);
     free(buf);
-    buf = NULL;
-    st = esg_case_from_json(root, out, err);
+    if (!*root)
+        return err && err->status ? err->status : ESG_EINVAL;
+    st = esg_case_from_json(*root, out, err);
+    if (st != ESG_OK) {
+        cJSON_Delete(*root);
+        *root = NULL;
+    }
+    return st;
+}
+
+esg_status esg_case_load(const char *path, esg_case_t **out, esg_error_t *err)
+{
+    cJSON *root = NULL;
+    esg_status st = esg_case_read(path, &root, out, err);
     cJSON_Delete(root);
-done:
-    free(buf);
-    fclose(fp);
     return st;
 }
 

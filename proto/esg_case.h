@@ -11,6 +11,13 @@
 
 #define ESG_NAME_MAX 63   /* longest object name, bytes */
 
+/* The one rule for the names of surfaces, patches and cases, at every
+   entry point (case files, the daemon's definitions and lookups, its state
+   directory): 1..ESG_NAME_MAX bytes of [A-Za-z0-9_.-], not starting with
+   '.' or '-' (names become file names, grid_<patch>.vts, and must not read
+   as options). ESG_OK, or ESG_EINVAL with err naming `field`. */
+esg_status esg_name_check(const char *s, const char *field, esg_error_t *err);
+
 /* Resolves a surface name to a surface (the case's own list, or a daemon
    session's); returns NULL when there is none. */
 typedef const esg_surface_t *(*esg_surface_lookup_fn)(void *ctx, const char *name);
@@ -71,10 +78,16 @@ typedef struct {
     esg_solve_opts_t opt;          /* solver options                         */
 } esg_case_t;
 
-/* Decode a whole case from parsed JSON / from a file (size-capped, strict
-   parse). Caller owns *out (esg_case_destroy). */
+#define ESG_CASE_FILE_MAX ((size_t)64 << 20)   /* bytes of a case file (PROTOCOL.md) */
+
+/* Decode a whole case from parsed JSON / from a file (at most
+   ESG_CASE_FILE_MAX bytes, strict parse). Caller owns *out
+   (esg_case_destroy). esg_case_read also hands back the parsed JSON in
+   *root (caller frees with cJSON_Delete; NULL on failure), which a client
+   sends to a daemon as it is. Errors name the field. */
 esg_status esg_case_from_json(const cJSON *root, esg_case_t **out, esg_error_t *err);
 esg_status esg_case_load(const char *path, esg_case_t **out, esg_error_t *err);
+esg_status esg_case_read(const char *path, cJSON **root, esg_case_t **out, esg_error_t *err);
 void esg_case_destroy(esg_case_t **self_p);
 
 #endif

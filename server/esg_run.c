@@ -8,16 +8,14 @@
 #include "esg_case.h"
 #include "esg_report.h"
 #include "esg_cgns.h"
+#include "esg_file.h"
 #include "esg_json.h"
 #include "esg_linsolve.h"
 #include "esg_writer.h"
 
-#include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
-#include <sys/types.h>
 
 #define PROG "esgd run"
 
@@ -38,36 +36,6 @@ static void usage(FILE *fp)
             "  usage error.\n");
 }
 
-/* mkdir -p: every missing component of `dir`. */
-static int make_dirs(const char *dir)
-{
-    size_t n = strlen(dir);
-    char *p = malloc(n + 1);
-    if (!p)
-        return -1;
-    memcpy(p, dir, n + 1);
-    for (size_t k = 1; k <= n; k++) {
-        if (p[k] != '/' && p[k] != '\0')
-            continue;
-        char c = p[k];
-        p[k] = '\0';
-        if (mkdir(p, 0777) != 0 && errno != EEXIST) {
-            free(p);
-            return -1;
-        }
-        p[k] = c;
-    }
-    free(p);
-    struct stat sb;
-    if (stat(dir, &sb) != 0)
-        return -1;
-    if (!S_ISDIR(sb.st_mode)) {
-        errno = ENOTDIR;
-        return -1;
-    }
-    return 0;
-}
-
 /* One line per Newton iteration; ctx points to "some patch has automatic
    control" (only then is "frozen" news). */
 static int progress(void *ctx, const esg_iter_t *it)
@@ -79,20 +47,6 @@ static int progress(void *ctx, const esg_iter_t *it)
             it->residual, it->step, it->lambda, *any_auto && it->frozen ? "  frozen" : "",
             it->elapsed);
     return 0;
-}
-
-static esg_status write_text(const char *path, const char *text, esg_error_t *err)
-{
-    FILE *fp = fopen(path, "wb");
-    if (!fp)
-        return esg_error_set(err, ESG_EIO, "%s: %s", path, strerror(errno));
-    size_t n = strlen(text);
-    int bad = fwrite(text, 1, n, fp) != n || fputc('\n', fp) == EOF;
-    if (fclose(fp) != 0)
-        bad = 1;
-    if (bad)
-        return esg_error_set(err, ESG_EIO, "%s: write failed: %s", path, strerror(errno));
-    return ESG_OK;
 }
 
 static esg_status write_outputs(const char *dir, const esg_case_t *c,
@@ -107,14 +61,13 @@ static esg_status write_outputs(const char *dir, const esg_case_t *c,
     esg_status st = ESG_OK;
     cJSON *rep = esg_report_json(c->name, c->patch, c->npatch, c->shared, c->nshared, res);
     char *text = rep ? esg_json_print(rep) : NULL;
-    esg_cgns_conn_t *conn = calloc(c->nshared ? c->nshared : 1, sizeof *conn);
     cJSON_Delete(rep);
-    if (!text || !conn) {
+    if (!text) {
         st = esg_error_set(err, ESG_ENOMEM, "out of memory building report.json");
         goto done;
     }
     snprintf(path, n, "%s/report.json", dir);
-    if ((st = write_text(path, text, err)) != ESG_OK)
+    if ((st = esg_file_write_text(path, text, err)) != ESG_OK)
         goto done;
     snprintf(path, n, "%s/grid.xyz", dir);
     if ((st = esg_write_plot3d(path, (const esg_patch_t *const *)c->patch, c->npatch, fmt,
@@ -126,17 +79,11 @@ static esg_status write_outputs(const char *dir, const esg_case_t *c,
     if ((st = esg_write_vtk(dir, "grid", (const esg_patch_t *const *)c->patch, c->npatch, vfmt,
                             err)) != ESG_OK)
         goto done;
-    /* CGNS: one zone per patch, a 1-to-1 record from each side of every
-       shared edge (esg_cgns.h). */
-    for (size_t k = 0; k < c->nshared; k++) {
-        const esg_shared_t *sh = &c->shared[k];
-        conn[k] = (esg_cgns_conn_t){sh->pa, sh->sa, sh->pb, sh->sb, sh->reversed};
-    }
+    /* CGNS: one zone per patch, 1-to-1 records from the shared edges */
     snprintf(path, n, "%s/grid.cgns", dir);
-    st = esg_cgns_write(path, (const esg_patch_t *const *)c->patch, c->npatch, conn, c->nshared,
-                        err);
+    st = esg_cgns_write_shared(path, (const esg_patch_t *const *)c->patch, c->npatch, c->shared,
+                               c->nshared, err);
 done:
-    free(conn);
     free(text);
     free(path);
     return st;
@@ -240,9 +187,8 @@ int esg_run_main(int argc, char **argv)
         quiet |= rank != 0;   /* rank 0 speaks for the job */
     }
     /* Before the solve, so that a bad --out fails fast. */
-    if (make_dirs(out) != 0) {
-        fprintf(stderr, PROG ": --out %s: cannot create the directory: %s\n", out,
-                strerror(errno));
+    if (esg_file_mkdirs(out, &err) != ESG_OK) {
+        fprintf(stderr, PROG ": --out %s: cannot create the directory: %s\n", out, err.msg);
         goto done;
     }
     for (size_t k = 0; k < c->npatch; k++)

@@ -341,11 +341,27 @@ static const cJSON *get_object(call_t *c, const char *key)
     return x;
 }
 
-static const char *get_name(call_t *c, const char *key)
+/* The one name rule (esg_name_check) on a name of the request: 0, or the
+   fault (-32602 naming `field`). */
+static int check_name(call_t *c, const char *s, const char *field)
 {
-    const char *s = esg_rpc_get_string(c->params, key, 1, ESG_NAME_MAX, &c->fault);
-    return s;
+    esg_error_t e = {0};
+    if (esg_name_check(s, field, &e) != ESG_OK)
+        return fault(c, ESG_RPC_INVALID_PARAMS, "%s", e.msg);
+    return 0;
 }
+
+/* params.<key>, a name (required unless !required: NULL and no fault when
+   absent); NULL with the fault set when it breaks the name rule. */
+static const char *get_name_opt(call_t *c, const char *key, int required)
+{
+    const char *s = esg_rpc_get_string(c->params, key, required, 4 * ESG_NAME_MAX, &c->fault);
+    char field[48];
+    snprintf(field, sizeof field, "params.%s", key);
+    return s && check_name(c, s, field) ? NULL : s;
+}
+
+static const char *get_name(call_t *c, const char *key) { return get_name_opt(c, key, 1); }
 
 static int get_bool(call_t *c, const char *key, int dflt, int *out)
 {
@@ -671,9 +687,10 @@ static int h_surface_define(call_t *c)
     if (!obj)
         return c->fault.code;
     const cJSON *nm = cJSON_GetObjectItemCaseSensitive(obj, "name");
-    if (!cJSON_IsString(nm) || !esg_name_ok(nm->valuestring))
-        return fault(c, ESG_RPC_INVALID_PARAMS,
-                     "params.surface.name must be 1..%d bytes of [A-Za-z0-9_.-]", ESG_NAME_MAX);
+    if (!cJSON_IsString(nm))
+        return fault(c, ESG_RPC_INVALID_PARAMS, "params.surface.name must be a string");
+    if (check_name(c, nm->valuestring, "params.surface.name"))
+        return c->fault.code;
     const char *name = nm->valuestring;
     const cJSON *kd = cJSON_GetObjectItemCaseSensitive(obj, "kind");
     const char *kind = cJSON_IsString(kd) ? kd->valuestring : NULL;
@@ -882,9 +899,10 @@ static int h_patch_define(call_t *c)
     if (!obj)
         return c->fault.code;
     const cJSON *nm = cJSON_GetObjectItemCaseSensitive(obj, "name");
-    if (!cJSON_IsString(nm) || !esg_name_ok(nm->valuestring))
-        return fault(c, ESG_RPC_INVALID_PARAMS,
-                     "params.patch.name must be 1..%d bytes of [A-Za-z0-9_.-]", ESG_NAME_MAX);
+    if (!cJSON_IsString(nm))
+        return fault(c, ESG_RPC_INVALID_PARAMS, "params.patch.name must be a string");
+    if (check_name(c, nm->valuestring, "params.patch.name"))
+        return c->fault.code;
     if (esg_session_find_patch(c->sess, nm->valuestring) >= 0)
         return fault(c, ESG_RPC_EXISTS, "patch '%s' already exists", nm->valuestring);
     esg_patch_obj_t o = {0};
@@ -1042,11 +1060,12 @@ static int get_edge_end(call_t *c, const char *key, char *name, int *side, const
     static const char *const keys[] = {"patch", "edge", NULL};
     esg_error_t e = {0};
     const char *pn = NULL, *sd = NULL;
-    char path[32];
+    char path[32], field[48];
     snprintf(path, sizeof path, "params.%s", key);
+    snprintf(field, sizeof field, "%s.patch", path);
     if (esg_json_check_keys(x, path, keys, &e) ||
-        esg_json_get_string(x, "patch", path, 1, ESG_NAME_MAX, &pn, &e) ||
-        esg_json_get_string(x, "edge", path, 1, 8, &sd, &e))
+        esg_json_get_string(x, "patch", path, 1, 4 * ESG_NAME_MAX, &pn, &e) ||
+        esg_name_check(pn, field, &e) || esg_json_get_string(x, "edge", path, 1, 8, &sd, &e))
         return fault(c, ESG_RPC_INVALID_PARAMS, "%s", e.msg);
     long k = esg_session_find_patch(c->sess, pn);
     if (k < 0)
@@ -1157,6 +1176,10 @@ static int h_solve(call_t *c)
                 rc = fault(c, ESG_RPC_INVALID_PARAMS, "params.patches[%zu] must be a name", k);
                 break;
             }
+            char field[48];
+            snprintf(field, sizeof field, "params.patches[%zu]", k);
+            if ((rc = check_name(c, nm->valuestring, field)))
+                break;
             pk = esg_session_find_patch(s, nm->valuestring);
             if (pk < 0) {
                 rc = fault(c, ESG_RPC_NOT_FOUND, "params.patches[%zu]: no patch '%s'", k,
@@ -1468,7 +1491,7 @@ static int h_grid_get(call_t *c)
         for (size_t k = 0; k < s->npatch; k++)
             if (s->patch[k].solved)
                 ps[np++] = s->patch[k].patch;
-        const char *cname = esg_rpc_get_string(c->params, "case", 0, ESG_NAME_MAX, &c->fault);
+        const char *cname = get_name_opt(c, "case", 0);
         if (c->fault.code) {
             free(ps);
             return c->fault.code;
@@ -1671,18 +1694,13 @@ static int h_export(call_t *c)
         /* 1-to-1 records from the session's shared edges among these patches */
         size_t nsh = 0;
         esg_shared_t *sh = session_shared(s, ps, np, &nsh);
-        esg_cgns_conn_t *conn = sh ? calloc(nsh ? nsh : 1, sizeof *conn) : NULL;
-        if (!conn) {
-            free(sh);
+        if (!sh) {
             free(ps);
             close(dirfd);
             esg_export_unstage(stage);
             return oom(c);
         }
-        for (size_t k = 0; k < nsh; k++)
-            conn[k] = (esg_cgns_conn_t){sh[k].pa, sh[k].sa, sh[k].pb, sh[k].sb, sh[k].reversed};
-        st = esg_cgns_write(full, (const esg_patch_t *const *)ps, np, conn, nsh, &e);
-        free(conn);
+        st = esg_cgns_write_shared(full, (const esg_patch_t *const *)ps, np, sh, nsh, &e);
         free(sh);
     } else if (picture) {
         esg_plot_block_t *pb = calloc(np, sizeof *pb);

@@ -228,20 +228,6 @@ int esg_session_token_ok(const esg_session_t *self, const char *token)
     return diff == 0;
 }
 
-int esg_name_ok(const char *name)
-{
-    size_t n = strlen(name);
-    if (n < 1 || n > ESG_NAME_MAX || name[0] == '.')
-        return 0;
-    for (size_t k = 0; k < n; k++) {
-        char c = name[k];
-        if (!((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-              c == '_' || c == '-' || c == '.'))
-            return 0;
-    }
-    return 1;
-}
-
 esg_patch_t *esg_patch_clone(const esg_patch_t *p)
 {
     esg_error_t e = {0};

@@ -122,8 +122,5 @@ size_t esg_session_nodes(const esg_session_t *self);
 /* Constant-time token comparison: 1 when equal. */
 int esg_session_token_ok(const esg_session_t *self, const char *token);
 
-/* A valid object name: 1..ESG_NAME_MAX bytes of [A-Za-z0-9_.-], not
-   starting with '.', so that names can appear in file names. */
-int esg_name_ok(const char *name);
 
 #endif

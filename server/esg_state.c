@@ -3,6 +3,7 @@
 
 #include "esg_case.h"
 #include "esg_json.h"
+#include "esg_file.h"
 #include "esg_log.h"
 #include "esg_remote.h"
 #include "esg_report.h"
@@ -104,40 +105,12 @@ static esg_status write_atomic(const char *dir, const char *name, const chunk_t 
     return ESG_OK;
 }
 
-/* The whole file in a malloc'ed buffer (NUL-terminated); NULL on error. */
+/* The whole file in a malloc'ed buffer (NUL-terminated); NULL on error.
+   The daemon's own files: bounded by memory only. */
 static char *read_file(const char *path, size_t *len)
 {
-    FILE *fp = fopen(path, "rb");
-    if (!fp)
-        return NULL;
     char *buf = NULL;
-    size_t cap = 0, n = 0;
-    for (;;) {
-        if (n + 65536 + 1 > cap) {
-            size_t c = cap ? 2 * cap : 65536 + 1;
-            char *p = realloc(buf, c);
-            if (!p) {
-                free(buf);
-                fclose(fp);
-                return NULL;
-            }
-            buf = p;
-            cap = c;
-        }
-        size_t got = fread(buf + n, 1, cap - n - 1, fp);
-        n += got;
-        if (got == 0)
-            break;
-    }
-    int bad = ferror(fp);
-    fclose(fp);
-    if (bad) {
-        free(buf);
-        return NULL;
-    }
-    buf[n] = '\0';
-    *len = n;
-    return buf;
+    return esg_file_read(path, SIZE_MAX / 2, &buf, len, NULL) == ESG_OK ? buf : NULL;
 }
 
 static esg_status session_dir(const char *dir, const char *sid, char *out, size_t n,
@@ -420,7 +393,8 @@ static esg_status restore_surface(esg_session_t *s, const char *sd, const cJSON 
     const cJSON *def = cJSON_GetObjectItemCaseSensitive(x, "def");
     const cJSON *nm = cJSON_GetObjectItemCaseSensitive(def, "name");
     const cJSON *kd = cJSON_GetObjectItemCaseSensitive(def, "kind");
-    if (!cJSON_IsString(nm) || !esg_name_ok(nm->valuestring) || !cJSON_IsString(kd))
+    if (!cJSON_IsString(nm) || esg_name_check(nm->valuestring, "surface", err) ||
+        !cJSON_IsString(kd))
         return esg_error_set(err, ESG_EINVAL, "a surface without a valid name or kind");
     esg_surf_obj_t o = {0};
     snprintf(o.name, sizeof o.name, "%s", nm->valuestring);
@@ -470,7 +444,7 @@ static esg_status restore_patch(esg_session_t *s, const char *sd, const cJSON *x
 {
     const cJSON *def = cJSON_GetObjectItemCaseSensitive(x, "def");
     const cJSON *nm = cJSON_GetObjectItemCaseSensitive(def, "name");
-    if (!cJSON_IsString(nm) || !esg_name_ok(nm->valuestring))
+    if (!cJSON_IsString(nm) || esg_name_check(nm->valuestring, "patch", err))
         return esg_error_set(err, ESG_EINVAL, "a patch without a valid name");
     esg_patch_obj_t o = {0};
     snprintf(o.name, sizeof o.name, "%s", nm->valuestring);

@@ -348,6 +348,18 @@ START_TEST(multi_block_set)
     esg_cgns_grid_t g;
     ck_assert_int_eq(esg_cgns_read(path, &g, &err), ESG_OK);
     check_records(&g, c, 5);
+    esg_cgns_grid_free(&g);
+    /* the same edges as the solver's shared edges (fixed, floating, the
+       periodic seam) give the same records through the one builder */
+    esg_shared_t sh[5];
+    for (int k = 0; k < 5; k++)
+        sh[k] = (esg_shared_t){c[k].pa, c[k].sa, c[k].pb, c[k].sb, c[k].reversed, 0.5, 0.5,
+                               k % 2 ? ESG_SHARE_FLOATING : ESG_SHARE_FIXED};
+    ck_assert_msg(esg_cgns_write_shared(path, (const esg_patch_t *const *)p, 4, sh, 5, &err) ==
+                      ESG_OK,
+                  "%s", err.msg);
+    ck_assert_int_eq(esg_cgns_read(path, &g, &err), ESG_OK);
+    check_records(&g, c, 5);
     /* the coordinates are not glued here (every_pairing checks them); the
        index mapping of all 10 records still lands inside and abuts */
     check_geometry(&g, 0);

@@ -1639,6 +1639,174 @@ START_TEST(clean_shutdown_mid_solve)
 }
 END_TEST
 
+/* ---- one name rule ---- */
+
+/* The answer to method(params): 0 or the error code. */
+static int call_code(esg_client_t *cl, const char *method, cJSON *params)
+{
+    esg_rpc_fault_t f = {0};
+    esg_msg_t rep;
+    int rc = esg_client_call(cl, method, params, CALL_TIMEOUT, &rep, &f);
+    if (rc == 0)
+        esg_msg_clear(&rep);
+    return rc;
+}
+
+/* {key: {name: n, ...rest}} with rest a JSON object text. */
+static cJSON *named(const char *key, const char *n, const char *rest)
+{
+    cJSON *o = parse(rest), *p = cJSON_CreateObject();
+    cJSON_AddItemToObject(o, "name", cJSON_CreateString(n));
+    cJSON_AddItemToObject(p, key, o);
+    return p;
+}
+
+/* Replace o[key] by the string v. */
+static void set_str(cJSON *o, const char *key, const char *v)
+{
+    cJSON_DeleteItemFromObjectCaseSensitive(o, key);
+    cJSON_AddItemToObject(o, key, cJSON_CreateString(v));
+}
+
+/* Names of surfaces, patches and cases pass the same rule at every entry
+   point: the validator itself, a case file (case, surface, patch and
+   shared-edge names and references), and the daemon's definitions
+   (builtin, lattice and remote surfaces, patches) and lookups (delete,
+   grid.get, edge.share, solve), where a name that passes the rule but
+   names nothing is "not found" and one that breaks it "invalid". */
+START_TEST(one_name_rule_everywhere)
+{
+    char n63[64], n64[65];
+    memset(n63, 'a', 63);
+    n63[63] = '\0';
+    memset(n64, 'b', 64);
+    n64[64] = '\0';
+    const struct {
+        const char *name;
+        int ok;
+    } names[] = {{"x", 1},     {"A_1", 1},   {"a-b", 1},     {"a.b", 1}, {"t9-x.2", 1},
+                 {n63, 1},     {"-x", 0},    {".x", 0},      {"", 0},    {"a b", 0},
+                 {"a/b", 0},   {"\xc3\xa9", 0}, {"x;y", 0}, {n64, 0},   {"-", 0}};
+    const size_t nn = sizeof names / sizeof names[0];
+    esg_client_t *cl = connect_to(ep_ipc);
+    char sid[64], tok[64];
+    open_session(cl, sid, tok);
+    cJSON_Delete(call_ok(cl, "surface.define",
+                         parse("{\"surface\":{\"name\":\"s0\",\"kind\":\"builtin\","
+                               "\"builtin\":\"plane\"}}")));
+    const char *patch_rest =
+        "{\"surface\":\"s0\",\"dims\":[5,5],\"edges\":{\"imin\":{\"u\":0},\"imax\":{\"u\":1},"
+        "\"jmin\":{\"v\":0},\"jmax\":{\"v\":1}}}";
+    cJSON *pdef = parse(patch_rest);
+    cJSON_AddStringToObject(pdef, "name", "p0");
+    cJSON *pp = cJSON_CreateObject();
+    cJSON_AddItemToObject(pp, "patch", pdef);
+    cJSON_Delete(call_ok(cl, "patch.define", pp));
+    cJSON *t0 = read_case("examples/t0.json"), *split = read_case("examples/split-saddle.json");
+    int checked = 0;
+    for (size_t k = 0; k < nn; k++) {
+        const char *n = names[k].name;
+        const int ok = names[k].ok;
+        esg_error_t e = {0};
+        ck_assert_msg((esg_name_check(n, "name", &e) == ESG_OK) == ok, "validator on '%s'", n);
+        /* case files: the case, a surface (and the patch's reference), a
+           patch (and the shared edges' references to it) */
+        for (int what = 0; what < 3; what++) {
+            cJSON *root = cJSON_Duplicate(what == 2 ? split : t0, 1);
+            cJSON *s0 = cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(root, "surfaces"), 0);
+            cJSON *p0 = cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(root, "patches"), 0);
+            if (what == 0)
+                set_str(root, "name", n);
+            if (what == 1) {
+                set_str(s0, "name", n);
+                set_str(p0, "surface", n);
+            }
+            if (what == 2) {
+                const char *old = esg_client_str(p0, "name");
+                char was[64];
+                snprintf(was, sizeof was, "%s", old);
+                const cJSON *x;
+                cJSON_ArrayForEach(x, cJSON_GetObjectItemCaseSensitive(root, "shared_edges")) {
+                    cJSON *ends[2] = {cJSON_GetObjectItemCaseSensitive(x, "a"),
+                                      cJSON_GetObjectItemCaseSensitive(x, "b")};
+                    for (int q = 0; q < 2; q++)
+                        if (strcmp(esg_client_str(ends[q], "patch"), was) == 0)
+                            set_str(ends[q], "patch", n);
+                }
+                set_str(p0, "name", n);
+            }
+            esg_case_t *c = NULL;
+            esg_status st = esg_case_from_json(root, &c, &e);
+            ck_assert_msg((st == ESG_OK) == ok, "case file, %s '%s': %s",
+                          what == 0 ? "case name" : what == 1 ? "surface" : "patch", n, e.msg);
+            esg_case_destroy(&c);
+            cJSON_Delete(root);
+            checked++;
+        }
+        /* daemon definitions: ok iff the name is good (then removed again) */
+        static const char *const surf_rest[] = {
+            "{\"kind\":\"builtin\",\"builtin\":\"plane\"}",
+            "{\"kind\":\"lattice\",\"u\":[0,0.5,1],\"v\":[0,0.5,1]}",
+            "{\"kind\":\"remote\",\"domain\":[0,1,0,1]}"};
+        for (int q = 0; q < 3; q++) {
+            int rc = call_code(cl, "surface.define", named("surface", n, surf_rest[q]));
+            ck_assert_msg(ok ? rc == 0 : rc == ESG_RPC_INVALID_PARAMS,
+                          "surface.define (%s) '%s': %d", surf_rest[q], n, rc);
+            if (rc == 0) {
+                cJSON *d = cJSON_CreateObject();
+                cJSON_AddStringToObject(d, "name", n);
+                cJSON_Delete(call_ok(cl, "surface.delete", d));
+            }
+            checked++;
+        }
+        int rc = call_code(cl, "patch.define", named("patch", n, patch_rest));
+        ck_assert_msg(ok ? rc == 0 : rc == ESG_RPC_INVALID_PARAMS, "patch.define '%s': %d", n, rc);
+        checked++;
+        /* lookups: a good name that names nothing is not found */
+        const int miss = ok ? ESG_RPC_NOT_FOUND : ESG_RPC_INVALID_PARAMS;
+        cJSON *ref = parse(patch_rest);
+        set_str(ref, "surface", n);
+        cJSON_AddStringToObject(ref, "name", "p1");
+        cJSON *rp = cJSON_CreateObject();
+        cJSON_AddItemToObject(rp, "patch", ref);
+        rc = call_code(cl, "patch.define", rp);
+        ck_assert_msg(rc == miss || (!ok && rc != 0), "patch.define, surface '%s': %d", n, rc);
+        if (rc == 0)
+            cJSON_Delete(call_ok(cl, "patch.delete", parse("{\"name\":\"p1\"}")));
+        const char *const lookups[] = {"patch.delete", "surface.delete", "grid.get",
+                                       "edge.share", "solve"};
+        for (size_t q = 0; q < sizeof lookups / sizeof *lookups; q++) {
+            cJSON *lp = cJSON_CreateObject();
+            if (q < 2) {
+                cJSON_AddStringToObject(lp, "name", n);
+            } else if (q == 2) {
+                cJSON_AddStringToObject(lp, "patch", n);
+            } else if (q == 3) {
+                cJSON *a = cJSON_AddObjectToObject(lp, "a"), *b = cJSON_AddObjectToObject(lp, "b");
+                cJSON_AddStringToObject(a, "patch", n);
+                cJSON_AddStringToObject(a, "edge", "imax");
+                cJSON_AddStringToObject(b, "patch", "p0");
+                cJSON_AddStringToObject(b, "edge", "imin");
+            } else {
+                cJSON *arr = cJSON_AddArrayToObject(lp, "patches");
+                cJSON_AddItemToArray(arr, cJSON_CreateString(n));
+            }
+            /* the patch just defined under a good name is found (and deleted) */
+            const int expect = ok && q == 0 ? 0 : miss;
+            rc = call_code(cl, lookups[q], lp);
+            ck_assert_msg(rc == expect, "%s '%s': %d, expected %d", lookups[q], n, rc, expect);
+            checked++;
+        }
+    }
+    fprintf(stderr, "one name rule: %zu names, %d checks over the validator, case files, "
+                    "definitions and lookups\n",
+            nn, checked + (int)nn);
+    cJSON_Delete(t0);
+    cJSON_Delete(split);
+    esg_client_destroy(&cl);
+}
+END_TEST
+
 static Suite *daemon_suite(void)
 {
     Suite *s = suite_create("daemon");
@@ -1663,6 +1831,7 @@ static Suite *daemon_suite(void)
     tcase_add_test(tc, progress_under_sequencing);
     tcase_add_test(tc, remote_dims_change_goes_warm);
     tcase_add_test(tc, clean_shutdown_mid_solve);
+    tcase_add_test(tc, one_name_rule_everywhere);
     suite_add_tcase(s, tc);
     return s;
 }

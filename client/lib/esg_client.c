@@ -2,11 +2,15 @@
    frames, notifications, and requests served while waiting. */
 #include "esg_client.h"
 
+#include "esg_file.h"
+#include "esg_json.h"
+
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 #include <zmq.h>
 
 /* Frames kept per incoming message; more are drained and the message is
@@ -395,4 +399,31 @@ esg_client_t *esg_client_connect_opts(const char *endpoint, const char *name, do
 fail:
     esg_client_destroy(&self);
     return NULL;
+}
+
+esg_status esg_client_session_file_write(const char *path, const char *id, const char *token,
+                                         const char *server, esg_error_t *err)
+{
+    char *tmp = malloc(strlen(path) + 32);
+    cJSON *o = cJSON_CreateObject();
+    char *text = tmp && o && cJSON_AddStringToObject(o, "session", id) &&
+                         cJSON_AddStringToObject(o, "token", token) &&
+                         cJSON_AddStringToObject(o, "server", server)
+                     ? esg_json_print(o)
+                     : NULL;
+    cJSON_Delete(o);
+    esg_status st = ESG_OK;
+    if (!text) {
+        st = esg_error_set(err, ESG_ENOMEM, "out of memory");
+    } else {
+        sprintf(tmp, "%s.tmp%ld", path, (long)getpid());
+        st = esg_file_write_text(tmp, text, err);
+        if (st == ESG_OK && rename(tmp, path) != 0)
+            st = esg_error_set(err, ESG_EIO, "%s: %s", path, strerror(errno));
+        if (st != ESG_OK)
+            unlink(tmp);
+    }
+    free(text);
+    free(tmp);
+    return st;
 }

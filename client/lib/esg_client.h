@@ -23,6 +23,7 @@
 #ifndef ESG_CLIENT_H
 #define ESG_CLIENT_H
 
+#include "esg_error.h"
 #include "esg_rpc.h"
 
 #include <cjson/cJSON.h>
@@ -139,5 +140,12 @@ unsigned long esg_client_dropped(const esg_client_t *self);
    reading replies: a string, a number (as double; NaN when absent). */
 const char *esg_client_str(const cJSON *obj, const char *key);
 double esg_client_num(const cJSON *obj, const char *key);
+
+/* A session file, {"session": id, "token": token, "server": server}:
+   written to a temporary name and renamed into place, so that a reader
+   polling for it never sees half of it. ESG_EIO / ESG_ENOMEM with err
+   saying why. */
+esg_status esg_client_session_file_write(const char *path, const char *id, const char *token,
+                                         const char *server, esg_error_t *err);
 
 #endif

@@ -1,4 +1,4 @@
-/* esg_client_case.c: read a case file; send its objects to a session. */
+/* esg_client_case.c: send a case file's objects to a session. */
 #include "esg_client_case.h"
 
 #include "esg_json.h"
@@ -7,64 +7,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-
-#define CASE_FILE_MAX ((size_t)64 << 20)   /* as proto/PROTOCOL.md, "Case files" */
-
-esg_status esg_case_read(const char *path, cJSON **root, esg_case_t **c, esg_error_t *err)
-{
-    *root = NULL;
-    *c = NULL;
-    FILE *fp = fopen(path, "rb");
-    if (!fp)
-        return esg_error_set(err, ESG_EIO, "cannot open: %s", strerror(errno));
-    size_t cap = 1 << 16, len = 0;
-    char *buf = malloc(cap);
-    esg_status st = ESG_OK;
-    while (buf) {
-        if (len == cap) {
-            if (cap > CASE_FILE_MAX) {
-                st = esg_error_set(err, ESG_ELIMIT, "file is larger than %zu bytes",
-                                   CASE_FILE_MAX);
-                goto done;
-            }
-            char *nb = realloc(buf, 2 * cap);
-            if (!nb)
-                break;
-            buf = nb;
-            cap *= 2;
-        }
-        size_t got = fread(buf + len, 1, cap - len, fp);
-        len += got;
-        if (got == 0)
-            break;
-    }
-    if (!buf || len == cap) {
-        st = esg_error_set(err, ESG_ENOMEM, "out of memory reading the file");
-        goto done;
-    }
-    if (ferror(fp)) {
-        st = esg_error_set(err, ESG_EIO, "cannot read: %s", strerror(errno));
-        goto done;
-    }
-    if (len > CASE_FILE_MAX) {
-        st = esg_error_set(err, ESG_ELIMIT, "file is larger than %zu bytes", CASE_FILE_MAX);
-        goto done;
-    }
-    *root = esg_json_parse(buf, len, err);
-    if (!*root) {
-        st = err && err->status ? err->status : ESG_EINVAL;
-        goto done;
-    }
-    st = esg_case_from_json(*root, c, err);
-    if (st != ESG_OK) {
-        cJSON_Delete(*root);
-        *root = NULL;
-    }
-done:
-    free(buf);
-    fclose(fp);
-    return st;
-}
 
 /* Names of the surfaces and patches the bound session holds (status). */
 static int session_names(esg_client_t *cl, double timeout, cJSON **surfaces, cJSON **patches,

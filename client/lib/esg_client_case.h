@@ -1,5 +1,5 @@
-/* esg_client_case.h: case files on the client side: read one (the raw JSON
-   and its decoded, validated form), and send its objects to the daemon
+/* esg_client_case.h: case files on the client side: send the objects of
+   one (read by esg_case_read) to the daemon
    session the client is bound to, so that a case is "simply a sequence of
    requests" (proto/PROTOCOL.md, "Case files over RPC"). */
 #ifndef ESG_CLIENT_CASE_H
@@ -8,11 +8,8 @@
 #include "esg_case.h"
 #include "esg_client.h"
 
-/* Read and decode the case file at `path`: *root is the parsed JSON (caller
-   frees with cJSON_Delete), *c the decoded case with its builtin surfaces
-   and untouched patches (caller frees with esg_case_destroy). Errors name
-   the field, as `esgd run` does. */
-esg_status esg_case_read(const char *path, cJSON **root, esg_case_t **c, esg_error_t *err);
+/* Reading a case file (the raw JSON and its decoded form) is
+   esg_case_read, in esg_case.h. */
 
 /* Send the case's objects to the bound session: each surface the session
    does not hold yet is defined (kind builtin; a surface an engine already

@@ -6,12 +6,9 @@
 #include "esg_json.h"
 #include "esg_lattice.h"
 
-#include <errno.h>
-#include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <unistd.h>
 
 void esg_engine_opts_default(esg_engine_opts_t *o, const char *prog, const char *server)
 {
@@ -193,33 +190,6 @@ static int define_remote(esg_client_t *cl, const esg_surface_t *s, const esg_eng
     return 0;
 }
 
-int esg_engine_write_session_file(const char *path, const char *id, const char *token,
-                                  const char *server)
-{
-    char tmp[PATH_MAX];
-    if (snprintf(tmp, sizeof tmp, "%s.tmp%ld", path, (long)getpid()) >= (int)sizeof tmp) {
-        errno = ENAMETOOLONG;
-        return -1;
-    }
-    FILE *fp = fopen(tmp, "w");
-    if (!fp)
-        return -1;
-    cJSON *o = cJSON_CreateObject();
-    cJSON_AddStringToObject(o, "session", id);
-    cJSON_AddStringToObject(o, "token", token);
-    cJSON_AddStringToObject(o, "server", server);
-    char *text = esg_json_print(o);
-    cJSON_Delete(o);
-    int bad = !text || fprintf(fp, "%s\n", text) < 0;
-    free(text);
-    bad |= fclose(fp) != 0;
-    if (bad || rename(tmp, path) != 0) {
-        unlink(tmp);
-        return -1;
-    }
-    return 0;
-}
-
 int esg_engine_serve(esg_surface_t *const *surf, size_t n, const esg_engine_opts_t *o,
                      volatile sig_atomic_t *stop)
 {
@@ -253,8 +223,10 @@ int esg_engine_serve(esg_surface_t *const *surf, size_t n, const esg_engine_opts
             fprintf(stderr, "%s: session %s: surface '%s' served as %s\n", o->prog, sid,
                     esg_surface_name(surf[k]), o->lattice ? "lattice (committed)" : "remote");
     }
-    if (o->session_file && esg_engine_write_session_file(o->session_file, sid, stok, o->server)) {
-        fprintf(stderr, "%s: --session-file %s: %s\n", o->prog, o->session_file, strerror(errno));
+    esg_error_t we = {0};
+    if (o->session_file &&
+        esg_client_session_file_write(o->session_file, sid, stok, o->server, &we) != ESG_OK) {
+        fprintf(stderr, "%s: --session-file %s: %s\n", o->prog, o->session_file, we.msg);
         goto done;
     }
     rc = 0;

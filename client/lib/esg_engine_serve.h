@@ -39,9 +39,4 @@ void esg_engine_opts_default(esg_engine_opts_t *o, const char *prog, const char 
 int esg_engine_serve(esg_surface_t *const *surf, size_t n, const esg_engine_opts_t *o,
                      volatile sig_atomic_t *stop);
 
-/* Write {"session","token","server"} to path atomically (temporary + rename).
-   Returns 0 or -1 (errno set). */
-int esg_engine_write_session_file(const char *path, const char *id, const char *token,
-                                  const char *server);
-
 #endif

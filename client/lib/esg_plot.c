@@ -2,6 +2,7 @@
    loader of an `esgd run` output folder. */
 #include "esg_plot.h"
 
+#include "esg_file.h"
 #include "esg_writer.h"
 
 #include <cairo-svg.h>
@@ -12,6 +13,8 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+
+#define ESG_PLOT_VTM_MAX ((size_t)64 << 20) /* bytes of a grid.vtm (a list of files) */
 
 #define DEG (3.14159265358979323846 / 180.0)
 
@@ -425,23 +428,8 @@ void esg_plot_grid_free(esg_plot_grid_t *g)
    is larger than `max` bytes. Caller frees. */
 static char *slurp(const char *path, size_t max)
 {
-    FILE *fp = fopen(path, "rb");
-    if (!fp)
-        return NULL;
-    struct stat sb;
     char *buf = NULL;
-    if (fstat(fileno(fp), &sb) == 0 && S_ISREG(sb.st_mode) && (size_t)sb.st_size <= max) {
-        size_t n = (size_t)sb.st_size;
-        buf = malloc(n + 1);
-        if (buf && fread(buf, 1, n, fp) != n) {
-            free(buf);
-            buf = NULL;
-        }
-        if (buf)
-            buf[n] = '\0';
-    }
-    fclose(fp);
-    return buf;
+    return esg_file_read(path, max, &buf, NULL, NULL) == ESG_OK ? buf : NULL;
 }
 
 /* u,v,f,g of every block from DIR/grid.vtm; 0 if all were read. */
@@ -452,7 +440,7 @@ static int load_vtk(const char *dir, esg_plot_grid_t *g)
     if (!path)
         return -1;
     snprintf(path, n, "%s/grid.vtm", dir);
-    char *vtm = slurp(path, (size_t)64 << 20);
+    char *vtm = slurp(path, ESG_PLOT_VTM_MAX);
     free(path);
     if (!vtm)
         return -1;

@@ -582,3 +582,27 @@ esg_status esg_cgns_read(const char *path, esg_cgns_grid_t *out, esg_error_t *er
         esg_cgns_grid_free(out);
     return st;
 }
+
+esg_status esg_cgns_conn_from_shared(const esg_shared_t *sh, size_t nsh, esg_cgns_conn_t **out,
+                                     size_t *nconn, esg_error_t *err)
+{
+    *nconn = 0;
+    if (!(*out = calloc(nsh ? nsh : 1, sizeof **out)))
+        return esg_error_set(err, ESG_ENOMEM, "cgns: out of memory for %zu shared edges", nsh);
+    for (size_t k = 0; k < nsh; k++)
+        (*out)[(*nconn)++] = (esg_cgns_conn_t){sh[k].pa, sh[k].sa, sh[k].pb, sh[k].sb,
+                                               sh[k].reversed};
+    return ESG_OK;
+}
+
+esg_status esg_cgns_write_shared(const char *path, const esg_patch_t *const *patches, size_t np,
+                                 const esg_shared_t *sh, size_t nsh, esg_error_t *err)
+{
+    esg_cgns_conn_t *conn = NULL;
+    size_t nconn = 0;
+    esg_status st = esg_cgns_conn_from_shared(sh, nsh, &conn, &nconn, err);
+    if (st == ESG_OK)
+        st = esg_cgns_write(path, patches, np, conn, nconn, err);
+    free(conn);
+    return st;
+}

@@ -4,6 +4,7 @@
 #define ESG_CGNS_H
 
 #include "esg_patch.h"
+#include "esg_solve.h"
 
 /* One shared edge: side `sa` of patch `pa` is side `sb` of patch `pb`,
    node by node. Nodes along a side are counted in increasing index order
@@ -39,6 +40,18 @@ typedef struct {
    are serialized inside). */
 esg_status esg_cgns_write(const char *path, const esg_patch_t *const *patches, size_t np,
                           const esg_cgns_conn_t *conn, size_t nconn, esg_error_t *err);
+
+/* The connectivity of shared edges sh[nsh] (esg_shared_t, as the solver
+   takes them): the one place that turns a kind of shared edge into 1-to-1
+   records (fixed and floating edges, and periodic seams, give one record
+   each; a new kind of edge adds its records here). *out is malloc'ed (at
+   least one record, caller frees), *nconn its records; ESG_ENOMEM. */
+esg_status esg_cgns_conn_from_shared(const esg_shared_t *sh, size_t nsh, esg_cgns_conn_t **out,
+                                     size_t *nconn, esg_error_t *err);
+
+/* esg_cgns_write with the connectivity of the shared edges sh[nsh]. */
+esg_status esg_cgns_write_shared(const char *path, const esg_patch_t *const *patches, size_t np,
+                                 const esg_shared_t *sh, size_t nsh, esg_error_t *err);
 
 /* One zone as read back. */
 typedef struct {

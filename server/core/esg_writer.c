@@ -3,6 +3,8 @@
    Byte layouts: proto/GRIDFILES.md. */
 #include "esg_writer.h"
 
+#include "esg_file.h"
+
 #include <errno.h>
 #include <math.h>
 #include <stdint.h>
@@ -1035,26 +1037,13 @@ static esg_status vts_values(const char *text, size_t len, const char *tag, cons
 esg_status esg_read_vts(const char *path, int I, int J, double *xyz, double *uv, double *f,
                         double *g, esg_error_t *err)
 {
-    FILE *fp = fopen(path, "rb");
-    if (!fp)
-        return esg_error_set(err, ESG_EIO, "cannot open '%s': %s", path, strerror(errno));
-    struct stat sb;
     char *text = NULL;
     size_t len = 0;
-    if (fstat(fileno(fp), &sb) == 0 && S_ISREG(sb.st_mode) && sb.st_size > 0 &&
-        (uint64_t)sb.st_size < ((uint64_t)1 << 36)) {
-        len = (size_t)sb.st_size;
-        text = malloc(len + 1);
-        if (text && fread(text, 1, len, fp) != len) {
-            free(text);
-            text = NULL;
-        }
+    esg_status st = esg_file_read(path, (size_t)1 << 36, &text, &len, err);
+    if (st != ESG_OK) {
+        esg_error_prefix(err, "'%s': ", path);
+        return st;
     }
-    fclose(fp);
-    if (!text)
-        return esg_error_set(err, ESG_EIO, "cannot read '%s'", path);
-    text[len] = '\0';
-    esg_status st = ESG_OK;
     char ext[96];
     snprintf(ext, sizeof ext, "WholeExtent=\"0 %d 0 %d 0 0\"", I - 1, J - 1);
     const size_t n = (size_t)I * (size_t)J;
