@@ -442,11 +442,12 @@ static esg_status decode_chain(const cJSON *obj, const char *path, const lookup_
                 snprintf(sub, sizeof sub, "%s.%s[%d]", path, fields[f], k);
             else
                 snprintf(sub, sizeof sub, "%s.%s", path, fields[f]);
-            if (!cJSON_IsString(e) || !e->valuestring[0] ||
-                strlen(e->valuestring) > ESG_NAME_MAX)
+            if (!cJSON_IsString(e))
                 return esg_error_set(err, ESG_EINVAL, "%s: expected a curve name, got %s", sub,
-                                     cJSON_IsString(e) ? "an empty or too long string"
-                                                       : kind_of(e));
+                                     kind_of(e));
+            esg_status nst = esg_name_check(e->valuestring, sub, err);
+            if (nst != ESG_OK)
+                return nst;
             const esg_curve_t *c = lk->cfn ? lk->cfn(lk->cctx, e->valuestring) : NULL;
             if (!c)
                 return esg_error_set(err, ESG_EINVAL, "%s: unknown curve '%s'", sub,

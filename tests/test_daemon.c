@@ -1703,6 +1703,7 @@ START_TEST(one_name_rule_everywhere)
     cJSON_AddItemToObject(pp, "patch", pdef);
     cJSON_Delete(call_ok(cl, "patch.define", pp));
     cJSON *t0 = read_case("examples/t0.json"), *split = read_case("examples/split-saddle.json");
+    cJSON *curves = read_case("examples/t0-curves.json");
     int checked = 0;
     for (size_t k = 0; k < nn; k++) {
         const char *n = names[k].name;
@@ -1710,9 +1711,10 @@ START_TEST(one_name_rule_everywhere)
         esg_error_t e = {0};
         ck_assert_msg((esg_name_check(n, "name", &e) == ESG_OK) == ok, "validator on '%s'", n);
         /* case files: the case, a surface (and the patch's reference), a
-           patch (and the shared edges' references to it) */
-        for (int what = 0; what < 3; what++) {
-            cJSON *root = cJSON_Duplicate(what == 2 ? split : t0, 1);
+           patch (and the shared edges' references to it), a curve (and the
+           sides on it) */
+        for (int what = 0; what < 4; what++) {
+            cJSON *root = cJSON_Duplicate(what == 2 ? split : what == 3 ? curves : t0, 1);
             cJSON *s0 = cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(root, "surfaces"), 0);
             cJSON *p0 = cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(root, "patches"), 0);
             if (what == 0)
@@ -1735,10 +1737,26 @@ START_TEST(one_name_rule_everywhere)
                 }
                 set_str(p0, "name", n);
             }
+            if (what == 3) {
+                cJSON *c0 = cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(root, "curves"), 0);
+                char was[64];
+                snprintf(was, sizeof was, "%s", esg_client_str(c0, "name"));
+                set_str(c0, "name", n);
+                cJSON *x;
+                cJSON_ArrayForEach(x, cJSON_GetObjectItemCaseSensitive(p0, "edges")) {
+                    const char *cv = esg_client_str(x, "curve");
+                    if (cv && strcmp(cv, was) == 0)
+                        set_str(x, "curve", n);
+                }
+            }
             esg_case_t *c = NULL;
             esg_status st = esg_case_from_json(root, &c, &e);
             ck_assert_msg((st == ESG_OK) == ok, "case file, %s '%s': %s",
-                          what == 0 ? "case name" : what == 1 ? "surface" : "patch", n, e.msg);
+                          what == 0   ? "case name"
+                          : what == 1 ? "surface"
+                          : what == 2 ? "patch"
+                                      : "curve",
+                          n, e.msg);
             esg_case_destroy(&c);
             cJSON_Delete(root);
             checked++;
@@ -1759,7 +1777,13 @@ START_TEST(one_name_rule_everywhere)
             }
             checked++;
         }
-        int rc = call_code(cl, "patch.define", named("patch", n, patch_rest));
+        int rc = call_code(cl, "curve.define",
+                           named("curve", n,
+                                 "{\"kind\":\"builtin\",\"builtin\":\"line\",\"params\":"
+                                 "{\"x0\":0,\"y0\":0,\"z0\":0,\"x1\":1,\"y1\":0,\"z1\":0}}"));
+        ck_assert_msg(ok ? rc == 0 : rc == ESG_RPC_INVALID_PARAMS, "curve.define '%s': %d", n, rc);
+        checked++;
+        rc = call_code(cl, "patch.define", named("patch", n, patch_rest));
         ck_assert_msg(ok ? rc == 0 : rc == ESG_RPC_INVALID_PARAMS, "patch.define '%s': %d", n, rc);
         checked++;
         /* lookups: a good name that names nothing is not found */
@@ -1803,6 +1827,7 @@ START_TEST(one_name_rule_everywhere)
             nn, checked + (int)nn);
     cJSON_Delete(t0);
     cJSON_Delete(split);
+    cJSON_Delete(curves);
     esg_client_destroy(&cl);
 }
 END_TEST
