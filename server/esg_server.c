@@ -1632,10 +1632,14 @@ static int h_export(call_t *c)
             esg_json_get_double(c->params, "az", "params", 0, &po.az, &pe) ||
             esg_json_get_double(c->params, "el", "params", 0, &po.el, &pe) ||
             esg_json_get_bool(c->params, "uv", "params", 0, &po.uv, &pe) ||
-            esg_json_get_string(c->params, "color", "params", 0, 16, &color, &pe))
+            esg_json_get_string(c->params, "color", "params", 0, 16, &color, &pe) ||
+            esg_json_get_string(c->params, "title", "params", 0, 200, &po.title, &pe))
             return fault(c, ESG_RPC_INVALID_PARAMS, "%s", pe.msg);
         po.width = (int)w;
         po.height = (int)h;
+        /* a view given is kept; else chosen so that every block shows */
+        po.auto_view = !cJSON_GetObjectItemCaseSensitive(c->params, "az") &&
+                       !cJSON_GetObjectItemCaseSensitive(c->params, "el");
         if (color) {
             if (strcmp(color, "f+g") == 0)
                 po.color = ESG_PLOT_COLOR_FG;
@@ -1643,12 +1647,15 @@ static int h_export(call_t *c)
                 po.color = ESG_PLOT_COLOR_QUALITY;
             else if (strcmp(color, "none") == 0)
                 po.color = ESG_PLOT_COLOR_NONE;
+            else if (strcmp(color, "block") == 0)
+                po.color = ESG_PLOT_COLOR_BLOCK;
             else
                 return fault(c, ESG_RPC_INVALID_PARAMS,
-                             "params.color must be \"f+g\", \"quality\" or \"none\"");
+                             "params.color must be \"f+g\", \"quality\", \"block\" or \"none\"");
         }
     } else {
-        static const char *const plot_keys[] = {"width", "height", "az", "el", "uv", "color"};
+        static const char *const plot_keys[] = {"width", "height", "az",   "el",
+                                                "uv",    "color",  "title"};
         for (size_t k = 0; k < sizeof plot_keys / sizeof plot_keys[0]; k++)
             if (cJSON_GetObjectItemCaseSensitive(c->params, plot_keys[k]))
                 return fault(c, ESG_RPC_INVALID_PARAMS,
@@ -1881,7 +1888,7 @@ static const method_t methods[] = {
     {"grid.get", h_grid_get, M_SESSION | M_IDLE,
      KEYS("patch", "fields", "binary", "format", "case")},
     {"export", h_export, M_SESSION | M_IDLE,
-     KEYS("format", "path", "width", "height", "az", "el", "uv", "color")},
+     KEYS("format", "path", "width", "height", "az", "el", "uv", "color", "title")},
     {"status", h_status, 0, KEYS(NULL)},
     {"stats", h_stats, 0, KEYS(NULL)},
 };

@@ -817,24 +817,47 @@ static int test_eval(void *ctx, const esg_msg_t *req, esg_out_t *out, cJSON **re
 #define REMOTE_DEF \
     "{\"surface\":{\"name\":\"wing\",\"kind\":\"remote\",\"domain\":[%.17g,%.17g,%.17g,%.17g]}}"
 
+/* A session served by an in-test engine (te) for t2-p1's wing: the client
+   cl answers the daemon's evals; def is the remote surface.define text. */
+typedef struct {
+    esg_case_t *c;           /* t2-p1, for its builtin wing            */
+    test_engine_t te;
+    esg_client_t *cl;
+    char sid[64], tok[64];
+    char def[512];
+    double dom[4];
+} remote_fix_t;
+
+static void remote_fix_open(remote_fix_t *x)
+{
+    cJSON *r2 = NULL;
+    esg_error_t e = {0};
+    memset(x, 0, sizeof *x);
+    ck_assert(esg_case_read("examples/t2-p1.json", &r2, &x->c, &e) == ESG_OK);
+    cJSON_Delete(r2);
+    x->te.surf = x->c->surf[0];
+    x->cl = connect_to(ep_ipc);
+    esg_client_on_request(x->cl, test_eval, &x->te);
+    open_session(x->cl, x->sid, x->tok);
+    esg_surface_domain(x->te.surf, x->dom);
+    snprintf(x->def, sizeof x->def, REMOTE_DEF, x->dom[0], x->dom[1], x->dom[2], x->dom[3]);
+}
+
+static void remote_fix_close(remote_fix_t *x)
+{
+    esg_client_destroy(&x->cl);
+    esg_case_destroy(&x->c);
+}
+
 START_TEST(faulty_engines_and_cancel)
 {
     cJSON *root = read_case("examples/t2-p1.json");
     ref_t ref = solve_local_root(root);
-    esg_case_t *c = NULL;
-    cJSON *r2 = NULL;
-    esg_error_t e = {0};
-    ck_assert(esg_case_read("examples/t2-p1.json", &r2, &c, &e) == ESG_OK);
-    cJSON_Delete(r2);
-    test_engine_t te = {.surf = c->surf[0]};
-    esg_client_t *cl = connect_to(ep_ipc);
-    esg_client_on_request(cl, test_eval, &te);
-    char sid[64], tok[64];
-    open_session(cl, sid, tok);
-    double dom[4];
-    esg_surface_domain(te.surf, dom);
-    char def[512];
-    snprintf(def, sizeof def, REMOTE_DEF, dom[0], dom[1], dom[2], dom[3]);
+    remote_fix_t x;
+    remote_fix_open(&x);
+    test_engine_t *tep = &x.te;
+    esg_client_t *cl = x.cl;
+    const char *sid = x.sid, *tok = x.tok, *def = x.def;
     cJSON_Delete(call_ok(cl, "surface.define", parse(def)));
     esg_rpc_fault_t f = {0};
     ck_assert_int_eq(esg_client_send_case(cl, root, CALL_TIMEOUT, &f), 0);
@@ -843,23 +866,23 @@ START_TEST(faulty_engines_and_cancel)
         const char *needle;
     } faults[] = {{E_NAN, "not finite"}, {E_SHORT, "points"}, {E_ERROR, "CAD kernel refuses"}};
     for (size_t k = 0; k < 3; k++) {
-        te.mode = faults[k].mode;
+        tep->mode = faults[k].mode;
         call_err(cl, "solve", NULL, ESG_RPC_ENGINE, faults[k].needle);
     }
     /* Cancel from a second connection of the same session, mid-solve. */
     esg_client_t *other = connect_to(ep_tcp);
     resume_session(other, sid, tok);
-    te.mode = E_CANCEL;
-    te.calls = 0;
-    te.canceller = other;
+    tep->mode = E_CANCEL;
+    tep->calls = 0;
+    tep->canceller = other;
     call_err(cl, "solve", NULL, ESG_RPC_CANCELLED, NULL);
-    ck_assert(te.cancel_sent);
+    ck_assert(tep->cancel_sent);
     cJSON *st = call_ok(cl, "status", NULL);
     ck_assert(cJSON_IsNull(cJSON_GetObjectItemCaseSensitive(
         cJSON_GetObjectItemCaseSensitive(st, "session"), "job")));
     cJSON_Delete(st);
     /* A good engine again: the same grid as builtin, bit for bit. */
-    te.mode = E_OK;
+    tep->mode = E_OK;
     cJSON *res = call_ok(cl, "solve", NULL);
     ck_assert_int_eq((int)esg_client_num(res, "iterations"), ref.iterations);
     int I, J;
@@ -868,8 +891,7 @@ START_TEST(faulty_engines_and_cancel)
     free(xyz);
     cJSON_Delete(res);
     esg_client_destroy(&other);
-    esg_client_destroy(&cl);
-    esg_case_destroy(&c);
+    remote_fix_close(&x);
     free(ref.xyz);
     cJSON_Delete(root);
 }
@@ -906,22 +928,12 @@ START_TEST(cancel_keeps_last_grid)
        the next solve starts from the same warm start as if nothing had been
        cancelled: the grid equals an uncancelled session's bit for bit. */
     cJSON *root = read_case("examples/t2-p1.json");
-    esg_case_t *c = NULL;
-    cJSON *r2 = NULL;
-    esg_error_t e = {0};
-    ck_assert(esg_case_read("examples/t2-p1.json", &r2, &c, &e) == ESG_OK);
-    cJSON_Delete(r2);
-    test_engine_t te = {.surf = c->surf[0]};
-    esg_client_t *cl = connect_to(ep_ipc), *other = connect_to(ep_tcp);
-    esg_client_on_request(cl, test_eval, &te);
-    char sid[64], tok[64];
-    open_session(cl, sid, tok);
-    resume_session(other, sid, tok);
-    double dom[4];
-    esg_surface_domain(te.surf, dom);
-    char def[512];
-    snprintf(def, sizeof def, REMOTE_DEF, dom[0], dom[1], dom[2], dom[3]);
-    cJSON_Delete(call_ok(cl, "surface.define", parse(def)));
+    remote_fix_t x;
+    remote_fix_open(&x);
+    test_engine_t *tep = &x.te;
+    esg_client_t *cl = x.cl, *other = connect_to(ep_tcp);
+    resume_session(other, x.sid, x.tok);
+    cJSON_Delete(call_ok(cl, "surface.define", parse(x.def)));
     esg_rpc_fault_t f = {0};
     ck_assert_int_eq(esg_client_send_case(cl, root, CALL_TIMEOUT, &f), 0);
     cJSON_Delete(call_ok(cl, "solve", NULL));
@@ -942,11 +954,11 @@ START_TEST(cancel_keeps_last_grid)
     double *want = get_xyz(ref, "wing", 1, &I, &J);
 
     cJSON_Delete(call_ok(cl, "patch.update", control_update(2.02)));
-    te.mode = E_CANCEL;
-    te.calls = 0;
-    te.canceller = other;
+    tep->mode = E_CANCEL;
+    tep->calls = 0;
+    tep->canceller = other;
     call_err(cl, "solve", NULL, ESG_RPC_CANCELLED, NULL);
-    ck_assert(te.cancel_sent);
+    ck_assert(tep->cancel_sent);
     /* grid.get still answers, with the last converged grid. */
     cJSON *p = parse("{\"patch\":\"wing\",\"fields\":[\"xyz\"],\"binary\":false}");
     cJSON *g = call_ok(cl, "grid.get", p);
@@ -959,7 +971,7 @@ START_TEST(cancel_keeps_last_grid)
     ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(ps, "warm")));
     ck_assert(cJSON_IsFalse(cJSON_GetObjectItemCaseSensitive(ps, "solved")));
     cJSON_Delete(ps);
-    te.mode = E_OK;
+    tep->mode = E_OK;
     cJSON *res = call_ok(cl, "solve", NULL);
     ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "warm")));
     cJSON_Delete(res);
@@ -973,15 +985,15 @@ START_TEST(cancel_keeps_last_grid)
     /* keep_iterate: the cancelled iterate is the next start; the converged
        grid it replaced is still what grid.get serves. */
     cJSON_Delete(call_ok(cl, "patch.update", control_update(2.04)));
-    te.mode = E_CANCEL;
-    te.calls = 0;
-    te.cancel_sent = 0;
+    tep->mode = E_CANCEL;
+    tep->calls = 0;
+    tep->cancel_sent = 0;
     call_err(cl, "solve", parse("{\"keep_iterate\":true}"), ESG_RPC_CANCELLED, NULL);
-    ck_assert(te.cancel_sent);
+    ck_assert(tep->cancel_sent);
     kept = get_xyz(cl, "wing", 1, &I, &J);
     ck_assert_int_eq(memcmp(kept, got, bytes), 0);
     free(kept);
-    te.mode = E_OK;
+    tep->mode = E_OK;
     res = call_ok(cl, "solve", NULL);
     ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "converged")));
     ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "warm")));
@@ -993,8 +1005,7 @@ START_TEST(cancel_keeps_last_grid)
     free(good);
     esg_client_destroy(&ref);
     esg_client_destroy(&other);
-    esg_client_destroy(&cl);
-    esg_case_destroy(&c);
+    remote_fix_close(&x);
     cJSON_Delete(root);
 }
 END_TEST
@@ -1076,20 +1087,11 @@ START_TEST(remote_dims_change_goes_warm)
     /* A dims change keeps the warm start on a remote surface, as on builtin
        and lattice ones: the interpolation is in (u, v), the worker evaluates. */
     cJSON *root = read_case("examples/t2-p1.json");
-    esg_case_t *c = NULL;
-    cJSON *r2 = NULL;
+    remote_fix_t x;
+    remote_fix_open(&x);
+    esg_client_t *cl = x.cl;
+    const char *def = x.def;
     esg_error_t e = {0};
-    ck_assert(esg_case_read("examples/t2-p1.json", &r2, &c, &e) == ESG_OK);
-    cJSON_Delete(r2);
-    test_engine_t te = {.surf = c->surf[0]};
-    esg_client_t *cl = connect_to(ep_ipc);
-    esg_client_on_request(cl, test_eval, &te);
-    char sid[64], tok[64];
-    open_session(cl, sid, tok);
-    double dom[4];
-    esg_surface_domain(te.surf, dom);
-    char def[512];
-    snprintf(def, sizeof def, REMOTE_DEF, dom[0], dom[1], dom[2], dom[3]);
     cJSON *d = call_ok(cl, "surface.define", parse(def));
     ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(d, "ready")));
     cJSON_Delete(d);
@@ -1101,7 +1103,7 @@ START_TEST(remote_dims_change_goes_warm)
     double back[4];
     ck_assert_int_eq(esg_json_get_doubles(cJSON_GetObjectItemCaseSensitive(d, "domain"), "domain",
                                           back, 4, &e), ESG_OK);
-    ck_assert_int_eq(memcmp(back, dom, sizeof dom), 0);
+    ck_assert_int_eq(memcmp(back, x.dom, sizeof x.dom), 0);
     cJSON_Delete(d);
     esg_rpc_fault_t f = {0};
     ck_assert_int_eq(esg_client_send_case(cl, root, CALL_TIMEOUT, &f), 0);
@@ -1113,8 +1115,7 @@ START_TEST(remote_dims_change_goes_warm)
     ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "warm")));
     ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(res, "converged")));
     cJSON_Delete(res);
-    esg_client_destroy(&cl);
-    esg_case_destroy(&c);
+    remote_fix_close(&x);
     cJSON_Delete(root);
 }
 END_TEST

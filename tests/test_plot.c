@@ -451,6 +451,176 @@ START_TEST(bad_input)
 }
 END_TEST
 
+/* Pixels of `path` equal to rgb (to +-2 a channel) within the box x0..x1,
+   y0..y1 (pixels; -1: the whole picture). */
+static long count_rgb(const char *path, int r0, int g0, int b0, int x0, int x1, int y0, int y1)
+{
+    cairo_surface_t *s = cairo_image_surface_create_from_png(path);
+    ck_assert(cairo_surface_status(s) == CAIRO_STATUS_SUCCESS);
+    cairo_surface_flush(s);
+    int w = cairo_image_surface_get_width(s), h = cairo_image_surface_get_height(s);
+    int stride = cairo_image_surface_get_stride(s);
+    const unsigned char *data = cairo_image_surface_get_data(s);
+    if (x0 < 0)
+        x0 = 0, x1 = w - 1, y0 = 0, y1 = h - 1;
+    long n = 0;
+    for (int y = y0; y <= y1 && y < h; y++)
+        for (int x = x0; x <= x1 && x < w; x++) {
+            uint32_t px;
+            memcpy(&px, data + (size_t)y * (size_t)stride + 4 * (size_t)x, 4);
+            int r = (px >> 16) & 255, g = (px >> 8) & 255, b = px & 255;
+            n += abs(r - r0) <= 2 && abs(g - g0) <= 2 && abs(b - b0) <= 2;
+        }
+    cairo_surface_destroy(s);
+    return n;
+}
+
+/* Pixels darker than mid-grey (every channel < 128) in the box. */
+static long count_dark(const char *path, int x0, int x1, int y0, int y1)
+{
+    cairo_surface_t *s = cairo_image_surface_create_from_png(path);
+    ck_assert(cairo_surface_status(s) == CAIRO_STATUS_SUCCESS);
+    cairo_surface_flush(s);
+    int stride = cairo_image_surface_get_stride(s);
+    const unsigned char *data = cairo_image_surface_get_data(s);
+    long n = 0;
+    for (int y = y0; y <= y1; y++)
+        for (int x = x0; x <= x1; x++) {
+            uint32_t px;
+            memcpy(&px, data + (size_t)y * (size_t)stride + 4 * (size_t)x, 4);
+            n += ((px >> 16) & 255) < 128 && ((px >> 8) & 255) < 128 && (px & 255) < 128;
+        }
+    cairo_surface_destroy(s);
+    return n;
+}
+
+/* A plane patch: nodes o + s a + t b for s, t in [0,1]; f = g = 1. */
+static esg_patch_t *plate(const char *name, int I, int J, const double o[3], const double a[3],
+                          const double b[3])
+{
+    esg_patch_t *p = saddle(name, I, J, 0);
+    for (int j = 0; j < J; j++)
+        for (int i = 0; i < I; i++) {
+            size_t k = (size_t)i + (size_t)I * (size_t)j;
+            double si = (double)i / (I - 1), tj = (double)j / (J - 1);
+            for (int c = 0; c < 3; c++)
+                p->xyz[3 * k + c] = o[c] + si * a[c] + tj * b[c];
+            p->f[k] = p->g[k] = 1.0;
+        }
+    return p;
+}
+
+/* A tall plate (the wing) in front of a small flat one (the fuselage) as
+   the default view (-60, 30) sees them: the fixed view hides the second
+   block, the chosen one shows both. */
+START_TEST(auto_view_shows_every_block)
+{
+    const double o1[3] = {0, 0, 0}, a1[3] = {1, 0, 0}, b1[3] = {0, 0, 2};
+    const double o2[3] = {0.3, 0.05, 0.5}, a2[3] = {0.4, 0, 0}, b2[3] = {0, 0.3, 0};
+    esg_patch_t *p[2] = {plate("wing", 11, 21, o1, a1, b1), plate("body", 9, 9, o2, a2, b2)};
+    esg_plot_block_t b[2] = {block_of(p[0]), block_of(p[1])};
+    double frac[2];
+    double fixed = esg_plot_visible(b, 2, -60, 30, NULL, frac);
+    ck_assert_msg(fixed < 0.05, "the default view shows %.2f of the hidden block", fixed);
+    double az, el, share;
+    esg_error_t err = {0};
+    ck_assert_int_eq(esg_plot_auto_view(b, 2, &az, &el, &share, &err), ESG_OK);
+    double chosen = esg_plot_visible(b, 2, az, el, NULL, frac);
+    printf("test_plot: auto view az %g el %g: least visible block %.2f of its best footprint, "
+           "%.2f of its own (fixed view -60, 30: %.2f)\n", az, el, share, chosen, fixed);
+    ck_assert_double_gt(share, 0.3);
+    ck_assert_double_gt(chosen, 0.5);
+    /* in the pictures, block 1's colour (Set3's second, 255 237 111) */
+    esg_plot_opts_t o;
+    esg_plot_opts_default(&o);
+    o.width = 400;
+    o.height = 300;
+    o.axes = 0;
+    esg_error_t e2 = {0};
+    ck_assert_int_eq(esg_plot_render(b, 2, &o, file, NULL, &e2), ESG_OK);
+    long seen = count_rgb(file, 255, 237, 111, -1, 0, 0, 0);
+    o.auto_view = 0;
+    ck_assert_int_eq(esg_plot_render(b, 2, &o, file, NULL, &e2), ESG_OK);
+    long hidden = count_rgb(file, 255, 237, 111, -1, 0, 0, 0);
+    printf("test_plot: the second block's pixels: %ld chosen view, %ld fixed view\n", seen,
+           hidden);
+    ck_assert_int_gt(seen, 500);
+    ck_assert_int_lt(hidden, 50);
+    patch_free(p[0]);
+    patch_free(p[1]);
+}
+END_TEST
+
+/* f + g = 2 everywhere: several blocks are told apart by colour, one block
+   is shaded by its orthogonality, an orthogonal one by its block colour. */
+START_TEST(constant_control_shading)
+{
+    esg_patch_t *p[4];
+    esg_plot_block_t b[4];
+    for (int q = 0; q < 4; q++) {
+        char nm[16];
+        snprintf(nm, sizeof nm, "B%d", q);
+        p[q] = saddle(nm, 9, 9, 2.2 * q);
+        size_t n = 81;
+        for (size_t k = 0; k < n; k++)
+            p[q]->f[k] = p[q]->g[k] = 1.0;
+        b[q] = block_of(p[q]);
+    }
+    esg_plot_opts_t o;
+    esg_plot_opts_default(&o);
+    o.width = 600;
+    o.height = 400;
+    ck_assert_int_eq(esg_plot_effective_color(b, 4, &o), ESG_PLOT_COLOR_BLOCK);
+    ck_assert_int_eq(esg_plot_effective_color(b, 1, &o), ESG_PLOT_COLOR_QUALITY);
+    const double o1[3] = {0, 0, 0}, a1[3] = {1, 0, 0}, b1[3] = {0, 1, 0};
+    esg_patch_t *flat = plate("flat", 5, 5, o1, a1, b1);
+    esg_plot_block_t fb = block_of(flat);
+    ck_assert_int_eq(esg_plot_effective_color(&fb, 1, &o), ESG_PLOT_COLOR_BLOCK);
+    esg_error_t err = {0};
+    ck_assert_int_eq(esg_plot_render(b, 4, &o, file, NULL, &err), ESG_OK);
+    static const int set3[4][3] = {{141, 211, 199}, {255, 237, 111}, {190, 186, 218},
+                                   {251, 128, 114}};
+    for (int q = 0; q < 4; q++) {
+        long n = count_rgb(file, set3[q][0], set3[q][1], set3[q][2], -1, 0, 0, 0);
+        ck_assert_msg(n > 100, "block %d's colour covers %ld pixels", q, n);
+    }
+    /* a varying f + g keeps its shading */
+    p[0]->f[40] = 1.5;
+    ck_assert_int_eq(esg_plot_effective_color(b, 4, &o), ESG_PLOT_COLOR_FG);
+    for (int q = 0; q < 4; q++)
+        patch_free(p[q]);
+    patch_free(flat);
+}
+END_TEST
+
+/* A title on top, the x, y, z triad bottom left; neither when turned off. */
+START_TEST(axes_and_title)
+{
+    esg_patch_t *p = saddle("s", 11, 11, 0);
+    esg_plot_block_t b = block_of(p);
+    esg_plot_opts_t o;
+    esg_plot_opts_default(&o);
+    o.width = 600;
+    o.height = 450;
+    o.title = "a title";
+    esg_error_t err = {0};
+    ck_assert_int_eq(esg_plot_render(&b, 1, &o, file, NULL, &err), ESG_OK);
+    int band = (int)(0.06 * 450);
+    long red = count_rgb(file, 217, 0, 0, 0, 200, 250, 449);   /* x axis, 0.85 red */
+    long blue = count_rgb(file, 0, 0, 217, 0, 200, 250, 449);
+    long dark_top = count_dark(file, 100, 420, 0, band - 1);
+    ck_assert_int_gt(red, 10);
+    ck_assert_int_gt(blue, 10);
+    ck_assert_int_gt(dark_top, 5);
+    o.title = NULL;
+    o.axes = 0;
+    ck_assert_int_eq(esg_plot_render(&b, 1, &o, file, NULL, &err), ESG_OK);
+    ck_assert_int_eq(count_rgb(file, 217, 0, 0, 0, 200, 250, 449), 0);
+    ck_assert_int_eq(count_dark(file, 100, 420, 0, band - 1), 0);
+    patch_free(p);
+}
+END_TEST
+
 static Suite *plot_suite(void)
 {
     Suite *s = suite_create("plot");
@@ -466,6 +636,9 @@ static Suite *plot_suite(void)
     tcase_add_test(tc, load_mismatched_vtk);
     tcase_add_test(tc, cli);
     tcase_add_test(tc, bad_input);
+    tcase_add_test(tc, auto_view_shows_every_block);
+    tcase_add_test(tc, constant_control_shading);
+    tcase_add_test(tc, axes_and_title);
     suite_add_tcase(s, tc);
     return s;
 }

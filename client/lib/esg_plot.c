@@ -26,6 +26,9 @@ void esg_plot_opts_default(esg_plot_opts_t *o)
     o->el = 30.0;
     o->color = ESG_PLOT_COLOR_FG;
     o->uv = 0;
+    o->auto_view = 1;
+    o->title = NULL;
+    o->axes = 1;
 }
 
 /* ------------------------------------------------------------------ */
@@ -49,6 +52,20 @@ static void colour_of(double t, double rgb[3])
     double w = x - k;
     for (int c = 0; c < 3; c++)
         rgb[c] = ((1 - w) * cmap[k][c] + w * cmap[k + 1][c]) / 255.0;
+}
+
+/* Block colours (ColorBrewer's Set3): light, so that grid lines stay the
+   darkest thing drawn, and told apart side by side. */
+static const double block_rgb[12][3] = {
+    {141, 211, 199}, {255, 237, 111}, {190, 186, 218}, {251, 128, 114},
+    {128, 177, 211}, {253, 180, 98},  {179, 222, 105}, {252, 205, 229},
+    {217, 217, 217}, {188, 128, 189}, {204, 235, 197}, {255, 255, 179},
+};
+
+static void block_colour(size_t q, double rgb[3])
+{
+    for (int c = 0; c < 3; c++)
+        rgb[c] = block_rgb[q % 12][c] / 255.0;
 }
 
 /* ------------------------------------------------------------------ */
@@ -111,6 +128,9 @@ typedef struct {
     double smin, smax;  /* colour range                                     */
     int stride;         /* draw every stride-th grid line                    */
     double lw;          /* line width                                       */
+    double cx, cy, scale;   /* screen = (data - centre) * scale (y flipped)  */
+    double d0[2], d1[2];    /* data extent in screen axes (uv: u, v)          */
+    const char *note;   /* why the shading is not the one asked, or NULL     */
 } scene_t;
 
 static void scene_free(scene_t *sc)
@@ -132,7 +152,7 @@ static esg_status check_args(const esg_plot_block_t *b, size_t nb, const esg_plo
                              o->height);
     if (!isfinite(o->az) || !isfinite(o->el))
         return esg_error_set(err, ESG_EINVAL, "plot: azimuth and elevation must be finite");
-    if (o->color < ESG_PLOT_COLOR_NONE || o->color > ESG_PLOT_COLOR_QUALITY)
+    if (o->color < ESG_PLOT_COLOR_NONE || o->color > ESG_PLOT_COLOR_BLOCK)
         return esg_error_set(err, ESG_EINVAL, "plot: unknown colour mode %d", (int)o->color);
     if (nb == 0 || !b)
         return esg_error_set(err, ESG_EINVAL, "plot: no blocks");
@@ -229,6 +249,8 @@ static esg_status scene_build(scene_t *sc, double plot_w, double plot_h, esg_err
     if (!isfinite(scale) || scale <= 0)
         scale = 1.0;
     double cx = 0.5 * (x0 + x1), cy = 0.5 * (y0 + y1);
+    sc->cx = cx, sc->cy = cy, sc->scale = scale;
+    sc->d0[0] = x0, sc->d0[1] = y0, sc->d1[0] = x1, sc->d1[1] = y1;
     for (size_t m = 0; m < nn; m++) {
         sc->sx[m] = (sc->sx[m] - cx) * scale;
         sc->sy[m] = -(sc->sy[m] - cy) * scale;
@@ -278,6 +300,57 @@ static void draw_text(cairo_t *cr, double x, double y, const char *s, double siz
     cairo_show_text(cr, s);
 }
 
+static void view_axes(double az, double el, double rt[3], double up[3], double d[3]);
+
+/* The axes: in 3-D a triad of x (red), y (green), z (blue) as the view
+   turns them, bottom left; in the (u,v) plane the u and v ranges along the
+   bottom and left of the data. */
+static void draw_axes(cairo_t *cr, const scene_t *sc, double W, double H, double plot_w,
+                      double plot_h, double margin, double font)
+{
+    const esg_plot_opts_t *o = sc->o;
+    char buf[64];
+    cairo_set_line_width(cr, fmax(3.0, sc->lw * 2.5));
+    if (o->uv) {
+        double ox = margin + 0.5 * plot_w, oy = margin + 0.5 * plot_h;
+        double xl = ox + (sc->d0[0] - sc->cx) * sc->scale, xr = ox + (sc->d1[0] - sc->cx) * sc->scale;
+        double yb = oy - (sc->d0[1] - sc->cy) * sc->scale, yt = oy - (sc->d1[1] - sc->cy) * sc->scale;
+        cairo_set_source_rgb(cr, 0, 0, 0);
+        cairo_move_to(cr, xl, yb + 0.4 * font);
+        cairo_line_to(cr, xr, yb + 0.4 * font);
+        cairo_move_to(cr, xl - 0.4 * font, yb);
+        cairo_line_to(cr, xl - 0.4 * font, yt);
+        cairo_stroke(cr);
+        snprintf(buf, sizeof buf, "u = %.4g", sc->d0[0]);
+        draw_text(cr, xl, yb + 1.25 * font, buf, 0.75 * font, 0);
+        snprintf(buf, sizeof buf, "%.4g", sc->d1[0]);
+        draw_text(cr, xr, yb + 1.25 * font, buf, 0.75 * font, 1);
+        snprintf(buf, sizeof buf, "v = %.4g", sc->d0[1]);
+        draw_text(cr, xl - 0.6 * font, yb, buf, 0.8 * font, 1);
+        snprintf(buf, sizeof buf, "%.4g", sc->d1[1]);
+        draw_text(cr, xl - 0.6 * font, yt + 0.8 * font, buf, 0.8 * font, 1);
+        return;
+    }
+    double rt[3], up[3], d[3];
+    view_axes(o->az, o->el, rt, up, d);
+    double L = 0.07 * fmin(W, H), ox = margin + 0.6 * L, oy = H - margin - 0.6 * L;
+    static const double col[3][3] = {{0.85, 0, 0}, {0, 0.6, 0}, {0, 0, 0.85}};
+    static const char *const name[3] = {"x", "y", "z"};
+    (void)plot_w;
+    /* a light backing, so that the triad reads over the cells */
+    cairo_set_source_rgba(cr, 1, 1, 1, 0.75);
+    cairo_arc(cr, ox, oy, 1.35 * L, 0, 2 * 3.14159265358979323846);
+    cairo_fill(cr);
+    for (int a = 0; a < 3; a++) {
+        double dx = rt[a] * L, dy = -up[a] * L;
+        cairo_set_source_rgb(cr, col[a][0], col[a][1], col[a][2]);
+        cairo_move_to(cr, ox, oy);
+        cairo_line_to(cr, ox + dx, oy + dy);
+        cairo_stroke(cr);
+        draw_text(cr, ox + 1.2 * dx - 0.3 * font, oy + 1.2 * dy + 0.3 * font, name[a], font, 0);
+    }
+}
+
 static void draw(cairo_t *cr, const scene_t *sc, double W, double H, double plot_w,
                  double plot_h, double margin)
 {
@@ -297,7 +370,9 @@ static void draw(cairo_t *cr, const scene_t *sc, double W, double H, double plot
         size_t m0 = sc->off[ce->block] + (size_t)ce->i + (size_t)b->I * (size_t)ce->j;
         size_t m[4] = {m0, m0 + 1, m0 + 1 + (size_t)b->I, m0 + (size_t)b->I};
         double rgb[3] = {0.86, 0.86, 0.86};
-        if (o->color != ESG_PLOT_COLOR_NONE) {
+        if (o->color == ESG_PLOT_COLOR_BLOCK) {
+            block_colour((size_t)ce->block, rgb);
+        } else if (o->color != ESG_PLOT_COLOR_NONE) {
             double v = 0.25 * (sc->s[m[0]] + sc->s[m[1]] + sc->s[m[2]] + sc->s[m[3]]);
             colour_of((v - sc->smin) / (sc->smax - sc->smin), rgb);
         }
@@ -319,17 +394,53 @@ static void draw(cairo_t *cr, const scene_t *sc, double W, double H, double plot
             }
         cairo_stroke(cr);
     }
-    char buf[64];
+    char buf[160];
+    if (o->axes)
+        draw_axes(cr, sc, W, H, plot_w, plot_h, margin, font);
     cairo_set_source_rgb(cr, 0, 0, 0);
-    if (o->uv)
-        draw_text(cr, margin, H - 0.35 * margin, "(u, v) parameter plane: u right, v up",
-                  font, 0);
+    if (o->uv)   /* below the u labels */
+        draw_text(cr, margin, H - 0.12 * margin, "(u, v) parameter plane: u right, v up",
+                  0.8 * font, 0);
     else {
         snprintf(buf, sizeof buf, "az %g, el %g", o->az, o->el);
         draw_text(cr, margin, H - 0.35 * margin, buf, font, 0);
     }
+    if (o->title) {
+        cairo_set_font_size(cr, 1.25 * font);
+        cairo_text_extents_t te;
+        cairo_text_extents(cr, o->title, &te);
+        cairo_move_to(cr, margin + 0.5 * plot_w - 0.5 * te.x_advance, 0.7 * margin);
+        cairo_show_text(cr, o->title);
+    }
     if (o->color == ESG_PLOT_COLOR_NONE)
         return;
+    if (o->color == ESG_PLOT_COLOR_BLOCK) {
+        /* legend: a swatch and the name of each block */
+        double bx = margin + plot_w + 0.5 * margin, sw = 0.9 * font, step = 1.5 * font;
+        size_t shown = sc->nb, room = (size_t)fmax(1.0, floor(plot_h / step) - 1);
+        if (shown > room)
+            shown = room;
+        for (size_t q = 0; q < shown; q++) {
+            double rgb[3], y = margin + step * (double)q;
+            block_colour(q, rgb);
+            cairo_rectangle(cr, bx, y, sw, sw);
+            cairo_set_source_rgb(cr, rgb[0], rgb[1], rgb[2]);
+            cairo_fill_preserve(cr);
+            cairo_set_source_rgb(cr, 0, 0, 0);
+            cairo_set_line_width(cr, 1.0);
+            cairo_stroke(cr);
+            const char *nm = sc->b[q].name && sc->b[q].name[0] ? sc->b[q].name : "block";
+            snprintf(buf, sizeof buf, "%.40s", nm);
+            draw_text(cr, bx + 1.4 * sw, y + 0.85 * sw, buf, 0.8 * font, 0);
+        }
+        if (shown < sc->nb) {
+            snprintf(buf, sizeof buf, "... %zu more", sc->nb - shown);
+            draw_text(cr, bx, margin + step * (double)shown + 0.85 * sw, buf, 0.8 * font, 0);
+        }
+        draw_text(cr, W - 0.3 * margin, margin - 0.35 * margin,
+                  sc->note ? sc->note : "blocks", 0.8 * font, 1);
+        return;
+    }
     /* colour bar: right of the plot, min at the bottom */
     double bx = margin + plot_w + 0.5 * margin, bw = fmax(8.0, 0.025 * W);
     double by = margin, bh = plot_h;
@@ -352,8 +463,221 @@ static void draw(cairo_t *cr, const scene_t *sc, double W, double H, double plot
         snprintf(buf, sizeof buf, "%.4g", v);
         draw_text(cr, bx + bw + 0.45 * font, y + 0.35 * font, buf, 0.8 * font, 0);
     }
-    draw_text(cr, bx + bw, by - 0.35 * margin,
-              o->color == ESG_PLOT_COLOR_FG ? "f + g" : "|angle - 90| (deg)", font, 1);
+    draw_text(cr, sc->note ? W - 0.3 * margin : bx + bw, by - 0.35 * margin,
+              sc->note                         ? sc->note
+              : o->color == ESG_PLOT_COLOR_FG ? "f + g"
+                                               : "|angle - 90| (deg)",
+              sc->note ? 0.8 * font : font, 1);
+}
+
+/* ------------------------------------------------------------------ */
+/* Choosing the view                                                   */
+
+#define VIS_W 160
+#define VIS_H 120
+#define VIS_CELLS 40000   /* cells rasterized per view at most (a stride beyond) */
+
+/* the screen axes of a view: right, up, and the direction to the eye */
+static void view_axes(double az, double el, double rt[3], double up[3], double d[3])
+{
+    double ca = cos(az * DEG), sa = sin(az * DEG), ce = cos(el * DEG), se = sin(el * DEG);
+    d[0] = ce * ca, d[1] = ce * sa, d[2] = se;
+    rt[0] = -sa, rt[1] = ca, rt[2] = 0;
+    up[0] = -se * ca, up[1] = -se * sa, up[2] = ce;
+}
+
+/* z-buffered triangle (x, y in raster pixels, depth z: larger is nearer) */
+static void vis_tri(const double *x, const double *y, float z, int q, float *zb, int *own,
+                    unsigned char *mine)
+{
+    double x0 = fmin(x[0], fmin(x[1], x[2])), x1 = fmax(x[0], fmax(x[1], x[2]));
+    double y0 = fmin(y[0], fmin(y[1], y[2])), y1 = fmax(y[0], fmax(y[1], y[2]));
+    int i0 = (int)fmax(0, ceil(x0 - 0.5)), i1 = (int)fmin(VIS_W - 1, floor(x1 - 0.5));
+    int j0 = (int)fmax(0, ceil(y0 - 0.5)), j1 = (int)fmin(VIS_H - 1, floor(y1 - 0.5));
+    double den = (y[1] - y[2]) * (x[0] - x[2]) + (x[2] - x[1]) * (y[0] - y[2]);
+    if (fabs(den) < 1e-12)
+        return;
+    for (int j = j0; j <= j1; j++)
+        for (int i = i0; i <= i1; i++) {
+            double px = i + 0.5, py = j + 0.5;
+            double a = ((y[1] - y[2]) * (px - x[2]) + (x[2] - x[1]) * (py - y[2])) / den;
+            double b = ((y[2] - y[0]) * (px - x[2]) + (x[0] - x[2]) * (py - y[2])) / den;
+            if (a < 0 || b < 0 || a + b > 1)
+                continue;
+            int k = i + VIS_W * j;
+            mine[k] = 1;
+            if (z > zb[k]) {
+                zb[k] = z;
+                own[k] = q;
+            }
+        }
+}
+
+/* Rasterize the blocks in one view: foot[q] = pixels block q covers (as if
+   alone), owned[q] = pixels where it is in front. -1 on OOM. */
+static int vis_counts(const esg_plot_block_t *b, size_t nb, double az, double el, double *foot,
+                      double *owned)
+{
+    double rt[3], up[3], d[3];
+    view_axes(az, el, rt, up, d);
+    size_t nn = 0, nc = 0;
+    for (size_t q = 0; q < nb; q++) {
+        nn += (size_t)b[q].I * (size_t)b[q].J;
+        nc += (size_t)(b[q].I - 1) * (size_t)(b[q].J - 1);
+    }
+    int stride = 1;
+    while ((double)nc / ((double)stride * stride) > VIS_CELLS)
+        stride++;
+    double *sx = malloc(nn * sizeof *sx), *sy = malloc(nn * sizeof *sy);
+    float *sz = malloc(nn * sizeof *sz), *zb = malloc(VIS_W * VIS_H * sizeof *zb);
+    int *own = malloc(VIS_W * VIS_H * sizeof *own);
+    unsigned char *mine = malloc(VIS_W * VIS_H);
+    int rc = -1;
+    if (!sx || !sy || !sz || !zb || !own || !mine)
+        goto done;
+    double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
+    size_t m = 0;
+    for (size_t q = 0; q < nb; q++)
+        for (size_t k = 0; k < (size_t)b[q].I * (size_t)b[q].J; k++, m++) {
+            const double *p = &b[q].xyz[3 * k];
+            sx[m] = p[0] * rt[0] + p[1] * rt[1] + p[2] * rt[2];
+            sy[m] = -(p[0] * up[0] + p[1] * up[1] + p[2] * up[2]);
+            sz[m] = (float)(p[0] * d[0] + p[1] * d[1] + p[2] * d[2]);
+            x0 = fmin(x0, sx[m]), x1 = fmax(x1, sx[m]);
+            y0 = fmin(y0, sy[m]), y1 = fmax(y1, sy[m]);
+        }
+    /* the same scale for every view would favour none: fit each */
+    double scale = fmin((VIS_W - 2) / fmax(x1 - x0, 1e-300), (VIS_H - 2) / fmax(y1 - y0, 1e-300));
+    for (size_t k = 0; k < nn; k++) {
+        sx[k] = 1 + (sx[k] - x0) * scale;
+        sy[k] = 1 + (sy[k] - y0) * scale;
+    }
+    for (int k = 0; k < VIS_W * VIS_H; k++) {
+        zb[k] = -INFINITY;
+        own[k] = -1;
+    }
+    size_t off = 0;
+    for (size_t q = 0; q < nb; q++) {
+        const int I = b[q].I, J = b[q].J;
+        memset(mine, 0, VIS_W * VIS_H);
+        for (int j = 0; j + 1 < J; j += stride)
+            for (int i = 0; i + 1 < I; i += stride) {
+                int i2 = i + stride < I ? i + stride : I - 1;
+                int j2 = j + stride < J ? j + stride : J - 1;
+                size_t c[4] = {off + (size_t)i + (size_t)I * j, off + (size_t)i2 + (size_t)I * j,
+                               off + (size_t)i2 + (size_t)I * j2,
+                               off + (size_t)i + (size_t)I * j2};
+                float z = 0.25f * (sz[c[0]] + sz[c[1]] + sz[c[2]] + sz[c[3]]);
+                double tx[3] = {sx[c[0]], sx[c[1]], sx[c[2]]};
+                double ty[3] = {sy[c[0]], sy[c[1]], sy[c[2]]};
+                vis_tri(tx, ty, z, (int)q, zb, own, mine);
+                double ux[3] = {sx[c[0]], sx[c[2]], sx[c[3]]};
+                double uy[3] = {sy[c[0]], sy[c[2]], sy[c[3]]};
+                vis_tri(ux, uy, z, (int)q, zb, own, mine);
+            }
+        foot[q] = 0;
+        for (int k = 0; k < VIS_W * VIS_H; k++)
+            foot[q] += mine[k];
+        owned[q] = 0;
+        off += (size_t)I * (size_t)J;
+    }
+    for (int k = 0; k < VIS_W * VIS_H; k++)
+        if (own[k] >= 0)
+            owned[own[k]]++;
+    rc = 0;
+done:
+    free(sx);
+    free(sy);
+    free(sz);
+    free(zb);
+    free(own);
+    free(mine);
+    return rc;
+}
+
+double esg_plot_visible(const esg_plot_block_t *b, size_t nb, double az, double el,
+                        const double *ref, double *frac)
+{
+    double *foot = calloc(nb ? nb : 1, sizeof *foot), *owned = calloc(nb ? nb : 1, sizeof *owned);
+    double worst = 0;
+    if (foot && owned && nb && vis_counts(b, nb, az, el, foot, owned) == 0) {
+        worst = INFINITY;
+        for (size_t q = 0; q < nb; q++) {
+            double base = ref ? ref[q] : foot[q];
+            double f = base > 0 ? owned[q] / base : 0;
+            if (frac)
+                frac[q] = f;
+            worst = fmin(worst, f);
+        }
+    }
+    free(foot);
+    free(owned);
+    return isfinite(worst) ? worst : 0;
+}
+
+esg_status esg_plot_auto_view(const esg_plot_block_t *b, size_t nb, double *az, double *el,
+                              double *min_share, esg_error_t *err)
+{
+    if (!b || nb == 0)
+        return esg_error_set(err, ESG_EINVAL, "plot: no blocks");
+    static const double els[] = {30, 45, 15, 60, 75, -15, -30, -45, -60};
+    const size_t nel = sizeof els / sizeof els[0], naz = 12, nv = nel * naz;
+    double *best_fp = calloc(nb, sizeof *best_fp), *fp = calloc(nb, sizeof *fp);
+    double *owned = calloc(nb, sizeof *owned);
+    esg_status st = ESG_OK;
+    if (!best_fp || !fp || !owned)
+        st = esg_error_set(err, ESG_ENOMEM, "plot: out of memory");
+    /* each block's largest footprint over all views: what "shows" is measured against */
+    for (size_t v = 0; st == ESG_OK && v < nv; v++) {
+        if (vis_counts(b, nb, -60 + 30.0 * (double)(v % naz), els[v / naz], fp, owned))
+            st = esg_error_set(err, ESG_ENOMEM, "plot: out of memory");
+        for (size_t q = 0; q < nb; q++)
+            best_fp[q] = fmax(best_fp[q], fp[q]);
+    }
+    double best = -1, baz = -60, bel = 30;
+    for (size_t v = 0; st == ESG_OK && v < nv; v++) {
+        double a = -60 + 30.0 * (double)(v % naz), e = els[v / naz];
+        double w = esg_plot_visible(b, nb, a, e, best_fp, NULL);
+        /* ties (to 2%) keep the earlier view: -60, 30 first, then near it */
+        if (w > best + 0.02) {
+            best = w;
+            baz = a > 180 ? a - 360 : a;
+            bel = e;
+        }
+    }
+    free(best_fp);
+    free(fp);
+    free(owned);
+    if (st != ESG_OK)
+        return st;
+    *az = baz;
+    *el = bel;
+    if (min_share)
+        *min_share = best;
+    return ESG_OK;
+}
+
+esg_plot_color esg_plot_effective_color(const esg_plot_block_t *b, size_t nb,
+                                        const esg_plot_opts_t *o)
+{
+    if (o->color != ESG_PLOT_COLOR_FG)
+        return o->color;
+    double lo = INFINITY, hi = -INFINITY;
+    for (size_t q = 0; q < nb; q++)
+        for (size_t k = 0; b[q].f && b[q].g && k < (size_t)b[q].I * (size_t)b[q].J; k++) {
+            lo = fmin(lo, b[q].f[k] + b[q].g[k]);
+            hi = fmax(hi, b[q].f[k] + b[q].g[k]);
+        }
+    if (hi - lo > 1e-12 * fmax(1.0, fabs(hi)))
+        return ESG_PLOT_COLOR_FG;
+    if (nb > 1)
+        return ESG_PLOT_COLOR_BLOCK;
+    /* one block: its orthogonality, unless that too is flat (round-off) */
+    double qmax = 0;
+    for (int j = 0; j < b[0].J; j++)
+        for (int i = 0; i < b[0].I; i++)
+            qmax = fmax(qmax, ortho_dev(b[0].xyz, b[0].I, b[0].J, i, j));
+    return qmax > 1e-3 ? ESG_PLOT_COLOR_QUALITY : ESG_PLOT_COLOR_BLOCK;
 }
 
 esg_status esg_plot_render(const esg_plot_block_t *b, size_t nb, const esg_plot_opts_t *o,
@@ -362,11 +686,23 @@ esg_status esg_plot_render(const esg_plot_block_t *b, size_t nb, const esg_plot_
     esg_status st = check_args(b, nb, o, png, svg, err);
     if (st != ESG_OK)
         return st;
+    /* the shading and the view actually drawn */
+    esg_plot_opts_t eo = *o;
+    eo.color = esg_plot_effective_color(b, nb, o);
+    char note[96] = "";
+    if (eo.color != o->color)
+        snprintf(note, sizeof note, "f + g = %.4g everywhere: shaded by %s",
+                 b[0].f[0] + b[0].g[0],
+                 eo.color == ESG_PLOT_COLOR_BLOCK ? (nb > 1 ? "block" : "block (orthogonal grid)")
+                                                  : "|angle - 90| (deg)");
+    if (o->auto_view && !o->uv && (st = esg_plot_auto_view(b, nb, &eo.az, &eo.el, NULL, err)))
+        return st;
+    o = &eo;
     double W = o->width, H = o->height;
     double margin = 0.06 * fmin(W, H);
     double bar = o->color == ESG_PLOT_COLOR_NONE ? 0 : fmax(0.14 * W, 80.0);
     double plot_w = fmax(W - 2 * margin - bar, 8.0), plot_h = fmax(H - 2 * margin, 8.0);
-    scene_t sc = {.b = b, .nb = nb, .o = o};
+    scene_t sc = {.b = b, .nb = nb, .o = o, .note = note[0] ? note : NULL};
     if ((st = scene_build(&sc, plot_w, plot_h, err)) != ESG_OK) {
         scene_free(&sc);
         return st;

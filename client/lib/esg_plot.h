@@ -14,6 +14,7 @@ typedef enum {
     ESG_PLOT_COLOR_FG,       /* f + g (METHOD §4) at the nodes                  */
     ESG_PLOT_COLOR_QUALITY,  /* |angle between xi and eta lines - 90| in       */
                              /* degrees at each node (METHOD §7's orthogonality) */
+    ESG_PLOT_COLOR_BLOCK,    /* one colour per block, a legend of their names  */
 } esg_plot_color;
 
 /* Options of one picture. esg_plot_opts_default fills the defaults. */
@@ -21,11 +22,17 @@ typedef struct {
     int width, height;    /* pixels (PNG) or points (SVG), 16..16384           */
     double az, el;        /* view direction in degrees: the eye is at          */
                           /* (cos el cos az, cos el sin az, sin el) x infinity  */
-    esg_plot_color color; /* cell shading                                      */
+    esg_plot_color color; /* cell shading; f + g that is the same everywhere   */
+                          /* is shaded by block (several blocks) or quality,   */
+                          /* and the legend says so                            */
     int uv;               /* 1: draw the (u,v) parameter plane instead of xyz  */
+    int auto_view;        /* 1: az, el chosen by esg_plot_auto_view            */
+    const char *title;    /* drawn on top; NULL: none (borrowed)               */
+    int axes;             /* 1: an x, y, z triad (u, v ticks in uv mode)        */
 } esg_plot_opts_t;
 
-/* width 1200, height 900, az -60, el 30, color FG, uv 0. */
+/* width 1200, height 900, az -60, el 30, auto_view 1, color FG, uv 0,
+   title NULL, axes 1. */
 void esg_plot_opts_default(esg_plot_opts_t *o);
 
 /* One block (patch) to draw; every array is borrowed, node (i,j) at
@@ -49,6 +56,25 @@ typedef struct {
    cool-to-warm map) and the background (white) never are. */
 esg_status esg_plot_render(const esg_plot_block_t *b, size_t nb, const esg_plot_opts_t *o,
                            const char *png, const char *svg, esg_error_t *err);
+
+/* How much of each block a view shows: the blocks are rasterized (depth
+   buffered, 160 x 120) and frac[q] (when not NULL) is the share of block q's
+   pixels in front, over `ref[q]` pixels (NULL: its own unoccluded pixels in
+   this view). Returns the smallest share, 0 when a block hides entirely. */
+double esg_plot_visible(const esg_plot_block_t *b, size_t nb, double az, double el,
+                        const double *ref, double *frac);
+
+/* The view that shows every block best: over azimuths every 30 degrees and
+   elevations -60..75, the one whose least visible block shows the largest
+   share of its largest footprint over all views (ties: nearest to -60, 30).
+   *min_share gets that share. ESG_EINVAL for no block; ESG_ENOMEM. */
+esg_status esg_plot_auto_view(const esg_plot_block_t *b, size_t nb, double *az, double *el,
+                              double *min_share, esg_error_t *err);
+
+/* The shading actually used for `o` (f + g that is the same at every node
+   becomes BLOCK for several blocks, QUALITY for one). */
+esg_plot_color esg_plot_effective_color(const esg_plot_block_t *b, size_t nb,
+                                        const esg_plot_opts_t *o);
 
 /* The grid of an `esgd run --out DIR` folder; owns its arrays. */
 typedef struct {
