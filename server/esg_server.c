@@ -208,6 +208,7 @@ int esg_server_init(esg_server_t *srv, const esg_server_opts_t *opt, void *route
         return -1;
     }
     srv->export_fd = -1;
+    srv->state_lock = -1;
     esg_error_t ee = {0};
     if (opt->export_dir && (srv->export_fd = esg_export_open_root(opt->export_dir, &ee)) < 0) {
         esg_log(ESG_LOG_ERROR, "%s", ee.msg);
@@ -229,6 +230,8 @@ void esg_server_fini(esg_server_t *srv)
     free(srv->pending);
     if (srv->export_fd >= 0)
         close(srv->export_fd);
+    if (srv->state_lock >= 0)
+        close(srv->state_lock);
     esg_out_destroy(&srv->out);
     memset(srv, 0, sizeof *srv);
 }
@@ -294,6 +297,8 @@ typedef struct {
     esg_out_t *out;         /* bulk arrays of the result go here              */
     cJSON *result;          /* set by the handler on success                  */
     esg_rpc_fault_t fault;
+    const char *unlink_kind;  /* "grid"/"lat": the files of an object deleted, */
+    char unlink_name[ESG_NAME_MAX + 1]; /* removed after session.json is saved */
 } call_t;
 
 #define DEFERRED 1   /* the handler replies later (solve) */
@@ -785,12 +790,21 @@ static int h_surface_stream(call_t *c)
     else if ((size_t)j0 + n / o->nu > o->nv)
         rc = fault(c, ESG_RPC_INVALID_PARAMS, "params.rows: rows %ld..%zu exceed the %zu rows",
                    j0, (size_t)j0 + n / o->nu - 1, o->nv);
-    else if (esg_lattice_put_rows(o->lat, (size_t)j0, n / o->nu, rows, &e) != ESG_OK)
-        rc = fault(c, ESG_RPC_INVALID_PARAMS, "params.rows: %s", e.msg);
-    else if (c->srv->opt.state_dir &&
-             esg_state_append_rows(c->srv->opt.state_dir, c->sess, name, (size_t)j0,
-                                   n / o->nu, o->nu, rows, &e) != ESG_OK)
-        rc = core_fault(&c->fault, ESG_RPC_IO, &e, e.status);
+    else {
+        /* The log first: rows count as received only once they are on disk
+           (a refused record leaves nothing in the log), and a record the
+           lattice refuses is cut off again. */
+        const char *sdir = c->srv->opt.state_dir;
+        long long before = -1;
+        if (sdir && esg_state_append_rows(sdir, c->sess, name, (size_t)j0, n / o->nu, o->nu,
+                                          rows, &before, &e) != ESG_OK)
+            rc = core_fault(&c->fault, ESG_RPC_IO, &e, e.status);
+        else if (esg_lattice_put_rows(o->lat, (size_t)j0, n / o->nu, rows, &e) != ESG_OK) {
+            rc = fault(c, ESG_RPC_INVALID_PARAMS, "params.rows: %s", e.msg);
+            if (sdir)
+                esg_state_rows_cut(sdir, c->sess, name, before);
+        }
+    }
     free(rows);
     if (rc)
         return rc;
@@ -837,8 +851,9 @@ static int h_surface_delete(call_t *c)
                            : NULL;
     if (user)
         return fault(c, ESG_RPC_IN_USE, "surface '%s' is used by patch '%s'", name, user);
-    if (c->srv->opt.state_dir)
-        esg_state_remove_object(c->srv->opt.state_dir, c->sess->id, "lat", name);
+    /* Its files go once session.json without it is durable (handle_msg). */
+    c->unlink_kind = "lat";
+    snprintf(c->unlink_name, sizeof c->unlink_name, "%s", name);
     esg_session_remove_surface(c->sess, (size_t)k);
     cJSON *r = new_result(c);
     if (!r || !cJSON_AddStringToObject(r, "deleted", name))
@@ -1028,8 +1043,8 @@ static int h_patch_delete(call_t *c)
     long k = esg_session_find_patch(c->sess, name);
     if (k < 0)
         return fault(c, ESG_RPC_NOT_FOUND, "no patch '%s' in this session", name);
-    if (c->srv->opt.state_dir)
-        esg_state_remove_object(c->srv->opt.state_dir, c->sess->id, "grid", name);
+    c->unlink_kind = "grid";   /* once session.json without it is durable */
+    snprintf(c->unlink_name, sizeof c->unlink_name, "%s", name);
     esg_session_remove_patch(c->sess, (size_t)k);
     cJSON *r = new_result(c);
     if (!r || !cJSON_AddStringToObject(r, "deleted", name))
@@ -2044,6 +2059,9 @@ static void handle_msg(esg_server_t *srv, const esg_frame_t *frames, size_t nfra
                 esg_error_t e = {0};
                 if (esg_state_save_session(srv->opt.state_dir, c.sess, &e) == ESG_OK) {
                     srv->n.state_writes++;
+                    if (c.unlink_kind)
+                        esg_state_remove_object(srv->opt.state_dir, c.sess->id, c.unlink_kind,
+                                                c.unlink_name);
                 } else {
                     srv->n.state_errors++;
                     esg_log(ESG_LOG_ERROR, "session %s: %s", c.sess->id, e.msg);
@@ -2198,7 +2216,7 @@ long esg_server_restore(esg_server_t *srv)
     if (!srv->opt.state_dir)
         return 0;
     esg_error_t e = {0};
-    if (esg_state_init(srv->opt.state_dir, &e) != ESG_OK) {
+    if (esg_state_init(srv->opt.state_dir, &srv->state_lock, &e) != ESG_OK) {
         esg_log(ESG_LOG_ERROR, "--state-dir: %s", e.msg);
         return -1;
     }

@@ -86,6 +86,7 @@ typedef struct {
 typedef struct esg_server {
     esg_server_opts_t opt;
     int export_fd;                   /* opt.export_dir opened (O_DIRECTORY), or -1 */
+    int state_lock;                  /* flock'ed opt.state_dir/.lock, or -1         */
     void *router;                    /* borrowed ROUTER (owned by esg_daemon.c)    */
     esg_pool_t *pool;                /* borrowed                                   */
     esg_out_t *out;                  /* reply builder, reused                      */

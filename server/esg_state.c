@@ -17,6 +17,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -24,7 +25,23 @@
 #define STATE_FORMAT_1 "esg-state/1" /* "last": positional arrays (read, never written) */
 #define GRID_MAGIC "ESGGRID1"
 #define LAT_MAGIC "ESGLAT01"
-#define ROWS_MAGIC 0x31574f52u /* "ROW1" little-endian */
+#define ROWS_MAGIC 0x31574f52u /* "ROW1" little-endian (read, never written) */
+#define ROWS_MAGIC2 0x32574f52u /* "ROW2": a record followed by its FNV-1a 64 */
+
+/* Every whole file ends with this line and the FNV-1a 64 of what precedes
+   it; a file without it (written before) is read as it is. */
+#define SUM_TAG "\n#esg-fnv1a64 "
+#define SUM_LEN (sizeof SUM_TAG - 1 + 16 + 1)
+
+/* FNV-1a, 64 bits, continued from h (start with FNV_START). */
+#define FNV_START 0xcbf29ce484222325ull
+static uint64_t fnv1a(uint64_t h, const void *p, size_t n)
+{
+    const unsigned char *c = p;
+    for (size_t k = 0; k < n; k++)
+        h = (h ^ c[k]) * 0x100000001b3ull;
+    return h;
+}
 
 /* ------------------------------------------------------------------ */
 /* Files                                                               */
@@ -75,9 +92,10 @@ static int fsync_dir(const char *dir)
     return rc;
 }
 
-/* dir/name <- chunks, through dir/name.tmp, fsync, rename, fsync(dir). */
-static esg_status write_atomic(const char *dir, const char *name, const chunk_t *c, size_t nc,
-                               esg_error_t *err)
+/* dir/name <- chunks (and the checksum line), through dir/name.tmp, fsync,
+   rename, fsync(dir). */
+static esg_status write_atomic_sum(const char *dir, const char *name, const chunk_t *c,
+                                   size_t nc, int sum, esg_error_t *err)
 {
     char path[PATH_MAX], tmp[PATH_MAX + 8];
     if (pjoin(path, sizeof path, "%s/%s", dir, name) >= (int)sizeof path)
@@ -86,12 +104,22 @@ static esg_status write_atomic(const char *dir, const char *name, const chunk_t 
     int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
     if (fd < 0)
         return io_fail(err, "cannot create", tmp);
-    for (size_t k = 0; k < nc; k++)
+    uint64_t h = FNV_START;
+    for (size_t k = 0; k < nc; k++) {
         if (c[k].n && write_all(fd, c[k].p, c[k].n)) {
             close(fd);
             unlink(tmp);
             return io_fail(err, "cannot write", tmp);
         }
+        h = fnv1a(h, c[k].p, c[k].n);
+    }
+    char line[SUM_LEN + 1];
+    snprintf(line, sizeof line, SUM_TAG "%016llx\n", (unsigned long long)h);
+    if (sum && write_all(fd, line, SUM_LEN)) {
+        close(fd);
+        unlink(tmp);
+        return io_fail(err, "cannot write", tmp);
+    }
     if (fsync(fd) || close(fd)) {
         unlink(tmp);
         return io_fail(err, "cannot sync", tmp);
@@ -105,12 +133,59 @@ static esg_status write_atomic(const char *dir, const char *name, const chunk_t 
     return ESG_OK;
 }
 
+static esg_status write_atomic(const char *dir, const char *name, const chunk_t *c, size_t nc,
+                               esg_error_t *err)
+{
+    return write_atomic_sum(dir, name, c, nc, 1, err);
+}
+
 /* The whole file in a malloc'ed buffer (NUL-terminated); NULL on error.
    The daemon's own files: bounded by memory only. */
-static char *read_file(const char *path, size_t *len)
+static char *read_raw(const char *path, size_t *len)
 {
     char *buf = NULL;
     return esg_file_read(path, SIZE_MAX / 2, &buf, len, NULL) == ESG_OK ? buf : NULL;
+}
+
+/* A bad file is set aside as <path>.bad (kept for a post-mortem) with a
+   warning. */
+static void set_aside(const char *path, const char *why)
+{
+    char bad[PATH_MAX + 8];
+    pjoin(bad, sizeof bad, "%s.bad", path);
+    rename(path, bad);
+    esg_log(ESG_LOG_WARN, "state: %s %s: set aside as %s", path, why, bad);
+}
+
+/* read_raw, the checksum line verified and taken off. NULL when missing or
+   unreadable; NULL with *damaged = 1 (and the file set aside) when the
+   checksum does not match. */
+static char *read_file_checked(const char *path, size_t *len, int *damaged)
+{
+    *damaged = 0;
+    char *buf = read_raw(path, len);
+    if (!buf)
+        return NULL;
+    size_t n = *len;
+    if (n >= SUM_LEN && memcmp(buf + n - SUM_LEN, SUM_TAG, sizeof SUM_TAG - 1) == 0) {
+        unsigned long long want = 0;
+        int ok = sscanf(buf + n - 17, "%16llx", &want) == 1 && buf[n - 1] == '\n';
+        if (!ok || fnv1a(FNV_START, buf, n - SUM_LEN) != want) {
+            free(buf);
+            set_aside(path, "fails its checksum");
+            *damaged = 1;
+            return NULL;
+        }
+        *len = n - SUM_LEN;
+        buf[*len] = '\0';
+    }
+    return buf;
+}
+
+static char *read_file(const char *path, size_t *len)
+{
+    int damaged;
+    return read_file_checked(path, len, &damaged);
 }
 
 static esg_status session_dir(const char *dir, const char *sid, char *out, size_t n,
@@ -123,8 +198,9 @@ static esg_status session_dir(const char *dir, const char *sid, char *out, size_
     return ESG_OK;
 }
 
-esg_status esg_state_init(const char *dir, esg_error_t *err)
+esg_status esg_state_init(const char *dir, int *lock_fd, esg_error_t *err)
 {
+    *lock_fd = -1;
     if (mkdir(dir, 0700) && errno != EEXIST)
         return io_fail(err, "cannot create", dir);
     struct stat st;
@@ -132,6 +208,22 @@ esg_status esg_state_init(const char *dir, esg_error_t *err)
         return esg_error_set(err, ESG_EIO, "state: %s is not a directory", dir);
     if (access(dir, W_OK | X_OK))
         return io_fail(err, "cannot write into", dir);
+    char lp[PATH_MAX];
+    if (pjoin(lp, sizeof lp, "%s/.lock", dir))
+        return esg_error_set(err, ESG_EIO, "state: path too long");
+    int fd = open(lp, O_RDWR | O_CREAT | O_CLOEXEC, 0600);
+    if (fd < 0)
+        return io_fail(err, "cannot open", lp);
+    if (flock(fd, LOCK_EX | LOCK_NB)) {
+        int e = errno;
+        close(fd);
+        errno = e;
+        return e == EWOULDBLOCK
+                   ? esg_error_set(err, ESG_EIO, "state: %s is in use by another esgd (%s is "
+                                                 "locked)", dir, lp)
+                   : io_fail(err, "cannot lock", lp);
+    }
+    *lock_fd = fd;
     return ESG_OK;
 }
 
@@ -229,7 +321,7 @@ esg_status esg_state_save_lattice(const char *dir, const esg_session_t *s, const
     uint64_t dims[2] = {nu, nv};
     chunk_t c[] = {{LAT_MAGIC, 8}, {dims, sizeof dims}, {u, nu * 8}, {v, nv * 8}};
     snprintf(fn, sizeof fn, "lat-%s.rows", name);
-    if ((st = write_atomic(sd, fn, NULL, 0, err)) != ESG_OK)
+    if ((st = write_atomic_sum(sd, fn, NULL, 0, 0, err)) != ESG_OK)   /* a log: no trailer */
         return st;
     snprintf(fn, sizeof fn, "lat-%s.bin", name);
     return write_atomic(sd, fn, c, sizeof c / sizeof c[0], err);
@@ -237,7 +329,7 @@ esg_status esg_state_save_lattice(const char *dir, const esg_session_t *s, const
 
 esg_status esg_state_append_rows(const char *dir, const esg_session_t *s, const char *name,
                                  size_t j0, size_t nrows, size_t nu, const double *rows,
-                                 esg_error_t *err)
+                                 long long *end_p, esg_error_t *err)
 {
     char path[PATH_MAX];
     if (pjoin(path, sizeof path, "%s/%s/lat-%s.rows", dir, s->id, name))
@@ -245,15 +337,40 @@ esg_status esg_state_append_rows(const char *dir, const esg_session_t *s, const 
     int fd = open(path, O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC, 0600);
     if (fd < 0)
         return io_fail(err, "cannot open", path);
-    uint64_t head[4] = {ROWS_MAGIC, j0, nrows, nu};
+    uint64_t head[4] = {ROWS_MAGIC2, j0, nrows, nu};
     size_t bytes = nrows * nu * ESG_LATTICE_STRIDE * 8;
-    if (write_all(fd, head, sizeof head) || write_all(fd, rows, bytes) || fdatasync(fd)) {
+    uint64_t h = fnv1a(fnv1a(FNV_START, head, sizeof head), rows, bytes);
+    off_t end = lseek(fd, 0, SEEK_END);
+    if (end < 0 || write_all(fd, head, sizeof head) || write_all(fd, rows, bytes) ||
+        write_all(fd, &h, sizeof h) || fdatasync(fd)) {
+        /* Nothing of a refused record stays in the log (a full disk): the
+           next record starts where this one did. */
+        esg_status st = io_fail(err, "cannot append to", path);
+        if (end < 0 || ftruncate(fd, end) || fdatasync(fd))
+            esg_error_prefix(err, "(and cannot cut the log back: rows after this one are "
+                                  "not kept until it is redefined) ");
         close(fd);
-        return io_fail(err, "cannot append to", path);
+        return st;
     }
     if (close(fd))
         return io_fail(err, "cannot close", path);
+    if (end_p)
+        *end_p = (long long)end;
     return ESG_OK;
+}
+
+void esg_state_rows_cut(const char *dir, const esg_session_t *s, const char *name,
+                        long long end)
+{
+    char path[PATH_MAX];
+    if (end < 0 || pjoin(path, sizeof path, "%s/%s/lat-%s.rows", dir, s->id, name))
+        return;
+    int fd = open(path, O_WRONLY | O_CLOEXEC);
+    if (fd < 0)
+        return;
+    if (ftruncate(fd, (off_t)end) == 0)
+        fdatasync(fd);
+    close(fd);
 }
 
 static void remove_tree(const char *path)
@@ -364,16 +481,28 @@ static esg_lattice_t *load_lattice(const char *sd, const char *name, size_t *nu,
     if (!lat)
         return NULL;
     pjoin(path, sizeof path, "%s/lat-%s.rows", sd, name);
-    buf = read_file(path, &len);
+    buf = read_raw(path, &len);
     size_t at = 0;
     while (buf && at + 32 <= len) {
         uint64_t h[4];
         memcpy(h, buf + at, sizeof h);
-        if (h[0] != ROWS_MAGIC || h[3] != *nu || h[2] == 0 || h[2] > *nv)
+        if ((h[0] != ROWS_MAGIC && h[0] != ROWS_MAGIC2) || h[3] != *nu || h[2] == 0 ||
+            h[2] > *nv)
             break;
         size_t bytes = h[2] * h[3] * ESG_LATTICE_STRIDE * 8;
-        if (at + 32 + bytes > len)
+        size_t tail = h[0] == ROWS_MAGIC2 ? 8 : 0;
+        if (at + 32 + bytes + tail > len)
             break;   /* a torn last record: never acknowledged */
+        if (tail) {
+            uint64_t want;
+            memcpy(&want, buf + at + 32 + bytes, 8);
+            if (fnv1a(FNV_START, buf + at, 32 + bytes) != want) {
+                esg_log(ESG_LOG_WARN, "state: %s: a record of rows %llu.. fails its checksum; "
+                                      "the rows from there on are not restored",
+                        path, (unsigned long long)h[1]);
+                break;
+            }
+        }
         double *rows = malloc(bytes);
         if (!rows)
             break;
@@ -381,7 +510,7 @@ static esg_lattice_t *load_lattice(const char *sd, const char *name, size_t *nu,
         esg_error_t e = {0};
         esg_lattice_put_rows(lat, h[1], h[2], rows, &e);
         free(rows);
-        at += 32 + bytes;
+        at += 32 + bytes + tail;
     }
     free(buf);
     return lat;
@@ -579,9 +708,18 @@ static esg_session_t *load_session(const char *sd, esg_error_t *err)
         snprintf(s->owner, sizeof s->owner, "%s", own->valuestring);
     esg_status st = ESG_OK;
     const cJSON *x;
+    /* An object that cannot be restored (its file damaged and set aside,
+       or what it needs gone with it) costs that object, with a warning, not
+       the session: only running out of memory gives the session up. */
     cJSON_ArrayForEach(x, cJSON_GetObjectItemCaseSensitive(root, "surfaces")) {
-        if ((st = restore_surface(s, sd, x, err)) != ESG_OK)
+        esg_error_t oe = {0};
+        if ((st = restore_surface(s, sd, x, &oe)) == ESG_ENOMEM) {
+            *err = oe;
             break;
+        }
+        if (st != ESG_OK)
+            esg_log(ESG_LOG_WARN, "state: %s: a surface is not restored: %s", path, oe.msg);
+        st = ESG_OK;
     }
     cJSON_ArrayForEach(x, cJSON_GetObjectItemCaseSensitive(root, "curves")) {
         esg_curve_obj_t o = {0};
@@ -597,8 +735,14 @@ static esg_session_t *load_session(const char *sd, esg_error_t *err)
     }
     if (st == ESG_OK)
         cJSON_ArrayForEach(x, cJSON_GetObjectItemCaseSensitive(root, "patches")) {
-            if ((st = restore_patch(s, sd, x, err)) != ESG_OK)
+            esg_error_t oe = {0};
+            if ((st = restore_patch(s, sd, x, &oe)) == ESG_ENOMEM) {
+                *err = oe;
                 break;
+            }
+            if (st != ESG_OK)
+                esg_log(ESG_LOG_WARN, "state: %s: a patch is not restored: %s", path, oe.msg);
+            st = ESG_OK;
         }
     if (st == ESG_OK)
         cJSON_ArrayForEach(x, cJSON_GetObjectItemCaseSensitive(root, "edges")) {
@@ -608,8 +752,8 @@ static esg_session_t *load_session(const char *sd, esg_error_t *err)
             if (!cJSON_IsString(a) || !cJSON_IsString(b) ||
                 esg_session_find_patch(s, a->valuestring) < 0 ||
                 esg_session_find_patch(s, b->valuestring) < 0) {
-                st = esg_error_set(err, ESG_EINVAL, "a shared edge names a missing patch");
-                break;
+                esg_log(ESG_LOG_WARN, "state: %s: a shared edge names a patch not restored", path);
+                continue;
             }
             snprintf(e.a, sizeof e.a, "%s", a->valuestring);
             snprintf(e.b, sizeof e.b, "%s", b->valuestring);

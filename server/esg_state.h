@@ -16,8 +16,10 @@
 
 #include "esg_session.h"
 
-/* Create DIR when missing; check that it is a writable directory. */
-esg_status esg_state_init(const char *dir, esg_error_t *err);
+/* Create DIR when missing; check that it is a writable directory; take an
+   exclusive lock on DIR/.lock (flock), held through *lock_fd (the caller
+   closes it at exit): a second daemon on the same DIR is refused. */
+esg_status esg_state_init(const char *dir, int *lock_fd, esg_error_t *err);
 
 /* Rewrite DIR/<id>/session.json from the session (creating DIR/<id>). */
 esg_status esg_state_save_session(const char *dir, const esg_session_t *s, esg_error_t *err);
@@ -32,12 +34,22 @@ esg_status esg_state_save_lattice(const char *dir, const esg_session_t *s, const
                                   size_t nu, size_t nv, const double *u, const double *v,
                                   esg_error_t *err);
 
-/* Append rows j0..j0+nrows-1 (nu nodes of 12 doubles each) to the log. */
+/* Append rows j0..j0+nrows-1 (nu nodes of 12 doubles each) to the log as
+   one record with its checksum, fdatasync'ed. On failure the log is cut
+   back to where it was, so no torn record stays; *before (may be NULL)
+   receives that offset, for esg_state_rows_cut. */
 esg_status esg_state_append_rows(const char *dir, const esg_session_t *s, const char *name,
                                  size_t j0, size_t nrows, size_t nu, const double *rows,
-                                 esg_error_t *err);
+                                 long long *before, esg_error_t *err);
 
-/* Remove a session's directory, or one object's files ("grid" or "lat"). */
+/* Cut the rows log back to offset `before` (a record appended and then
+   refused by the lattice). */
+void esg_state_rows_cut(const char *dir, const esg_session_t *s, const char *name,
+                        long long before);
+
+/* Remove a session's directory, or one object's files ("grid" or "lat").
+   Write-ahead order: call these only once the session.json that no longer
+   lists the object is durable (a failed write keeps the files). */
 void esg_state_remove_session(const char *dir, const char *sid);
 void esg_state_remove_object(const char *dir, const char *sid, const char *kind,
                              const char *name);

@@ -29,6 +29,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mount.h>
 #include <sys/resource.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
@@ -127,6 +128,9 @@ static void teardown(void)
         if (fp)
             fclose(fp);
     }
+    char sdir[512];
+    tmp_path(sdir, sizeof sdir, "state");
+    umount2(sdir, MNT_DETACH);   /* the full-disk tests' tmpfs, if mounted */
     rm_rf(tmpdir);
     ck_assert_msg(clean, "esgd did not exit cleanly on SIGTERM (status %d)", st);
 }
@@ -1666,6 +1670,207 @@ START_TEST(replies_before_hello_not_held)
 }
 END_TEST
 
+/* ================================================================== */
+/* Durability: full disks, damaged files, two daemons                  */
+
+/* A small tmpfs mounted at tmpdir/state (root only); 0 when mounted. The
+   tests that need it are only registered when the probe in main mounts
+   one (else they are reported as not run, never as passed). */
+static int mount_state(char *sdir, size_t n, const char *size)
+{
+    tmp_path(sdir, n, "state");
+    mkdir(sdir, 0700);
+    char opt[64];
+    snprintf(opt, sizeof opt, "size=%s,mode=0700", size);
+    return mount("tmpfs", sdir, "tmpfs", 0, opt);
+}
+
+/* Fill the file system of dir: a file written until ENOSPC (bounded by
+   the tmpfs size). */
+static void fill_disk(const char *dir, char *filler, size_t n)
+{
+    snprintf(filler, n, "%s/filler", dir);
+    int fd = open(filler, O_WRONLY | O_CREAT | O_TRUNC, 0600);
+    ck_assert_int_ge(fd, 0);
+    static char block[65536];
+    for (size_t chunk = sizeof block; chunk >= 1; chunk /= 2)
+        for (int k = 0; k < 4096; k++)
+            if (write(fd, block, chunk) != (ssize_t)chunk)
+                break;
+    close(fd);
+}
+
+static void restart_daemon(const char *const *extra)
+{
+    kill(daemon_pid, SIGKILL);
+    wait_exit(daemon_pid, 10);
+    daemon_pid = 0;
+    start_daemon(extra);
+}
+
+/* patch.delete on a full disk is answered -32013 and its grid file stays:
+   after kill -9 and a restart the patch has its grid, bit for bit (before,
+   the file was unlinked first and the grid was gone). */
+START_TEST(full_disk_patch_delete)
+{
+    char sdir[512], filler[600];
+    ck_assert_int_eq(mount_state(sdir, sizeof sdir, "4m"), 0);
+    const char *extra[] = {"--state-dir", sdir, NULL};
+    start_daemon(extra);
+    cJSON *t0 = read_case("examples/t0.json");
+    char sid[64], tok[64];
+    esg_client_t *cl = solved_session(ep_ipc, t0, sid, tok);
+    size_t n0 = 0;
+    double *g0 = get_grid(cl, "plane", &n0);
+    fill_disk(sdir, filler, sizeof filler);
+    call_err(cl, "patch.delete", parse("{\"name\":\"plane\"}"), ESG_RPC_IO, NULL);
+    esg_client_destroy(&cl);
+    restart_daemon(extra);
+    unlink(filler);
+    cl = connect_to(ep_ipc);
+    cJSON_Delete(call_ok(cl, "session.resume", resume_params(sid, tok)));
+    size_t n1 = 0;
+    double *g1 = get_grid(cl, "plane", &n1);
+    ck_assert_uint_eq(n0, n1);
+    ck_assert_msg(memcmp(g0, g1, n0 * sizeof *g0) == 0, "the restored grid differs");
+    /* With room again the delete is acknowledged, and lasts. */
+    cJSON_Delete(call_ok(cl, "patch.delete", parse("{\"name\":\"plane\"}")));
+    esg_client_destroy(&cl);
+    restart_daemon(extra);
+    cl = connect_to(ep_ipc);
+    cJSON_Delete(call_ok(cl, "session.resume", resume_params(sid, tok)));
+    call_err(cl, "grid.get", parse("{\"patch\":\"plane\"}"), ESG_RPC_NOT_FOUND, NULL);
+    fprintf(stderr, "full disk: patch.delete -32013, grid kept (%zu values bit for bit) "
+                    "across kill -9\n", n0);
+    esg_client_destroy(&cl);
+    free(g0);
+    free(g1);
+    cJSON_Delete(t0);
+}
+END_TEST
+
+/* One row of the 40 x 3 lattice "lat" (a record of 3.9 kB: more than the
+   rest of a tmpfs page). */
+static void stream_row(esg_client_t *cl, int j, int expect)
+{
+    char req[8192];
+    int at = snprintf(req, sizeof req, "{\"name\":\"lat\",\"j0\":%d,\"rows\":[", j);
+    for (int i = 0; i < 40; i++)
+        at += snprintf(req + at, sizeof req - (size_t)at,
+                       "%s[%g,%g,0, 1,0,0, 0,1,0, 0,0,0]", i ? "," : "", i / 39.0, 0.5 * j);
+    snprintf(req + at, sizeof req - (size_t)at, "]}");
+    if (expect)
+        call_err(cl, "surface.stream", parse(req), expect, NULL);
+    else
+        cJSON_Delete(call_ok(cl, "surface.stream", parse(req)));
+}
+
+static double lattice_rows(esg_client_t *cl)
+{
+    cJSON *ss = session_status(cl);
+    const cJSON *sf = cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(ss, "surfaces"), 0);
+    ck_assert_msg(sf && !strcmp(esg_client_str(sf, "name"), "lat"), "the lattice is gone");
+    double r = esg_client_num(sf, "rows_received");
+    cJSON_Delete(ss);
+    return r;
+}
+
+/* A lattice streamed and deleted on a full disk: the refused row does not
+   count and leaves no torn record, the refused delete keeps the session
+   whole; after kill -9 and a restart the acknowledged row is there, the
+   refused one is not, and the lattice completes and commits. Before, the
+   refused row counted as received, and the restarted daemon dropped the
+   whole session (its lattice files were unlinked first). */
+START_TEST(full_disk_lattice)
+{
+    char sdir[512], filler[600];
+    ck_assert_int_eq(mount_state(sdir, sizeof sdir, "2m"), 0);
+    const char *extra[] = {"--state-dir", sdir, NULL};
+    start_daemon(extra);
+    esg_client_t *cl = connect_to(ep_ipc);
+    char sid[64], tok[64];
+    open_session(cl, sid, tok);
+    char def[1024];
+    int at = snprintf(def, sizeof def, "{\"surface\":{\"name\":\"lat\",\"kind\":\"lattice\","
+                                       "\"v\":[0,0.5,1],\"u\":[");
+    for (int i = 0; i < 40; i++)
+        at += snprintf(def + at, sizeof def - (size_t)at, "%s%.17g", i ? "," : "", i / 39.0);
+    snprintf(def + at, sizeof def - (size_t)at, "]}}");
+    cJSON_Delete(call_ok(cl, "surface.define", parse(def)));
+    stream_row(cl, 0, 0);
+    fill_disk(sdir, filler, sizeof filler);
+    stream_row(cl, 1, ESG_RPC_IO);
+    ck_assert_int_eq((int)lattice_rows(cl), 1);
+    call_err(cl, "surface.delete", parse("{\"name\":\"lat\"}"), ESG_RPC_IO, NULL);
+    esg_client_destroy(&cl);
+    restart_daemon(extra);
+    unlink(filler);
+    cl = connect_to(ep_ipc);
+    cJSON_Delete(call_ok(cl, "session.resume", resume_params(sid, tok)));
+    ck_assert_int_eq((int)lattice_rows(cl), 1);
+    stream_row(cl, 1, 0);
+    stream_row(cl, 2, 0);
+    cJSON_Delete(call_ok(cl, "surface.commit", parse("{\"name\":\"lat\"}")));
+    fprintf(stderr, "full disk: lattice row refused (not counted), delete refused; after kill -9 "
+                    "the session and its acknowledged row are back, and it commits\n");
+    esg_client_destroy(&cl);
+}
+END_TEST
+
+/* A flipped byte in a stored grid: the file fails its checksum on restore,
+   is set aside (.bad) with a warning, and the rest of the session comes
+   back (before, the grid was served as it was). A second daemon on the
+   same --state-dir refuses to start. */
+START_TEST(state_checksums_and_lock)
+{
+    char sdir[512], arg[600];
+    tmp_path(sdir, sizeof sdir, "state");
+    snprintf(arg, sizeof arg, "%s", sdir);
+    const char *extra[] = {"--state-dir", arg, NULL};
+    start_daemon(extra);
+    const char *second[] = {"--state-dir", arg, "--bind", "tcp://127.0.0.1:*", NULL};
+    ck_assert_int_eq(run_prog("esgd", second, 10), 1);
+    char log[600], text[65536] = "";
+    tmp_path(log, sizeof log, "prog.log");
+    FILE *fp = fopen(log, "r");
+    ck_assert_ptr_nonnull(fp);
+    text[fread(text, 1, sizeof text - 1, fp)] = '\0';
+    fclose(fp);
+    ck_assert_msg(strstr(text, "in use by another esgd"), "no message: %s", text);
+    cJSON *t0 = read_case("examples/t0.json");
+    char sid[64], tok[64];
+    esg_client_t *cl = solved_session(ep_ipc, t0, sid, tok);
+    esg_client_destroy(&cl);
+    ck_assert_int_eq(stop_daemon(), 0);
+    char grid[700], bad[720];
+    snprintf(grid, sizeof grid, "%s/%s/grid-plane.bin", sdir, sid);
+    int fd = open(grid, O_RDWR);
+    ck_assert_int_ge(fd, 0);
+    unsigned char byte;
+    ck_assert_int_eq(pread(fd, &byte, 1, 100), 1);
+    byte ^= 0x10;
+    ck_assert_int_eq(pwrite(fd, &byte, 1, 100), 1);
+    close(fd);
+    start_daemon(extra);
+    cl = connect_to(ep_ipc);
+    cJSON_Delete(call_ok(cl, "session.resume", resume_params(sid, tok)));
+    call_err(cl, "grid.get", parse("{\"patch\":\"plane\"}"), ESG_RPC_NOT_READY, NULL);
+    cJSON *ss = session_status(cl);
+    ck_assert_int_eq(cJSON_GetArraySize(cJSON_GetObjectItemCaseSensitive(ss, "surfaces")), 1);
+    ck_assert_int_eq(cJSON_GetArraySize(cJSON_GetObjectItemCaseSensitive(ss, "patches")), 1);
+    cJSON_Delete(ss);
+    snprintf(bad, sizeof bad, "%s.bad", grid);
+    ck_assert_int_eq(access(bad, R_OK), 0);
+    cJSON_Delete(call_ok(cl, "solve", NULL));   /* and it solves again */
+    fprintf(stderr, "state: second daemon refused; a flipped grid byte set aside, the session "
+                    "kept and solved again\n");
+    esg_client_destroy(&cl);
+    cJSON_Delete(t0);
+}
+END_TEST
+
+static int tmpfs_ok;   /* main's probe: this machine mounts a tmpfs */
+
 static Suite *fault_suite(void)
 {
     Suite *s = suite_create("fault");
@@ -1691,6 +1896,11 @@ static Suite *fault_suite(void)
     tcase_add_test(tc, engine_takeover_curve);
     tcase_add_test(tc, connection_flood);
     tcase_add_test(tc, replies_before_hello_not_held);
+    tcase_add_test(tc, state_checksums_and_lock);
+    if (tmpfs_ok) {
+        tcase_add_test(tc, full_disk_patch_delete);
+        tcase_add_test(tc, full_disk_lattice);
+    }
     suite_add_tcase(s, tc);
     return s;
 }
@@ -1698,6 +1908,17 @@ static Suite *fault_suite(void)
 int main(void)
 {
     signal(SIGPIPE, SIG_IGN);
+    /* The full-disk tests need a small tmpfs (mount(2), as root). */
+    char probe[] = "/tmp/esg_tmpfs_probe_XXXXXX";
+    if (mkdtemp(probe)) {
+        tmpfs_ok = mount("tmpfs", probe, "tmpfs", 0, "size=64k") == 0;
+        if (tmpfs_ok)
+            umount(probe);
+        rmdir(probe);
+    }
+    if (!tmpfs_ok)
+        fprintf(stderr, "\n*** SKIPPED, NOT PASSED: full_disk_patch_delete, full_disk_lattice: "
+                        "this machine cannot mount a tmpfs (needs root) ***\n\n");
     SRunner *sr = srunner_create(fault_suite());
     srunner_run_all(sr, CK_NORMAL);
     int failed = srunner_ntests_failed(sr);
