@@ -306,6 +306,77 @@ START_TEST(barrier_gradient)
 }
 END_TEST
 
+/* Worst difference between the analytic Hessian (esg_barrier_hessian) and
+   central differences of the analytic gradient, relative to the largest
+   entry, over the columns of four interior nodes. */
+static double barrier_hessian_error(esg_patch_t *p, double tau, double target, double h)
+{
+    esg_error_t err = {0};
+    const size_t n = 2 * (size_t)p->I * (size_t)p->J, nc = 4 * (size_t)(p->I - 1) * (p->J - 1);
+    double *H = malloc(n * n * sizeof *H), *gp = malloc(n * sizeof *gp), *gm = malloc(n * sizeof *gm),
+           *J0 = malloc(nc * sizeof *J0);
+    ck_assert(H && gp && gm && J0);
+    for (size_t c = 0; c < nc; c++)
+        J0[c] = target * (1 + 0.5 * sin((double)c));
+    const double *T = target > 0 ? J0 : NULL, th = target > 0 ? 1 : 0;
+    ck_assert_msg(esg_barrier_hessian(p, 1, 0.05, tau, T, th, H, &err) == ESG_OK, "%s", err.msg);
+    double big = 0;
+    for (size_t q = 0; q < n * n; q++)
+        big = fmax(big, fabs(H[q]));
+    const double at[4][2] = {{0.15, 0.25}, {0.5, 0.5}, {0.8, 0.7}, {0.95, 0.9}};
+    double worst = 0;
+    for (int m = 0; m < 4; m++)
+        for (int c = 0; c < 2; c++) {
+            const int i = 1 + (int)(at[m][0] * (p->I - 3)), j = 1 + (int)(at[m][1] * (p->J - 3));
+            const size_t k = (size_t)(i + p->I * j), col = 2 * k + (size_t)c;
+            const double x0 = p->uv[col];
+            p->uv[col] = x0 + h;
+            ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
+            esg_barrier_energy(p, 1, 0.05, tau, T, th, gp, NULL);
+            p->uv[col] = x0 - h;
+            ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
+            esg_barrier_energy(p, 1, 0.05, tau, T, th, gm, NULL);
+            p->uv[col] = x0;
+            ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
+            for (size_t r = 0; r < n; r++)
+                worst = fmax(worst, fabs((gp[r] - gm[r]) / (2 * h) - H[r * n + col]) / big);
+        }
+    free(H);
+    free(gp);
+    free(gm);
+    free(J0);
+    return worst;
+}
+
+/* The analytic Hessian of the stage's Newton against central differences
+   of the analytic gradient: T4's folded TFI grid, regularized, with the
+   size term (curved normals), and the pure barrier on T1's moved grid. */
+START_TEST(barrier_hessian)
+{
+    t4_t t = t4_make(13, 9, 0);
+    const double e4 = barrier_hessian_error(t.p, 0.1, 0.5, 1e-6);
+    t1_t p = t1_make(11, 9, 0);
+    esg_solve_result_t res = solve_n(&p.p, 1, NULL, 0);
+    for (int j = 1; j + 1 < p.p->J; j++)
+        for (int i = 1; i + 1 < p.p->I; i++) {
+            const size_t k = (size_t)(i + p.p->I * j);
+            p.p->uv[2 * k] += 0.01 * sin(0.3 * i + 0.7 * j);
+            p.p->uv[2 * k + 1] += 0.005 * cos(0.5 * i - 0.2 * j);
+        }
+    esg_error_t err = {0};
+    ck_assert_msg(esg_patch_evaluate(p.p, &err) == ESG_OK, "%s", err.msg);
+    const double e1 = barrier_hessian_error(p.p, 0, 0.7, 1e-7);
+    printf("barrier Hessian against central differences of the gradient: T4 TFI (tau = 0.1, "
+           "size term) %.3g; T1 moved (tau = 0, size term) %.3g\n",
+           e4, e1);
+    ck_assert_double_lt(e4, 1e-6);
+    ck_assert_double_lt(e1, 1e-6);
+    esg_solve_result_free(&res);
+    t1_free(&p);
+    t4_free(&t);
+}
+END_TEST
+
 /* Fold T1's converged grid by hand: interior nodes pushed across their
    neighbours (polar (u, v) = (radius, angle): three outwards past the
    next ring, one past its angular neighbour). */
@@ -1394,6 +1465,7 @@ static Suite *suite(void)
     tcase_add_test(tc, jacobian_intersections);
     tcase_add_test(tc, t4_wavy_edge);
     tcase_add_test(tc, barrier_gradient);
+    tcase_add_test(tc, barrier_hessian);
     tcase_add_test(tc, untangle_exact);
     tcase_add_test(tc, untangle_impossible);
     tcase_add_test(tc, untangle_cancel);

@@ -36,6 +36,15 @@ static void normal(const double *d, double *n, double *nu, double *nv)
     }
 }
 
+/* The Hessian being assembled: triplets over the interior nodes' (u, v)
+   (col[k] the first unknown of node k, -1 for an edge node). */
+typedef struct {
+    const long *col;   /* [I J]                                             */
+    int32_t *ti, *tj;  /* triplets, cap entries                             */
+    double *tv;
+    size_t nz, cap;
+} hess_t;
+
 /* Scratch of one energy evaluation: dE/dr and dE/dn per node. */
 typedef struct {
     const esg_patch_t *p;
@@ -48,7 +57,115 @@ typedef struct {
     double theta;     /* weight of the size term                             */
     double *rec;      /* non-NULL: record every corner's J here              */
     size_t tc;        /* corner counter of the current evaluation            */
+    hess_t *H;        /* non-NULL: this evaluation assembles the Hessian     */
+    const double *n2; /* [9 I J] per node n_uu, n_uv, n_vv (with H; NULL: 0) */
 } energy_t;
+
+/* Levi-Civita symbol eps_ijk, i, j, k in 0..2. */
+static double levi(int i, int j, int k)
+{
+    return (double)((i - j) * (j - k) * (k - i)) / 2.0;
+}
+
+/* The corner term's Hessian with respect to the (u, v) of its nodes (the
+   Gauss-Newton part C^T H_z C, z = (a, b, n); the terms of dE/dr . r'' and
+   dE/dn . n'' are added per node by node_hessian), into w->H. With
+   F(S, J) = S / chi(J) + theta (J / T + T / chi(J)),
+     H_z = F_S S'' + F_J J'' + F_SJ (S' J'^T + J' S'^T) + F_JJ J' J'^T,
+   S = (|a|^2 + |b|^2) / area and J = s det(a, b, n) / area trilinear. */
+static void corner_hessian(energy_t *w, size_t c, size_t A, size_t B, size_t C, size_t D,
+                           const double *a, const double *b, const double *n, double S,
+                           double chi, double dchi, double ddchi, double j0, double th)
+{
+    const double ar = w->area, sg = w->sense / ar, ic2 = 1 / (chi * chi);
+    const double FS = 1 / chi, FJ = -S * dchi * ic2 + th * (1 / j0 - j0 * dchi * ic2);
+    const double FSJ = -dchi * ic2, FJJ = (S + th * j0) * (2 * dchi * dchi * ic2 / chi - ddchi * ic2);
+    double gS[9] = {0}, gJ[9], bn[3], na[3], ab[3];
+    cross3(b, n, bn);
+    cross3(n, a, na);
+    cross3(a, b, ab);
+    for (int t = 0; t < 3; t++) {
+        gS[t] = 2 * a[t] / ar;
+        gS[3 + t] = 2 * b[t] / ar;
+        gJ[t] = sg * bn[t];
+        gJ[3 + t] = sg * na[t];
+        gJ[6 + t] = sg * ab[t];
+    }
+    double Hz[9][9];
+    for (int r = 0; r < 9; r++)
+        for (int q = 0; q < 9; q++)
+            Hz[r][q] = FSJ * (gS[r] * gJ[q] + gJ[r] * gS[q]) + FJJ * gJ[r] * gJ[q];
+    for (int t = 0; t < 6; t++)
+        Hz[t][t] += FS * 2 / ar;
+    /* J'': d2 det / da_j db_k = eps_jki n_i, / da_j dn_i = eps_jki b_k, / db_k dn_i = eps_jki a_j */
+    for (int j = 0; j < 3; j++)
+        for (int k = 0; k < 3; k++) {
+            double vab = 0, van = 0, vbn = 0;
+            for (int i = 0; i < 3; i++) {
+                vab += levi(j, k, i) * n[i];
+                van += levi(j, i, k) * b[i];   /* eps_j i' k with i' over b, k = n index */
+                vbn += levi(i, j, k) * a[i];
+            }
+            Hz[j][3 + k] += FJ * sg * vab;
+            Hz[3 + k][j] += FJ * sg * vab;
+            Hz[j][6 + k] += FJ * sg * van;
+            Hz[6 + k][j] += FJ * sg * van;
+            Hz[3 + j][6 + k] += FJ * sg * vbn;
+            Hz[6 + k][3 + j] += FJ * sg * vbn;
+        }
+    /* C: z by the (u, v) of the distinct nodes among A, B, C, D, c */
+    const double *X = w->p->d18;
+    size_t node[5];
+    int nn = 0;
+    const size_t all[5] = {A, B, C, D, c};
+    for (int m = 0; m < 5; m++) {
+        int seen = 0;
+        for (int q = 0; q < nn; q++)
+            seen |= node[q] == all[m];
+        if (!seen)
+            node[nn++] = all[m];
+    }
+    double Cm[9][10] = {{0}};
+    for (int q = 0; q < nn; q++) {
+        const size_t k = node[q];
+        const double *d = X + ESG_EVAL_STRIDE * k;
+        const double sa = (k == A) - (double)(k == B), sb = (k == C) - (double)(k == D);
+        for (int v = 0; v < 2; v++) {
+            const double *t = d + (v ? ESG_RV : ESG_RU);
+            for (int x = 0; x < 3; x++) {
+                Cm[x][2 * q + v] = sa * t[x];
+                Cm[3 + x][2 * q + v] = sb * t[x];
+                Cm[6 + x][2 * q + v] = k == c ? w->nrm[9 * c + 3 * (1 + v) + x] : 0.0;
+            }
+        }
+    }
+    hess_t *H = w->H;
+    for (int q = 0; q < 2 * nn; q++) {
+        const long cq = H->col[node[q / 2]];
+        if (cq < 0)
+            continue;
+        double HC[9];
+        for (int r = 0; r < 9; r++) {
+            double v = 0;
+            for (int m = 0; m < 9; m++)
+                v += Hz[r][m] * Cm[m][q];
+            HC[r] = v;
+        }
+        for (int r = 0; r < 2 * nn; r++) {
+            const long cr = H->col[node[r / 2]];
+            if (cr < 0)
+                continue;
+            double v = 0;
+            for (int m = 0; m < 9; m++)
+                v += Cm[m][r] * HC[m];
+            assert(H->nz < H->cap);
+            H->ti[H->nz] = (int32_t)(cr + r % 2);
+            H->tj[H->nz] = (int32_t)(cq + q % 2);
+            H->tv[H->nz] = v;
+            H->nz++;
+        }
+    }
+}
 
 /* The term of corner node c, sides a = rA - rB and b = rC - rD. */
 static double corner(energy_t *w, size_t c, size_t A, size_t B, size_t C, size_t D)
@@ -79,6 +196,11 @@ static double corner(energy_t *w, size_t c, size_t A, size_t B, size_t C, size_t
         chi = J;
         dchi = 1;
     }
+    if (w->H) {
+        const double ddchi = w->tau > 0 ? 2 * w->tau * w->tau / pow(J * J + 4 * w->tau * w->tau, 1.5)
+                                        : 0.0;
+        corner_hessian(w, c, A, B, C, D, a, b, n, S, chi, dchi, ddchi, j0, th);
+    }
     if (w->want) {
         /* dJ/da = s (b x n) / area, dJ/db = s (n x a) / area, dJ/dn = s (a x b) / area */
         /* dF/dJ = -S chi'/chi^2 + theta (1/T - T chi'/chi^2) */
@@ -105,6 +227,34 @@ static int on_edge(const esg_patch_t *p, size_t k)
     return i == 0 || j == 0 || i + 1 == I || j + 1 == (size_t)p->J;
 }
 
+/* The second-derivative terms of the chain rule, per interior node:
+   dE/dr . r_uu + dE/dn . n_uu, and likewise uv and vv (after the corners
+   have accumulated dE/dr and dE/dn). */
+static void node_hessian(energy_t *w)
+{
+    const esg_patch_t *p = w->p;
+    const size_t n = (size_t)p->I * (size_t)p->J;
+    hess_t *H = w->H;
+    for (size_t k = 0; k < n; k++) {
+        const long c = H->col[k];
+        if (c < 0)
+            continue;
+        const double *d = p->d18 + ESG_EVAL_STRIDE * k, *gr = w->gr + 3 * k, *gn = w->gn + 3 * k;
+        double h[3];
+        static const int off[3] = {ESG_RUU, ESG_RUV, ESG_RVV};
+        for (int m = 0; m < 3; m++)
+            h[m] = dot3(gr, d + off[m]) + (w->n2 ? dot3(gn, w->n2 + 9 * k + 3 * m) : 0.0);
+        const int rr[4] = {0, 0, 1, 1}, cc[4] = {0, 1, 0, 1}, hm[4] = {0, 1, 1, 2};
+        for (int e = 0; e < 4; e++) {
+            assert(H->nz < H->cap);
+            H->ti[H->nz] = (int32_t)(c + rr[e]);
+            H->tj[H->nz] = (int32_t)(c + cc[e]);
+            H->tv[H->nz] = h[hm[e]];
+            H->nz++;
+        }
+    }
+}
+
 static double energy(energy_t *w, double *grad)
 {
     const esg_patch_t *p = w->p;
@@ -127,6 +277,8 @@ static double energy(energy_t *w, double *grad)
             E += corner(w, k00, k10, k00, k01, k00) + corner(w, k10, k10, k00, k11, k10) +
                  corner(w, k11, k11, k01, k11, k10) + corner(w, k01, k11, k01, k01, k00);
         }
+    if (w->H)
+        node_hessian(w);
     if (grad)
         for (size_t k = 0; k < n; k++) {
             if (on_edge(p, k)) {
@@ -159,6 +311,57 @@ double esg_barrier_energy(const esg_patch_t *p, double sense, double area, doubl
     free(w.gn);
     free(w.nrm);
     return E;
+}
+
+static esg_status normal_second(const esg_patch_t *p, const double *uv, double h, double *n2,
+                                double *buf, double *uvs, esg_error_t *err);
+
+esg_status esg_barrier_hessian(const esg_patch_t *p, double sense, double area, double tau,
+                               const double *J0, double size_weight, double *Hd,
+                               esg_error_t *err)
+{
+    assert(p && p->xyz && p->d18 && area > 0 && Hd);
+    const size_t I = (size_t)p->I, J = (size_t)p->J, nn = I * J;
+    const size_t cap = 144 * (I - 1) * (J - 1) + 4 * nn;
+    energy_t w = {.p = p, .sense = sense, .area = area, .tau = tau, .jmin = INFINITY,
+                  .J0 = J0, .theta = size_weight};
+    long *col = malloc(nn * sizeof *col);
+    int32_t *ti = malloc(cap * sizeof *ti), *tj = malloc(cap * sizeof *tj);
+    double *tv = malloc(cap * sizeof *tv), *n2 = malloc(9 * nn * sizeof *n2),
+           *buf = malloc(4 * ESG_EVAL_STRIDE * nn * sizeof *buf),
+           *uvs = malloc(8 * nn * sizeof *uvs), *g = malloc(2 * nn * sizeof *g);
+    w.nrm = malloc(9 * nn * sizeof *w.nrm);
+    w.gr = malloc(3 * nn * sizeof *w.gr);
+    w.gn = malloc(3 * nn * sizeof *w.gn);
+    esg_status st = ESG_OK;
+    if (!col || !ti || !tj || !tv || !n2 || !buf || !uvs || !g || !w.nrm || !w.gr || !w.gn) {
+        st = esg_error_set(err, ESG_ENOMEM, "untangle: out of memory");
+        goto done;
+    }
+    for (size_t k = 0; k < nn; k++)
+        col[k] = on_edge(p, k) ? -1 : (long)(2 * k);
+    if ((st = normal_second(p, p->uv, sqrt(area), n2, buf, uvs, err)) != ESG_OK)
+        goto done;
+    hess_t H = {col, ti, tj, tv, 0, cap};
+    w.H = &H;
+    w.n2 = n2;
+    (void)energy(&w, g);
+    memset(Hd, 0, 4 * nn * nn * sizeof *Hd);
+    for (size_t e = 0; e < H.nz; e++)
+        Hd[(size_t)ti[e] * 2 * nn + (size_t)tj[e]] += tv[e];
+done:
+    free(col);
+    free(ti);
+    free(tj);
+    free(tv);
+    free(n2);
+    free(buf);
+    free(uvs);
+    free(g);
+    free(w.nrm);
+    free(w.gr);
+    free(w.gn);
+    return st;
 }
 
 /* ---- the stage ----------------------------------------------------------- */
@@ -314,28 +517,71 @@ static double lbfgs(stage_t *S, double *x, int maxit, int stop_positive, esg_sta
     return E;
 }
 
-/* Newton on the barrier: the Hessian by central differences of the
-   analytic gradient, nine colors (i mod 3, j mod 3) times two parameters,
-   solved by UMFPACK. A Levenberg shift mu |H_qq| on the diagonal makes the
-   step a descent step where the Hessian is indefinite (raised tenfold on a
-   failed step, lowered tenfold after a good one); backtracking keeps every
-   corner positive. Converged: a full, unshifted step that moves no node
-   more than tol cell sizes. */
-static esg_status newton(stage_t *S, double *x, double tol, int max_iter,
+/* n_uu, n_uv, n_vv of every node at the parameters uv[2 nn] into n2[9 nn]:
+   central differences of the analytic n_u, n_v (which need only second
+   derivatives of r) over steps of 1e-4 cell sizes, kept in the domain;
+   buf holds 4 nn evaluations (72 nn doubles). */
+static esg_status normal_second(const esg_patch_t *p, const double *uv, double h, double *n2,
+                                double *buf, double *uvs, esg_error_t *err)
+{
+    const size_t nn = (size_t)p->I * (size_t)p->J;
+    double dom[4];
+    esg_surface_domain(p->surf, dom);
+    for (size_t k = 0; k < nn; k++) {
+        const double *d = p->d18 + ESG_EVAL_STRIDE * k;
+        const double du = 1e-4 * h / sqrt(dot3(d + ESG_RU, d + ESG_RU));
+        const double dv = 1e-4 * h / sqrt(dot3(d + ESG_RV, d + ESG_RV));
+        double *q = uvs + 8 * k;
+        q[0] = fmin(uv[2 * k] + du, dom[1]);
+        q[1] = uv[2 * k + 1];
+        q[2] = fmax(uv[2 * k] - du, dom[0]);
+        q[3] = uv[2 * k + 1];
+        q[4] = uv[2 * k];
+        q[5] = fmin(uv[2 * k + 1] + dv, dom[3]);
+        q[6] = uv[2 * k];
+        q[7] = fmax(uv[2 * k + 1] - dv, dom[2]);
+    }
+    const esg_status st = esg_surface_eval(p->surf, 4 * nn, uvs, buf, err);
+    if (st != ESG_OK)
+        return st;
+    for (size_t k = 0; k < nn; k++) {
+        const double *q = uvs + 8 * k;
+        double n[4][3], nu[4][3], nv[4][3];
+        for (int m = 0; m < 4; m++)
+            normal(buf + ESG_EVAL_STRIDE * (4 * k + (size_t)m), n[m], nu[m], nv[m]);
+        const double hu = q[0] - q[2], hv = q[5] - q[7];
+        double *o = n2 + 9 * k;
+        for (int t = 0; t < 3; t++) {
+            o[t] = (nu[0][t] - nu[1][t]) / hu;
+            o[3 + t] = 0.5 * ((nv[0][t] - nv[1][t]) / hu + (nu[2][t] - nu[3][t]) / hv);
+            o[6 + t] = (nv[2][t] - nv[3][t]) / hv;
+        }
+    }
+    return ESG_OK;
+}
+
+/* Newton on the barrier: the analytic Hessian (corner_hessian,
+   node_hessian), solved by UMFPACK. A Levenberg shift mu |H_qq| on the
+   diagonal makes the step a descent step where the Hessian is indefinite
+   (raised tenfold on a failed step, lowered tenfold after a good one);
+   backtracking keeps every corner positive. Converged: a full, unshifted
+   step that moves no node more than tol cell sizes. Stops early, with the
+   patch at x, once every corner is positive when stop_positive. */
+static esg_status newton(stage_t *S, double *x, double tol, int max_iter, int stop_positive,
                          esg_untangle_result_t *res, esg_error_t *err)
 {
     esg_patch_t *p = S->p;
     const size_t I = (size_t)p->I, J = (size_t)p->J, nn = I * J, n = S->n;
-    const size_t nu = 2 * (I - 2) * (J - 2), cap = nu * 18 + nu;
+    const size_t nu = 2 * (I - 2) * (J - 2), cap = 144 * (I - 1) * (J - 1) + 4 * nn + nu;
     long *col = malloc(nn * sizeof *col); /* first unknown of each interior node */
     int32_t *ti = malloc(cap * sizeof *ti), *tj = malloc(cap * sizeof *tj);
-    double *tv = malloc(cap * sizeof *tv), *gp = malloc(n * sizeof *gp),
-           *gm = malloc(n * sizeof *gm), *rhs = malloc(nu * sizeof *rhs),
-           *dx = malloc(nu * sizeof *dx), *del = malloc(n * sizeof *del),
-           *hd = malloc(nu * sizeof *hd);
+    double *tv = malloc(cap * sizeof *tv), *n2 = malloc(9 * nn * sizeof *n2),
+           *buf = malloc(4 * ESG_EVAL_STRIDE * nn * sizeof *buf),
+           *uvs = malloc(8 * nn * sizeof *uvs), *rhs = malloc(nu * sizeof *rhs),
+           *dx = malloc(nu * sizeof *dx), *hd = malloc(nu * sizeof *hd);
     esg_status st = ESG_OK;
     esg_lin_t *L = NULL;
-    if (!col || !ti || !tj || !tv || !gp || !gm || !rhs || !dx || !del || !hd) {
+    if (!col || !ti || !tj || !tv || !n2 || !buf || !uvs || !rhs || !dx || !hd) {
         st = esg_error_set(err, ESG_ENOMEM, "untangle: out of memory (%zu unknowns)", nu);
         goto done;
     }
@@ -345,56 +591,30 @@ static esg_status newton(stage_t *S, double *x, double tol, int max_iter,
         st = err ? err->status : ESG_ENOMEM;
         goto done;
     }
+    hess_t H = {col, ti, tj, tv, 0, cap};
     double E = eval_at(S, x, S->g, &st, err), mu = 0;
-    for (int it = 0; it < max_iter && st == ESG_OK; it++) {
-        /* perturbation per node and parameter: 1e-5 cell sizes in space */
-        for (size_t k = 0; k < nn; k++) {
-            const double *d = p->d18 + ESG_EVAL_STRIDE * k;
-            del[2 * k] = 1e-5 * S->h / sqrt(dot3(d + ESG_RU, d + ESG_RU));
-            del[2 * k + 1] = 1e-5 * S->h / sqrt(dot3(d + ESG_RV, d + ESG_RV));
-        }
-        size_t nz = 0;
-        memset(hd, 0, nu * sizeof *hd);
-        for (int color = 0; color < 9 && st == ESG_OK; color++)
-            for (int c = 0; c < 2 && st == ESG_OK; c++) {
-                const size_t ci = (size_t)(color % 3), cj = (size_t)(color / 3);
-                memcpy(S->xt, x, n * sizeof *x);
-                for (size_t j = 1 + cj; j + 1 < J; j += 3)
-                    for (size_t i = 1 + ci; i + 1 < I; i += 3)
-                        S->xt[2 * (i + I * j) + c] += del[2 * (i + I * j) + c];
-                const double Ep = eval_at(S, S->xt, gp, &st, err);
-                for (size_t j = 1 + cj; j + 1 < J; j += 3)
-                    for (size_t i = 1 + ci; i + 1 < I; i += 3)
-                        S->xt[2 * (i + I * j) + c] -= 2 * del[2 * (i + I * j) + c];
-                const double Em = eval_at(S, S->xt, gm, &st, err);
-                if (st != ESG_OK || !isfinite(Ep) || !isfinite(Em))
-                    goto done; /* a perturbation reaches the barrier: L-BFGS's turn */
-                /* node q of this color changes the gradient of the nodes
-                   sharing a cell with it, q + (-1..1, -1..1) */
-                for (size_t j = 1 + cj; j + 1 < J; j += 3)
-                    for (size_t i = 1 + ci; i + 1 < I; i += 3) {
-                        const size_t q = i + I * j;
-                        for (int dj = -1; dj <= 1; dj++)
-                            for (int di = -1; di <= 1; di++) {
-                                const size_t k = (size_t)((long)q + di + (long)I * dj);
-                                if (col[k] < 0)
-                                    continue;
-                                for (int r = 0; r < 2; r++) {
-                                    ti[nz] = (int32_t)(col[k] + r);
-                                    tj[nz] = (int32_t)(col[q] + c);
-                                    tv[nz] = (gp[2 * k + r] - gm[2 * k + r]) /
-                                             (2 * del[2 * q + c]);
-                                    if (ti[nz] == tj[nz])
-                                        hd[ti[nz]] = fabs(tv[nz]);
-                                    nz++;
-                                }
-                            }
-                    }
-            }
-        assert(nz + nu <= cap);
-        E = eval_at(S, x, S->g, &st, err);
-        if (st != ESG_OK)
+    for (int it = 0; it < max_iter && st == ESG_OK && isfinite(E); it++) {
+        if (stop_positive && S->w.jmin > 0)
             break;
+        if (normal_second(p, x, S->h, n2, buf, uvs, err) != ESG_OK) {
+            st = err ? err->status : ESG_EEVAL;
+            break;
+        }
+        H.nz = 0;
+        S->w.H = &H;
+        S->w.n2 = n2;
+        E = eval_at(S, x, S->g, &st, err);
+        S->w.H = NULL;
+        S->w.n2 = NULL;
+        if (st != ESG_OK || !isfinite(E))
+            break;
+        const size_t nz = H.nz;
+        memset(hd, 0, nu * sizeof *hd);
+        for (size_t e = 0; e < nz; e++)
+            if (ti[e] == tj[e])
+                hd[ti[e]] += tv[e];
+        for (size_t q = 0; q < nu; q++)
+            hd[q] = fabs(hd[q]);
         for (size_t k = 0; k < nn; k++)
             if (col[k] >= 0) {
                 rhs[col[k]] = -S->g[2 * k];
@@ -424,6 +644,15 @@ static esg_status newton(stage_t *S, double *x, double tol, int max_iter,
                         S->d[2 * k + 1] = dx[col[k] + 1];
                     }
                 t = 1;
+                if (mu == 0 && step_measure(S, S->d) < tol) {
+                    /* converged: a full step this small is below what E
+                       and its gradient resolve, so no test could accept it */
+                    for (size_t q = 0; q < n; q++)
+                        S->xt[q] = x[q] + S->d[q];
+                    E = eval_at(S, S->xt, S->gt, &st, err);
+                    ok = isfinite(E);
+                    break;
+                }
                 for (int ls = 0; ls < 8 && st == ESG_OK; ls++, t *= 0.5) {
                     for (size_t q = 0; q < n; q++)
                         S->xt[q] = x[q] + t * S->d[q];
@@ -463,11 +692,11 @@ done:
     free(ti);
     free(tj);
     free(tv);
-    free(gp);
-    free(gm);
+    free(n2);
+    free(buf);
+    free(uvs);
     free(rhs);
     free(dx);
-    free(del);
     free(hd);
     return st;
 }
@@ -577,13 +806,13 @@ esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
         S.w.J0 = J0;
     (void)lbfgs(&S, x, 500, 0, &st, err);
     if (st == ESG_OK)
-        st = newton(&S, x, tol, 200, res, err); /* 81x161 T4: 68 iterations */
+        st = newton(&S, x, tol, 200, 0, res, err); /* 81x161 T4: 68 iterations */
     if (st == ESG_OK && !res->converged) {
         /* Newton stopped early (indefinite or singular Hessian): more
            L-BFGS, then Newton once more */
         (void)lbfgs(&S, x, 20000, 0, &st, err);
         if (st == ESG_OK)
-            st = newton(&S, x, tol, 50, res, err);
+            st = newton(&S, x, tol, 50, 0, res, err);
     }
     if (st == ESG_OK) {
         (void)eval_at(&S, x, NULL, &st, err);

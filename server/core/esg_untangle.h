@@ -29,9 +29,8 @@
    chi(J) = (J + sqrt(J^2 + 4 tau^2)) / 2 > 0 and tau lowered with the
    worst corner (Garanzha and Kudryavtseva's untangling), until every
    corner is positive; then the barrier (tau = 0) is minimized: L-BFGS,
-   then Newton on a finite-difference Hessian of the analytic gradient
-   (nine colors of the 3x3 stencil, two central differences each) solved
-   by UMFPACK. */
+   then Newton on the analytic Hessian (esg_barrier_hessian) solved by
+   UMFPACK. */
 #ifndef ESG_UNTANGLE_H
 #define ESG_UNTANGLE_H
 
@@ -78,5 +77,14 @@ esg_status esg_untangle(esg_patch_t *p, double tol, double size_weight,
    tests and the stage itself. */
 double esg_barrier_energy(const esg_patch_t *p, double sense, double area, double tau,
                           const double *J0, double size_weight, double *grad, double *jmin);
+
+/* The Hessian of esg_barrier_energy (same arguments) with respect to every
+   node's (u, v), dense, into Hd[(2 I J)^2] (row-major; edge nodes' rows
+   and columns 0): the analytic second derivatives the stage's Newton uses,
+   with n_uu, n_uv, n_vv by central differences of the analytic n_u, n_v.
+   For tests (small patches). */
+esg_status esg_barrier_hessian(const esg_patch_t *p, double sense, double area, double tau,
+                               const double *J0, double size_weight, double *Hd,
+                               esg_error_t *err);
 
 #endif
