@@ -860,7 +860,7 @@ esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solv
 {
     static const char *const keys[] = {"space",    "tol",        "max_iter", "max_backtrack",
                                        "freeze_tol", "chord", "sequencing", "linear",
-                                       "untangle",   "untangle_size", NULL};
+                                       "untangle",   "untangle_size", "control", NULL};
     esg_solve_opts_default(opt);
     if (!obj)
         return ESG_OK;
@@ -912,6 +912,19 @@ esg_status esg_solve_opts_from_json(const cJSON *obj, const char *path, esg_solv
             return esg_error_set(err, ESG_EINVAL,
                                  "%s.sequencing: must be \"auto\", \"on\" or \"off\", got '%s'",
                                  path, seq);
+    }
+    const char *ctl = NULL;
+    if ((st = esg_json_get_string(obj, "control", path, 0, 32, &ctl, err)) != ESG_OK)
+        return st;
+    if (ctl) {
+        if (strcmp(ctl, "newton") == 0)
+            opt->control_coupled = 1;
+        else if (strcmp(ctl, "lagged") == 0)
+            opt->control_coupled = 0;
+        else
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s.control: must be \"newton\" or \"lagged\", got '%s'", path,
+                                 ctl);
     }
     const char *lin = NULL;
     if ((st = esg_json_get_string(obj, "linear", path, 0, 32, &lin, err)) != ESG_OK)

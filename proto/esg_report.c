@@ -45,6 +45,8 @@ static const field_t result_fields[] = {
     R("solver", "krylov_fallbacks", F_INT, lin_fallbacks),
     R("solver", "control_relaxations", F_INT, control_relaxations),
     R("solver", "control_accelerated", F_BOOL, control_accelerated),
+    R("solver", "control_krylov_iterations", F_LONG, ctl_its),
+    R("solver", "control_frozen_level", F_INT, forced_freeze_level),
     R("timing", "evaluation", F_TIME, t_eval),
     R("timing", "assembly", F_TIME, t_assemble),
     R("timing", "symbolic", F_TIME, t_symbolic),
@@ -72,6 +74,7 @@ static const field_t iter_fields[] = {
     I("chord", F_BOOL, chord),
     I("level", F_INT, level),
     I("krylov_iterations", F_INT, lin_its),
+    I("control_krylov_iterations", F_INT, ctl_its),
     I("forcing", F_NUM, forcing),
     I("omega", F_NUM, omega),
     I("evaluation", F_TIME, t_eval),
@@ -215,6 +218,15 @@ esg_status esg_result_to_json(cJSON *obj, const esg_solve_result_t *res, esg_err
                                  : cJSON_AddNullToObject(sv, "control_frozen_at") != NULL) ||
         !add_num(tm, "factorization", res->t_symbolic + res->t_numeric))
         return oom(err);
+    if (res->seq_abandoned > 0) {
+        cJSON *ab = cJSON_AddObjectToObject(sv, "abandoned");
+        if (!ab || !cJSON_AddNumberToObject(ab, "level", res->abandoned_level) ||
+            !add_num(ab, "residual", res->abandoned_residual) ||
+            !cJSON_AddStringToObject(ab, "reason", res->abandoned_why))
+            return oom(err);
+    } else if (!cJSON_AddNullToObject(sv, "abandoned")) {
+        return oom(err);
+    }
     if (res->untangled > 0) {
         cJSON *un = cJSON_AddObjectToObject(sv, "untangle");
         for (size_t k = 0; un && k < NF(untangle_fields); k++)
@@ -272,6 +284,23 @@ esg_status esg_result_from_json(const cJSON *obj, const char *path, esg_solve_re
         res->forced_freeze = fz->valuedouble;
     else if (!cJSON_IsNull(fz))
         return esg_error_set(err, ESG_EINVAL, "%s.control_frozen_at: must be null or > 0", where);
+    const cJSON *ab = cJSON_GetObjectItemCaseSensitive(sv, "abandoned");
+    if (cJSON_IsObject(ab)) {
+        const cJSON *lv = cJSON_GetObjectItemCaseSensitive(ab, "level");
+        const cJSON *rs = cJSON_GetObjectItemCaseSensitive(ab, "residual");
+        const cJSON *why = cJSON_GetObjectItemCaseSensitive(ab, "reason");
+        if (!cJSON_IsNumber(lv) || !(lv->valuedouble >= 1 && lv->valuedouble <= 64) ||
+            lv->valuedouble != floor(lv->valuedouble) || !(cJSON_IsNumber(rs) || cJSON_IsNull(rs)) ||
+            !cJSON_IsString(why))
+            return esg_error_set(err, ESG_EINVAL,
+                                 "%s.abandoned: must be null or {level (1..64), residual, reason}",
+                                 where);
+        res->abandoned_level = (int)lv->valuedouble;
+        res->abandoned_residual = cJSON_IsNumber(rs) ? rs->valuedouble : NAN;
+        snprintf(res->abandoned_why, sizeof res->abandoned_why, "%s", why->valuestring);
+    } else if (!cJSON_IsNull(ab)) {
+        return esg_error_set(err, ESG_EINVAL, "%s.abandoned: must be null or an object", where);
+    }
     const cJSON *un = cJSON_GetObjectItemCaseSensitive(sv, "untangle");
     if (cJSON_IsObject(un)) {
         snprintf(where, sizeof where, "%s.solver.untangle", path);

@@ -230,9 +230,15 @@ int esg_run_main(int argc, char **argv)
     if (res.forced_freeze > 0 && rank == 0)
         fprintf(stderr,
                 PROG ": %s: warning: the automatic control stalled at a scaled residual of "
-                "%.3g, above solver.freeze_tol, and was frozen there (report.json: "
-                "solver.control_frozen_at)\n",
-                case_path, res.forced_freeze);
+                "%.3g, above solver.freeze_tol, and was frozen there, on sequencing level %d "
+                "(0 = finest; report.json: solver.control_frozen_at, control_frozen_level)\n",
+                case_path, res.forced_freeze, res.forced_freeze_level);
+    if (res.seq_abandoned > 0 && rank == 0 && !quiet)
+        fprintf(stderr,
+                PROG ": %s: %d coarse sequencing level%s abandoned; level %d stopped at a scaled "
+                "residual of %.3g: %s (report.json: solver.abandoned)\n",
+                case_path, res.seq_abandoned, res.seq_abandoned > 1 ? "s" : "",
+                res.abandoned_level, res.abandoned_residual, res.abandoned_why);
     if (res.untangled > 0 && rank == 0 && (!quiet || res.folded_untangled > 0))
         fprintf(stderr,
                 PROG ": %s: %s%zu folded cells of the elliptic grid on %d patch%s; untangled "

@@ -48,14 +48,17 @@ static esg_patch_t *make_patch(const esg_surface_t *s, int I, int J, double u0, 
     return p;
 }
 
-/* Solve with the defaults (freeze on the residual, METHOD §4) except for
-   freeze_tol when > 0; must converge. */
+/* Solve with the defaults (the control inside Newton, METHOD §4), or, when
+   freeze_tol > 0, with the lagged control frozen below freeze_tol; must
+   converge. */
 static esg_solve_result_t solve(esg_patch_t *p, double freeze_tol)
 {
     esg_solve_opts_t opt;
     esg_solve_opts_default(&opt);
-    if (freeze_tol > 0)
+    if (freeze_tol > 0) {
+        opt.control_coupled = 0;
         opt.freeze_tol = freeze_tol;
+    }
     esg_solve_result_t res;
     esg_error_t err = {0};
     esg_status st = esg_solve(&p, 1, NULL, 0, &opt, NULL, NULL, &res, &err);
@@ -121,7 +124,7 @@ START_TEST(t3_swept_wing)
            "max distance %.3g (TFI %.3g), f+g [%.6f, %.6f] / [%.6f, %.6f]\n",
            r1.iterations, r2.iterations, first_frozen(&r1), first_frozen(&r2), d, d0, lo1, hi1,
            lo2, hi2);
-    ck_assert_double_lt(d, 1e-8);
+    ck_assert_double_lt(d, 1e-9);
     ck_assert_double_gt(hi1, 2.1); /* the control is really on */
     esg_quality_t q1 = quality("T3 p1", p1), q2 = quality("T3 p2", p2);
     ck_assert_uint_eq(q1.folded, 0);
@@ -135,9 +138,10 @@ START_TEST(t3_swept_wing)
 }
 END_TEST
 
-/* Freezing early (here: as soon as the residual is below 1e-2) makes the
-   grid depend on the parameterization: the reason for freeze_tol. The T3
-   check above would catch a driver that froze too soon. */
+/* With the lagged control, freezing early (here: as soon as the residual
+   is below 1e-2) makes the grid depend on the parameterization: the reason
+   for freeze_tol, and for solving the control inside Newton. The T3 check
+   above would catch a driver that froze too soon. */
 START_TEST(t3_early_freeze_differs)
 {
     esg_surface_t *s1 = t3_wing("wing_p1"), *s2 = t3_wing("wing_p2");
@@ -293,13 +297,221 @@ START_TEST(t5_reparameterized)
     printf("T5 reparameterized: iterations %d / %d, max distance %.3g (TFI %.3g)\n",
            r.iterations, rq.iterations, d, d0);
     ck_assert_double_gt(d0, 1e-2);
-    ck_assert_double_lt(d, 1e-8);
+    ck_assert_double_lt(d, 1e-9);
     esg_solve_result_free(&r);
     esg_solve_result_free(&rq);
     esg_patch_destroy(&p);
     esg_patch_destroy(&q);
     esg_surface_destroy(&s);
     esg_surface_destroy(&t);
+}
+END_TEST
+
+/* ---- the control inside Newton (METHOD §4) ------------------------------- */
+
+/* The coupled Jacobian G'(x) z (the control's dependence on the nodes
+   included: curvature through chords and normals, length through the line
+   sums) against central differences of G(x) = R(x, F(x)), on T5 32x32 and
+   the T3 wing moved off their solutions. z moves every node, edge nodes
+   along their edges only (so that the differences stay on the surface). */
+static double coupled_jacobian_error(esg_patch_t *p, double h)
+{
+    esg_error_t err = {0};
+    esg_solve_opts_t opt;
+    esg_solve_opts_default(&opt);
+    esg_system_t *S = esg_system_new(&p, 1, NULL, 0, &opt, &err);
+    ck_assert_msg(S, "%s", err.msg);
+    const size_t n = esg_system_size(S);
+    ck_assert_uint_eq(n, 2 * (size_t)p->I * (size_t)p->J);
+    double *x = malloc(n * sizeof *x), *z = malloc(n * sizeof *z), *y = malloc(n * sizeof *y),
+           *Rp = malloc(n * sizeof *Rp), *Rm = malloc(n * sizeof *Rm), *xt = malloc(n * sizeof *xt);
+    ck_assert(x && z && y && Rp && Rm && xt);
+    esg_system_get_x(S, x);
+    for (size_t r = 0; r < n; r++) {
+        const int i = (int)(r / 2) % p->I, j = (int)(r / 2) / p->I, c = (int)(r % 2);
+        const int across = c == 0 ? (i == 0 || i == p->I - 1) : (j == 0 || j == p->J - 1);
+        z[r] = across ? 0.0 : sin(1.3 * (double)r + 0.2);
+    }
+    ck_assert_msg(esg_system_coupled_apply(S, z, y, &err) == ESG_OK, "%s", err.msg);
+    double *R[2] = {Rp, Rm};
+    for (int sg = 0; sg < 2; sg++) {
+        for (size_t r = 0; r < n; r++)
+            xt[r] = x[r] + (sg ? -h : h) * z[r];
+        ck_assert_msg(esg_system_set_x(S, xt, &err) == ESG_OK, "%s", err.msg);
+        esg_control_update(p);
+        ck_assert_msg(esg_system_eval(S, R[sg], NULL, &err) == ESG_OK, "%s", err.msg);
+    }
+    double worst = 0, big = 0, ctl = 0;
+    for (size_t r = 0; r < n; r++)
+        big = fmax(big, fabs((Rp[r] - Rm[r]) / (2 * h)));
+    /* the control's share, so that the check cannot pass without it */
+    esg_triplets_t T;
+    ck_assert_msg(esg_system_set_x(S, x, &err) == ESG_OK, "%s", err.msg);
+    esg_control_update(p);
+    ck_assert_msg(esg_system_eval(S, Rp, &T, &err) == ESG_OK, "%s", err.msg);
+    memset(Rm, 0, n * sizeof *Rm);
+    for (size_t e = 0; e < T.nz; e++)
+        Rm[T.row[e]] += T.val[e] * z[T.col[e]];
+    for (size_t r = 0; r < n; r++)
+        ctl = fmax(ctl, fabs(y[r] - Rm[r]) / big);
+    for (int sg = 0; sg < 2; sg++) {
+        for (size_t r = 0; r < n; r++)
+            xt[r] = x[r] + (sg ? -h : h) * z[r];
+        ck_assert_msg(esg_system_set_x(S, xt, &err) == ESG_OK, "%s", err.msg);
+        esg_control_update(p);
+        ck_assert_msg(esg_system_eval(S, R[sg], NULL, &err) == ESG_OK, "%s", err.msg);
+    }
+    for (size_t r = 0; r < n; r++)
+        worst = fmax(worst, fabs((Rp[r] - Rm[r]) / (2 * h) - y[r]) / big);
+    printf("coupled Jacobian %s %dx%d: max |G'z - central difference| / max |G'z| %.3g; the "
+           "control's share of G'z %.3g\n",
+           esg_surface_name(p->surf), p->I, p->J, worst, ctl);
+    ck_assert_double_gt(ctl, 1e-3);
+    esg_system_destroy(&S);
+    free(x);
+    free(z);
+    free(y);
+    free(Rp);
+    free(Rm);
+    free(xt);
+    return worst;
+}
+
+/* Move the interior of a solved patch smoothly off its solution. */
+static void disturb(esg_patch_t *p, double a)
+{
+    for (int j = 1; j + 1 < p->J; j++)
+        for (int i = 1; i + 1 < p->I; i++) {
+            const size_t k = (size_t)(i + p->I * j);
+            p->uv[2 * k] += a * sin(0.7 * i + 0.3 * j);
+            p->uv[2 * k + 1] += a * cos(0.4 * i - 0.9 * j);
+        }
+    esg_error_t err = {0};
+    ck_assert_msg(esg_patch_evaluate(p, &err) == ESG_OK, "%s", err.msg);
+}
+
+START_TEST(coupled_jacobian)
+{
+    esg_surface_t *s = builtin("monkey_saddle", NULL, 0);
+    esg_patch_t *p = make_patch(s, 32, 32, -1, 1, -1, 1, 0.2, 0.5);
+    esg_solve_result_t r = solve(p, 0);
+    disturb(p, 1e-3);
+    const double e5 = coupled_jacobian_error(p, 1e-7);
+    esg_surface_t *w = t3_wing("wing_p2");
+    esg_patch_t *q = make_patch(w, 33, 17, 0.01, 1, 0, 1, 0.2, 0.5);
+    esg_solve_result_t rq = solve(q, 0);
+    disturb(q, 1e-4);
+    const double e3 = coupled_jacobian_error(q, 1e-7);
+    ck_assert_double_lt(e5, 1e-6);
+    ck_assert_double_lt(e3, 1e-6);
+    esg_solve_result_free(&r);
+    esg_solve_result_free(&rq);
+    esg_patch_destroy(&p);
+    esg_patch_destroy(&q);
+    esg_surface_destroy(&s);
+    esg_surface_destroy(&w);
+}
+END_TEST
+
+/* The coupled iteration converges quadratically: from a scaled residual
+   below 1e-3 each one at most the square of the last (the plain solve's
+   test, test_solve), exact Newton (no chord steps), on T5 32x32 and T3;
+   and a sequenced solve converges its control on every level. */
+START_TEST(coupled_quadratic)
+{
+    esg_surface_t *s = builtin("monkey_saddle", NULL, 0), *w = t3_wing("wing_p1");
+    esg_patch_t *p[2] = {make_patch(s, 32, 32, -1, 1, -1, 1, 0.2, 0.5),
+                         make_patch(w, 33, 17, 0.1, 1, 0, 1, 0.2, 0.5)};
+    for (int c = 0; c < 2; c++) {
+        esg_solve_opts_t opt;
+        esg_solve_opts_default(&opt);
+        opt.chord = 0;
+        esg_solve_result_t res;
+        esg_error_t err = {0};
+        ck_assert_msg(esg_solve(&p[c], 1, NULL, 0, &opt, NULL, NULL, &res, &err) == ESG_OK,
+                      "%s", err.msg);
+        double prev = res.residual0;
+        printf("coupled %s residuals: %.3g", c ? "T3" : "T5 32x32", prev);
+        for (size_t k = 0; k < res.nhist; k++)
+            printf(" %.3g (%d GMRES)", res.hist[k].residual, res.hist[k].ctl_its);
+        printf("\n");
+        for (size_t k = 0; k < res.nhist; k++) {
+            const double r = res.hist[k].residual;
+            /* 1e-12: these residuals' round-off floor (T5 32x32 ends at
+               1.3e-13 from 1.6e-8) */
+            if (prev < 1e-3)
+                ck_assert_msg(r <= prev * prev || r < 1e-12,
+                              "iteration %zu: residual %.3g after %.3g is not squared", k + 1, r,
+                              prev);
+            ck_assert_int_gt(res.hist[k].ctl_its, 0);
+            prev = r;
+        }
+        ck_assert(res.converged);
+        ck_assert_int_le(res.iterations, 8);
+        ck_assert_double_eq(res.forced_freeze, 0);
+        esg_solve_result_free(&res);
+    }
+    /* sequenced: every level ends below its tolerance with its control */
+    esg_patch_t *q = make_patch(s, 65, 65, -1, 1, -1, 1, 0.2, 0.5);
+    esg_solve_result_t res = solve(q, 0);
+    ck_assert_int_ge(res.levels, 3);
+    ck_assert_int_eq(res.seq_abandoned, 0);
+    ck_assert_double_eq(res.forced_freeze, 0);
+    for (size_t k = 0; k < res.nhist; k++) {
+        const int last = k + 1 == res.nhist || res.hist[k + 1].level != res.hist[k].level;
+        if (last) {
+            printf("T5 65x65 level %d: last residual %.3g\n", res.hist[k].level,
+                   res.hist[k].residual);
+            ck_assert_double_lt(res.hist[k].residual, res.hist[k].level ? 1e-6 : 1e-10);
+        }
+    }
+    esg_solve_result_free(&res);
+    esg_patch_destroy(&q);
+    esg_patch_destroy(&p[0]);
+    esg_patch_destroy(&p[1]);
+    esg_surface_destroy(&s);
+    esg_surface_destroy(&w);
+}
+END_TEST
+
+/* Parameterization independence at the sizes the benchmarks use, with the
+   defaults: T3 p1 against p2 at 129x65 and T5 against its reparameterized
+   surface at 33x17 and 129x129, each <= 1e-9. */
+START_TEST(coupled_independence_large)
+{
+    esg_surface_t *s1 = t3_wing("wing_p1"), *s2 = t3_wing("wing_p2");
+    esg_patch_t *a = make_patch(s1, 129, 65, 0.1, 1, 0, 1, 0.2, 0.5);
+    esg_patch_t *b = make_patch(s2, 129, 65, 0.01, 1, 0, 1, 0.2, 0.5);
+    esg_solve_result_t ra = solve(a, 0), rb = solve(b, 0);
+    const double d3 = esg_grid_distance(a, b);
+    printf("T3 129x65: iterations %d / %d (levels %d), p1 against p2 %.3g\n", ra.iterations,
+           rb.iterations, ra.levels, d3);
+    ck_assert_double_lt(d3, 1e-9);
+    esg_solve_result_free(&ra);
+    esg_solve_result_free(&rb);
+    esg_patch_destroy(&a);
+    esg_patch_destroy(&b);
+    esg_surface_t *t = builtin("monkey_saddle", NULL, 0), *u = builtin("monkey_saddle_reparam", NULL, 0);
+    static const int dims[2][2] = {{33, 17}, {129, 129}};
+    for (int c = 0; c < 2; c++) {
+        esg_patch_t *p = make_patch(t, dims[c][0], dims[c][1], -1, 1, -1, 1, 0.2, 0.5);
+        esg_patch_t *q = make_patch(u, dims[c][0], dims[c][1], -1, 1, -1, 1, 0.2, 0.5);
+        esg_solve_result_t rp = solve(p, 0), rq = solve(q, 0);
+        const double d5 = esg_grid_distance(p, q);
+        printf("T5 %dx%d: iterations %d / %d (levels %d), against the reparameterized surface "
+               "%.3g\n",
+               dims[c][0], dims[c][1], rp.iterations, rq.iterations, rp.levels, d5);
+        ck_assert_double_lt(d5, 1e-9);
+        ck_assert_double_eq(rp.forced_freeze, 0);
+        esg_solve_result_free(&rp);
+        esg_solve_result_free(&rq);
+        esg_patch_destroy(&p);
+        esg_patch_destroy(&q);
+    }
+    esg_surface_destroy(&s1);
+    esg_surface_destroy(&s2);
+    esg_surface_destroy(&t);
+    esg_surface_destroy(&u);
 }
 END_TEST
 
@@ -584,12 +796,18 @@ static Suite *auto_suite(void)
     tcase_add_test(c, t5_small_a);
     tcase_add_test(c, t5_C0_is_uncontrolled);
     tcase_add_test(c, t5_reparameterized);
+    tcase_add_test(c, coupled_jacobian);
+    tcase_add_test(c, coupled_quadratic);
     tcase_add_test(c, curvature_on_solved_grids);
     tcase_add_test(c, sphere_kappa_is_1_over_R);
     tcase_add_test(c, t6_sphere);
     tcase_add_test(c, t7_hyperboloid);
     tcase_add_test(c, t8_mobius);
     suite_add_tcase(s, c);
+    TCase *big = tcase_create("large");
+    tcase_set_timeout(big, 300);   /* 129x129 twice, on a shared machine */
+    tcase_add_test(big, coupled_independence_large);
+    suite_add_tcase(s, big);
     TCase *e = tcase_create("examples");
     tcase_set_timeout(e, 60);
     tcase_add_test(e, examples_run);

@@ -10,6 +10,7 @@
 #include <check.h>
 #include <math.h>
 #include <stdlib.h>
+#include <stdio.h>
 #include <string.h>
 
 /* A result with every field set, each to a value no other field has. */
@@ -32,6 +33,11 @@ static void full_result(esg_solve_result_t *r)
     r->control_accelerated = 1;
     r->forced_freeze = 2.5e-7;
     r->seq_abandoned = 1;
+    r->abandoned_level = 2;
+    r->abandoned_residual = 4.5e-5;
+    snprintf(r->abandoned_why, sizeof r->abandoned_why, "solve: Newton stagnated");
+    r->ctl_its = 123;
+    r->forced_freeze_level = 3;
     r->untangled = 2;
     r->folded_elliptic = 28;
     r->folded_untangled = 1;
@@ -57,6 +63,7 @@ static void full_result(esg_solve_result_t *r)
         it->chord = 1 - k;
         it->level = 1 - k;
         it->lin_its = 24 + k;
+        it->ctl_its = 5 + k;
         it->forcing = k ? 1e-9 : 0.01;
         it->omega = k ? 0 : 0.5;
         it->t_eval = 0.001 * (k + 1);
@@ -108,7 +115,8 @@ static void same_result(const esg_solve_result_t *a, const esg_solve_result_t *b
     SAME(forced_freeze); SAME(seq_abandoned); SAME(untangled); SAME(folded_elliptic);
     SAME(folded_untangled); SAME(untangle_its); SAME(untangle_converged); SAME(t_untangle);
     SAME(t_eval); SAME(t_assemble); SAME(t_symbolic); SAME(t_numeric); SAME(t_solve);
-    SAME(t_total); SAME(nhist);
+    SAME(t_total); SAME(nhist); SAME(abandoned_level); SAME(abandoned_residual);
+    SAME(abandoned_why); SAME(ctl_its); SAME(forced_freeze_level);
     for (size_t k = 0; k < a->nhist; k++) {
         const esg_iter_t *x = &a->hist[k], *y = &b->hist[k];
         ck_assert_msg(memcmp(x, y, sizeof *x) == 0, "history[%zu] differs", k);

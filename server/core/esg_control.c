@@ -127,18 +127,24 @@ void esg_control_update(esg_patch_t *self)
 {
     assert(self && self->f && self->g && self->fman && self->gman);
     assert(self->f != self->fman && self->g != self->gman);
+    esg_control_compute(self, self->xyz, self->d18, self->f, self->g);
+}
+
+void esg_control_compute(const esg_patch_t *self, const double *X, const double *d18,
+                         double *f, double *g)
+{
+    assert(self && f && g && self->fman && self->gman);
     const int I = self->I, J = self->J;
     const size_t n = (size_t)I * (size_t)J;
     const esg_autoctl_t *ac = &self->autoctl;
     if (!ac->enabled || (ac->C_xi == 0.0 && ac->C_eta == 0.0)) {
         for (size_t k = 0; k < n; k++) {
-            self->f[k] = self->fman[k];
-            self->g[k] = self->gman[k];
+            f[k] = self->fman[k];
+            g[k] = self->gman[k];
         }
         return;
     }
-    assert(I >= 2 && J >= 2 && self->xyz && self->d18);
-    const double *X = self->xyz;
+    assert(I >= 2 && J >= 2 && X && d18);
 
     /* Pass 1: |kappa_xi| into f and |kappa_eta| into g, one frame per node;
        chords are central, one-sided on the first and last node of a line. */
@@ -156,11 +162,11 @@ void esg_control_update(esg_patch_t *self)
             frame_t fr;
             /* at a collapsed side (a pole) the frame of the parameterization
                is degenerate: no curvature is taken there */
-            if (!esg_patch_node_collapsed(self, k) && frame_build(self->d18 + 18 * k, &fr)) {
-                self->f[k] = fabs(frame_kappa(&fr, Txi));
-                self->g[k] = fabs(frame_kappa(&fr, Teta));
+            if (!esg_patch_node_collapsed(self, k) && frame_build(d18 + 18 * k, &fr)) {
+                f[k] = fabs(frame_kappa(&fr, Txi));
+                g[k] = fabs(frame_kappa(&fr, Teta));
             } else {
-                self->f[k] = self->g[k] = 0.0;
+                f[k] = g[k] = 0.0;
             }
         }
     }
@@ -173,7 +179,7 @@ void esg_control_update(esg_patch_t *self)
             l += chord_length(row + 3 * i, row + 3 * (i + 1));
         for (int i = 0; i < I; i++) {
             size_t k = (size_t)i + (size_t)I * (size_t)j;
-            self->f[k] = control_factor(self->fman[k], ac->C_xi, ac->a_xi, self->f[k] * l);
+            f[k] = control_factor(self->fman[k], ac->C_xi, ac->a_xi, f[k] * l);
         }
     }
 
@@ -185,7 +191,7 @@ void esg_control_update(esg_patch_t *self)
                               X + 3 * ((size_t)i + (size_t)I * (size_t)(j + 1)));
         for (int j = 0; j < J; j++) {
             size_t k = (size_t)i + (size_t)I * (size_t)j;
-            self->g[k] = control_factor(self->gman[k], ac->C_eta, ac->a_eta, self->g[k] * l);
+            g[k] = control_factor(self->gman[k], ac->C_eta, ac->a_eta, g[k] * l);
         }
     }
 }

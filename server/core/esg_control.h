@@ -27,4 +27,10 @@ void esg_principal_curvatures(const double d18[18], double *k1, double *k2);
    With autoctl.enabled == 0, f = fman and g = gman. */
 void esg_control_update(esg_patch_t *self);
 
+/* The same control functions for positions X[3 I J] and derivatives
+   d18[18 I J] other than the patch's own (a perturbed grid), into f, g
+   [I J] (owned by the caller); the patch supplies sizes and settings. */
+void esg_control_compute(const esg_patch_t *self, const double *X, const double *d18,
+                         double *f, double *g);
+
 #endif

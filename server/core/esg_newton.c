@@ -8,6 +8,7 @@
 #include "esg_untangle.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -208,6 +209,314 @@ static void anderson_step(anderson_t *A, const double *c, const double *F, doubl
     }
 }
 
+/* ---- automatic control inside Newton (METHOD §4) ------------------------
+
+   The grid with automatic control solves G(x) = R(x, F(x)) = 0, F the
+   control functions of the grid x: the fixed point of METHOD §4. Newton on
+   G needs G' = R_x + R_c F_x. R_x (the control held) is the assembled
+   Jacobian J0; the control term couples each node to the chords and
+   normals of its neighbours and to whole grid lines (the length), so it is
+   applied, not assembled: F_x z by central differences of F over
+   x +- eps z (two surface evaluations and two control updates), and R_c dc
+   exactly, because every residual row is a polynomial of degree two in the
+   control values (a central difference in c has no truncation error). The
+   Newton step solves G' dx = -G by flexible GMRES preconditioned with J0's
+   factors (or its Krylov solve), to a relative tolerance that falls with
+   the residual, so the iteration keeps Newton's rate. */
+
+#define CTL_KRYLOV_MAX 40     /* GMRES basis per cycle                       */
+#define CTL_KRYLOV_CYCLES 3   /* restarts                                    */
+
+typedef struct {
+    size_t n, nctl;           /* unknowns; control values (f, g of every node) */
+    int m;                    /* basis size                                  */
+    double *V, *Z;            /* [m+1][n] Arnoldi basis, [m][n] preconditioned */
+    double *H;                /* [(m+1) m] Hessenberg, column-major           */
+    double *cs, *sn, *gam;    /* Givens rotations, rotated residual [m+1]     */
+    double *c0, *cp, *cm;     /* [nctl] control: current, at x + eps z, x - eps z */
+    double *xp;               /* [n] perturbed unknowns                       */
+    double *Rp, *Rm, *w;      /* [n] residuals, work                          */
+    double *uv, *d18, *xyz;   /* per-patch scratch for the largest patch      */
+    int its;                  /* GMRES iterations of the last solve           */
+} coupled_t;
+
+static void coupled_free(coupled_t *C)
+{
+    free(C->V);
+    free(C->Z);
+    free(C->H);
+    free(C->cs);
+    free(C->sn);
+    free(C->gam);
+    free(C->c0);
+    free(C->cp);
+    free(C->cm);
+    free(C->xp);
+    free(C->Rp);
+    free(C->Rm);
+    free(C->w);
+    free(C->uv);
+    free(C->d18);
+    free(C->xyz);
+    memset(C, 0, sizeof *C);
+}
+
+static int coupled_init(coupled_t *C, const esg_system_t *S, size_t nctl)
+{
+    memset(C, 0, sizeof *C);
+    const size_t n = S->n;
+    size_t big = 0;
+    for (size_t q = 0; q < S->np; q++) {
+        const size_t m = (size_t)S->patch[q]->I * (size_t)S->patch[q]->J;
+        if (m > big)
+            big = m;
+    }
+    C->n = n;
+    C->nctl = nctl;
+    /* the basis is the memory: fewer vectors on large systems */
+    C->m = n > 1000000 ? 12 : n > 200000 ? 20 : CTL_KRYLOV_MAX;
+    const size_t m = (size_t)C->m;
+    C->V = malloc((m + 1) * n * sizeof *C->V);
+    C->Z = malloc(m * n * sizeof *C->Z);
+    C->H = calloc((m + 1) * m, sizeof *C->H);
+    C->cs = malloc(m * sizeof *C->cs);
+    C->sn = malloc(m * sizeof *C->sn);
+    C->gam = malloc((m + 1) * sizeof *C->gam);
+    C->c0 = malloc(nctl * sizeof *C->c0);
+    C->cp = malloc(nctl * sizeof *C->cp);
+    C->cm = malloc(nctl * sizeof *C->cm);
+    C->xp = malloc(n * sizeof *C->xp);
+    C->Rp = malloc(n * sizeof *C->Rp);
+    C->Rm = malloc(n * sizeof *C->Rm);
+    C->w = malloc(n * sizeof *C->w);
+    C->uv = malloc(2 * big * sizeof *C->uv);
+    C->d18 = malloc(18 * big * sizeof *C->d18);
+    C->xyz = malloc(3 * big * sizeof *C->xyz);
+    if (!C->V || !C->Z || !C->H || !C->cs || !C->sn || !C->gam || !C->c0 || !C->cp || !C->cm ||
+        !C->xp || !C->Rp || !C->Rm || !C->w || !C->uv || !C->d18 || !C->xyz) {
+        coupled_free(C);
+        return 0;
+    }
+    return 1;
+}
+
+/* F(x) into c[nctl] (control_copy's layout) without touching the patches:
+   every patch's (u, v) from x, kept in its surface's domain, evaluated
+   into scratch. */
+static esg_status control_at(esg_system_t *S, coupled_t *C, const double *x, double *c,
+                             esg_error_t *err)
+{
+    size_t o = 0;
+    for (size_t q = 0; q < S->np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        const size_t m = (size_t)p->I * (size_t)p->J;
+        double dom[4];
+        esg_surface_domain(p->surf, dom);
+        esg_system_patch_uv(S, q, x, C->uv);
+        for (size_t k = 0; k < m; k++) {
+            C->uv[2 * k] = fmin(fmax(C->uv[2 * k], dom[0]), dom[1]);
+            C->uv[2 * k + 1] = fmin(fmax(C->uv[2 * k + 1], dom[2]), dom[3]);
+        }
+        esg_status st = esg_surface_eval(p->surf, m, C->uv, C->d18, err);
+        if (st != ESG_OK)
+            return st;
+        for (size_t k = 0; k < m; k++)
+            memcpy(C->xyz + 3 * k, C->d18 + 18 * k, 3 * sizeof(double));
+        esg_control_compute(p, C->xyz, C->d18, c + o, c + o + m);
+        o += 2 * m;
+    }
+    return ESG_OK;
+}
+
+/* y = G'(x) z: y = J0 z from the triplets T, plus R_c F_x z (above). The
+   patches hold x and its control C->c0 on entry and on return. */
+static esg_status coupled_apply(esg_system_t *S, coupled_t *C, const esg_triplets_t *T,
+                                const double *x, const double *z, double *y, esg_error_t *err)
+{
+    const size_t n = S->n, nc = C->nctl;
+    memset(y, 0, n * sizeof *y);
+    for (size_t e = 0; e < T->nz; e++)
+        y[T->row[e]] += T->val[e] * z[T->col[e]];   /* y = J0 z */
+    double zmax = 0, xmax = 0;
+    for (size_t r = 0; r < n; r++) {
+        zmax = fmax(zmax, fabs(z[r]));
+        xmax = fmax(xmax, fabs(x[r]));
+    }
+    if (!(zmax > 0))
+        return ESG_OK;
+    /* small: |kappa l|^a is steep where kappa is small, and a cbrt(eps)
+       step (6e-6) missed 1e-2 of the derivative there (T5 33x33) */
+    const double eps = 1e-7 * (1 + xmax) / zmax;
+    esg_status st;
+    for (size_t r = 0; r < n; r++)
+        C->xp[r] = x[r] + eps * z[r];
+    if ((st = control_at(S, C, C->xp, C->cp, err)) != ESG_OK)
+        return st;
+    for (size_t r = 0; r < n; r++)
+        C->xp[r] = x[r] - eps * z[r];
+    if ((st = control_at(S, C, C->xp, C->cm, err)) != ESG_OK)
+        return st;
+    double dmax = 0, cmax = 0;
+    for (size_t k = 0; k < nc; k++) {
+        C->cp[k] = (C->cp[k] - C->cm[k]) / (2 * eps);   /* dc = F_x z */
+        dmax = fmax(dmax, fabs(C->cp[k]));
+        cmax = fmax(cmax, fabs(C->c0[k]));
+    }
+    if (!(dmax > 0))
+        return ESG_OK;
+    const double s = 1e-2 * cmax / dmax;
+    for (int sign = 1; sign >= -1; sign -= 2) {
+        for (size_t k = 0; k < nc; k++)
+            C->cm[k] = C->c0[k] + sign * s * C->cp[k];
+        control_copy(S, C->cm, 1);
+        if ((st = esg_system_eval(S, sign > 0 ? C->Rp : C->Rm, NULL, err)) != ESG_OK)
+            break;
+    }
+    control_copy(S, C->c0, 1);
+    if (st != ESG_OK)
+        return st;
+    for (size_t r = 0; r < n; r++)
+        y[r] += (C->Rp[r] - C->Rm[r]) / (2 * s);   /* exact: R is quadratic in c */
+    return ESG_OK;
+}
+
+/* Solve G'(x) dx = rhs to the relative tolerance eta in the scaled norm
+   (rows times S->rscale) by restarted flexible GMRES, right-preconditioned
+   by the linear solver L set up on J0 (inner tolerance inner_eta). dx
+   starts at 0. Unconverged after every restart, dx is the best iterate
+   (the line search judges it). */
+static esg_status coupled_solve(esg_system_t *S, coupled_t *C, esg_lin_t *L,
+                                const esg_triplets_t *T, const double *x, const double *rhs,
+                                double eta, double inner_eta, double *dx, esg_error_t *err)
+{
+    const size_t n = S->n;
+    const int m = C->m;
+    const double *D = S->rscale;
+    esg_status st = ESG_OK;
+    C->its = 0;
+    control_copy(S, C->c0, 0);
+    memset(dx, 0, n * sizeof *dx);
+    double beta0 = 0;
+    for (int cycle = 0; cycle < CTL_KRYLOV_CYCLES; cycle++) {
+        /* r = D (rhs - G' dx) */
+        double *v0 = C->V;
+        if (cycle == 0) {
+            for (size_t r = 0; r < n; r++)
+                v0[r] = D[r] * rhs[r];
+        } else {
+            if ((st = coupled_apply(S, C, T, x, dx, C->w, err)) != ESG_OK)
+                return st;
+            for (size_t r = 0; r < n; r++)
+                v0[r] = D[r] * (rhs[r] - C->w[r]);
+        }
+        double beta = 0;
+        for (size_t r = 0; r < n; r++)
+            beta += v0[r] * v0[r];
+        beta = sqrt(beta);
+        if (cycle == 0)
+            beta0 = beta;
+        if (!(beta > eta * beta0) || beta == 0)
+            break;
+        for (size_t r = 0; r < n; r++)
+            v0[r] /= beta;
+        memset(C->gam, 0, (size_t)(m + 1) * sizeof *C->gam);
+        C->gam[0] = beta;
+        int k = 0;
+        for (; k < m; k++) {
+            double *vk = C->V + (size_t)k * n, *zk = C->Z + (size_t)k * n;
+            double *w = C->V + (size_t)(k + 1) * n, *h = C->H + (size_t)k * (size_t)(m + 1);
+            for (size_t r = 0; r < n; r++)
+                C->w[r] = vk[r] / D[r];
+            memset(zk, 0, n * sizeof *zk);
+            int lits = 0;
+            if ((st = esg_lin_solve(L, zk, C->w, inner_eta, &lits, err)) != ESG_OK)
+                return st;
+            if ((st = coupled_apply(S, C, T, x, zk, w, err)) != ESG_OK)
+                return st;
+            C->its++;
+            for (size_t r = 0; r < n; r++)
+                w[r] *= D[r];
+            for (int i = 0; i <= k; i++) {   /* modified Gram-Schmidt */
+                const double *vi = C->V + (size_t)i * n;
+                double hv = 0;
+                for (size_t r = 0; r < n; r++)
+                    hv += w[r] * vi[r];
+                h[i] = hv;
+                for (size_t r = 0; r < n; r++)
+                    w[r] -= hv * vi[r];
+            }
+            double hn = 0;
+            for (size_t r = 0; r < n; r++)
+                hn += w[r] * w[r];
+            hn = sqrt(hn);
+            h[k + 1] = hn;
+            if (hn > 0)
+                for (size_t r = 0; r < n; r++)
+                    w[r] /= hn;
+            for (int i = 0; i < k; i++) {   /* earlier rotations */
+                const double a = C->cs[i] * h[i] + C->sn[i] * h[i + 1];
+                h[i + 1] = -C->sn[i] * h[i] + C->cs[i] * h[i + 1];
+                h[i] = a;
+            }
+            const double rr = hypot(h[k], h[k + 1]);
+            C->cs[k] = rr > 0 ? h[k] / rr : 1;
+            C->sn[k] = rr > 0 ? h[k + 1] / rr : 0;
+            h[k] = rr;
+            h[k + 1] = 0;
+            C->gam[k + 1] = -C->sn[k] * C->gam[k];
+            C->gam[k] *= C->cs[k];
+            if (fabs(C->gam[k + 1]) <= eta * beta0 || hn == 0) {
+                k++;
+                break;
+            }
+        }
+        /* y = H^-1 gam (upper triangular k x k), dx += Z y */
+        double y[CTL_KRYLOV_MAX];
+        for (int i = k - 1; i >= 0; i--) {
+            double v = C->gam[i];
+            for (int j = i + 1; j < k; j++)
+                v -= C->H[(size_t)j * (size_t)(m + 1) + (size_t)i] * y[j];
+            const double d = C->H[(size_t)i * (size_t)(m + 1) + (size_t)i];
+            y[i] = d != 0 ? v / d : 0;
+        }
+        for (int j = 0; j < k; j++) {
+            const double *zj = C->Z + (size_t)j * n;
+            for (size_t r = 0; r < n; r++)
+                dx[r] += y[j] * zj[r];
+        }
+        if (fabs(C->gam[k]) <= eta * beta0)
+            break;
+    }
+    return st;
+}
+
+esg_status esg_system_coupled_apply(esg_system_t *S, const double *z, double *y,
+                                    esg_error_t *err)
+{
+    size_t nctl = 0;
+    for (size_t q = 0; q < S->np; q++)
+        nctl += 2 * (size_t)S->patch[q]->I * (size_t)S->patch[q]->J;
+    coupled_t C;
+    double *x = malloc(S->n * sizeof *x), *R = malloc(S->n * sizeof *R);
+    if (!x || !R || !coupled_init(&C, S, nctl)) {
+        free(x);
+        free(R);
+        return esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
+    }
+    esg_system_get_x(S, x);
+    update_control(S);
+    esg_triplets_t T;
+    esg_status st = esg_system_eval(S, R, &T, err);
+    if (st == ESG_OK) {
+        control_copy(S, C.c0, 0);
+        st = coupled_apply(S, &C, &T, x, z, y, err);
+    }
+    coupled_free(&C);
+    free(x);
+    free(R);
+    return st;
+}
+
 /* Largest node displacement between two position sets, over the patches. */
 static double max_move(const esg_system_t *S, const double *xyz_old)
 {
@@ -282,6 +591,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     double *x = NULL, *dx = NULL, *xt = NULL, *R = NULL, *Rt = NULL, *rhs = NULL, *xyz0 = NULL;
     double *c_old = NULL, *c_new = NULL;   /* control before / F(x) after a step */
     anderson_t aa = {0};
+    coupled_t cpl = {0};
     int accel = 0;                          /* Anderson on (after an unstable update) */
     size_t nctl = 0;
     esg_system_t *S = esg_system_new(patches, np, shared, nshared, opt, err);
@@ -303,6 +613,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     }
     res->unknowns = n;
     const int autoctl = any_auto(S) && !opt->edges_only;
+    const int coupled = autoctl && opt->control_coupled;   /* control inside Newton */
     esg_linear kind = opt->linear;
     if (kind == ESG_LINEAR_AUTO) {
         /* with automatic control every step is solved to 1e-9 while the
@@ -331,7 +642,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     double eta = 0.1, merit_prev = 0;   /* Eisenstat-Walker forcing (choice 2) */
     esg_system_get_x(S, x);
 
-    int frozen = !autoctl;
+    int frozen = !autoctl || coupled;   /* coupled: the control is F(x) throughout */
     double omega = 1.0, ctl_gap = 0, best_unfrozen = 0;
     int it_best_age = 0;
     if (autoctl) {
@@ -341,7 +652,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         nctl = nn;
         c_old = malloc(nn * sizeof *c_old);
         c_new = malloc(nn * sizeof *c_new);
-        if (!c_old || !c_new) {
+        if (!c_old || !c_new || (coupled && !coupled_init(&cpl, S, nn))) {
             st = esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the control");
             goto done;
         }
@@ -429,11 +740,22 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
             info.forcing = eta;
             memset(dx, 0, n * sizeof *dx);
         }
-        st = esg_lin_solve(L, dx, rhs, eta, &info.lin_its, err);
+        /* coupled: G' dx = -G to a tolerance below the residual (Newton's rate) */
+        const double eta_c = fmax(1e-12, fmin(1e-2, 0.05 * resid));
+        if (coupled)
+            st = coupled_solve(S, &cpl, L, &T, x, rhs, eta_c, krylov ? eta : 0, dx, err);
+        else
+            st = esg_lin_solve(L, dx, rhs, eta, &info.lin_its, err);
         if (st == ESG_ENOCONV && krylov) {
             krylov = 0;
             if ((st = fallback_direct(&L, n, &T, &info, res, err)) == ESG_OK)
-                st = esg_lin_solve(L, dx, rhs, 0, NULL, err);
+                st = coupled ? coupled_solve(S, &cpl, L, &T, x, rhs, eta_c, 0, dx, err)
+                             : esg_lin_solve(L, dx, rhs, 0, NULL, err);
+        }
+        if (coupled) {
+            info.ctl_its = cpl.its;
+            if (opt->seq_level == 0)
+                res->ctl_its += cpl.its;
         }
         if (st != ESG_OK)
             break;
@@ -467,6 +789,8 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
                 st = est;
                 goto done;
             }
+            if (coupled)
+                update_control(S);
             t0 = now();
             est = esg_system_eval(S, Rt, NULL, err);
             info.t_assemble += now() - t0;
@@ -500,7 +824,8 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
                                "node count)",
                                resid, it);
             esg_error_t ignore = {0};
-            esg_system_set_x(S, x, &ignore);   /* the grid of the last iterate */
+            if (esg_system_set_x(S, x, &ignore) == ESG_OK && coupled)   /* the last iterate */
+                update_control(S);
             goto done;
         }
         if (!accepted && info.chord) {
@@ -508,6 +833,8 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
             t0 = now();
             if ((st = esg_system_set_x(S, x, err)) != ESG_OK)
                 break;
+            if (coupled)
+                update_control(S);
             t_eval += now() - t0;
             force_factor = 1;
             continue;
@@ -601,6 +928,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
             if (it_best_age >= 10 && resid < 1e-4) {
                 frozen = 1;
                 res->forced_freeze = resid;
+                res->forced_freeze_level = opt->seq_level;
             }
         }
         info.residual = resid;
@@ -627,6 +955,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     }
 done:
     anderson_free(&aa);
+    coupled_free(&cpl);
     free(c_old);
     free(c_new);
     if (L)
@@ -800,6 +1129,22 @@ static esg_status solve_level(esg_patch_t *const *patches, size_t np, const esg_
                 /* a coarse level that cannot be solved does not doom the fine one:
                    start this level from its own initial grid instead */
                 res->seq_abandoned++;
+                if (res->abandoned_level == 0 || copt.seq_level < res->abandoned_level) {
+                    /* say which level stopped, where, and why */
+                    res->abandoned_level = copt.seq_level;
+                    res->abandoned_residual = NAN;
+                    for (size_t k = res->nhist; k-- > 0;)
+                        if (res->hist[k].level == copt.seq_level) {
+                            res->abandoned_residual = res->hist[k].residual;
+                            break;
+                        }
+                    const char *why = err ? err->msg : esg_strerror(st);
+                    const size_t l = strlen(why) < sizeof res->abandoned_why
+                                         ? strlen(why)
+                                         : sizeof res->abandoned_why - 1;
+                    memcpy(res->abandoned_why, why, l);
+                    res->abandoned_why[l] = 0;
+                }
                 st = ESG_OK;
                 if (err)
                     memset(err, 0, sizeof *err);

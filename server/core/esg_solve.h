@@ -30,7 +30,10 @@ typedef struct {
     double tol;          /* stop when the scaled residual is below (1e-10)      */
     int max_iter;        /* Newton iteration limit (50)                         */
     int max_backtrack;   /* step halvings per iteration (20)                    */
-    double freeze_tol;   /* automatic control is recomputed every iteration     */
+    int control_coupled; /* 1: automatic control inside Newton, converged with  */
+                         /* the grid at Newton's rate (default); 0: lagged,     */
+                         /* recomputed after every step until freeze_tol        */
+    double freeze_tol;   /* lagged control is recomputed every iteration       */
                          /* until the scaled residual is below this, then       */
                          /* frozen for the exact-Newton end game (1e-8)         */
     int chord;           /* 1: below chord_tol, reuse the last factorization    */
@@ -66,6 +69,7 @@ typedef struct {
     int chord;           /* the step reused an earlier factorization             */
     int level;           /* grid-sequencing level (0 = finest)                   */
     int lin_its;         /* Krylov iterations of the step (0: direct)            */
+    int ctl_its;         /* GMRES iterations of the coupled control step (0: none) */
     double forcing;      /* Krylov relative tolerance used (0: direct)           */
     double omega;        /* relaxation of the control update after this step     */
                          /* (1: the full update; 0 once frozen)                  */
@@ -103,12 +107,18 @@ typedef struct {
                          /* redone by the direct solver, which then kept the    */
                          /* rest of that level, plus PETSc solvers that switched */
                          /* to MUMPS LU; every level counts (0: none)           */
+    long ctl_its;        /* GMRES iterations of the coupled control steps,      */
+                         /* finest level (0: no automatic control, or lagged)   */
     int control_relaxations; /* halvings of the control-update relaxation     */
     int control_accelerated; /* Anderson acceleration of the control was used */
+    int forced_freeze_level; /* the sequencing level it froze on (0 = finest)  */
     double forced_freeze;    /* > 0: the automatic control could not reach     */
                              /* freeze_tol and was frozen at this residual       */
     int seq_abandoned;   /* coarse levels that did not converge, after which   */
                          /* the next finer level started from its own grid     */
+    int abandoned_level; /* the finest of them (0: none)                        */
+    double abandoned_residual; /* its last scaled residual                     */
+    char abandoned_why[160]; /* and why it stopped (the solver's message)      */
     int untangled;       /* patches that the untangling stage ran on           */
     size_t folded_elliptic; /* their folded cells after the elliptic solve      */
     size_t folded_untangled; /* and after the stage (0: all untangled)          */
@@ -173,6 +183,13 @@ typedef struct {
 } esg_triplets_t;
 esg_status esg_system_eval(esg_system_t *self, double *R, esg_triplets_t *trip,
                            esg_error_t *err);
+
+/* y = G'(x) z, G(x) = R(x, F(x)) the residual with the automatic control
+   F of the grid x (METHOD §4): the analytic Jacobian with the control held,
+   plus the control's dependence on the nodes (esg_newton.c). Recomputes
+   every patch's control from the current grid first. y, z [esg_system_size]. */
+esg_status esg_system_coupled_apply(esg_system_t *self, const double *z, double *y,
+                                    esg_error_t *err);
 
 /* Scaled residual (scale-free: interior rows / h^3, edge rows / h, with h
    the mean cell size; the max over rows) of a residual vector. */

@@ -23,6 +23,7 @@ void esg_solve_opts_default(esg_solve_opts_t *opt)
     opt->tol = 1e-10;
     opt->max_iter = 50;
     opt->max_backtrack = 20;
+    opt->control_coupled = 1;
     opt->freeze_tol = 1e-8;
     opt->chord = 1;
     opt->chord_tol = 1e-4;
@@ -837,16 +838,22 @@ void esg_system_get_x(const esg_system_t *S, double *x)
         }
 }
 
+void esg_system_patch_uv(const esg_system_t *S, size_t q, const double *x, double *uv)
+{
+    const esg_patch_t *p = S->patch[q];
+    const size_t n = (size_t)p->I * (size_t)p->J;
+    for (size_t k = 0; k < n; k++) {
+        size_t id = S->nbase[q] + k, c = S->col[id];
+        uv[2 * k] = x[c] + S->shift[2 * id];
+        uv[2 * k + 1] = x[c + 1] + S->shift[2 * id + 1];
+    }
+}
+
 esg_status esg_system_set_x(esg_system_t *S, const double *x, esg_error_t *err)
 {
     for (size_t q = 0; q < S->np; q++) {
         esg_patch_t *p = S->patch[q];
-        const size_t n = (size_t)p->I * (size_t)p->J;
-        for (size_t k = 0; k < n; k++) {
-            size_t id = S->nbase[q] + k, c = S->col[id];
-            p->uv[2 * k] = x[c] + S->shift[2 * id];
-            p->uv[2 * k + 1] = x[c + 1] + S->shift[2 * id + 1];
-        }
+        esg_system_patch_uv(S, q, x, p->uv);
         for (int s = 0; s < 4; s++) {
             if (p->edge[s].kind != ESG_EDGE_INTERSECT)
                 continue;

@@ -62,4 +62,8 @@ struct esg_system {
     size_t nblk;              /* four unknowns: esg_system_blocks                  */
 };
 
+/* Patch q's node parameters (u, v) [2 I J] for the unknowns x (as
+   esg_system_set_x writes them, without evaluating anything). */
+void esg_system_patch_uv(const esg_system_t *S, size_t q, const double *x, double *uv);
+
 #endif
