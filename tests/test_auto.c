@@ -333,6 +333,15 @@ static double coupled_jacobian_error(esg_patch_t *p, double h)
         z[r] = across ? 0.0 : sin(1.3 * (double)r + 0.2);
     }
     ck_assert_msg(esg_system_coupled_apply(S, z, y, &err) == ESG_OK, "%s", err.msg);
+    /* J0 z, the control held: the control's share of G'z is y - J0 z, so
+       that the check cannot pass without it */
+    esg_triplets_t T;
+    esg_control_update(p);
+    ck_assert_msg(esg_system_eval(S, Rp, &T, &err) == ESG_OK, "%s", err.msg);
+    double *j0z = calloc(n, sizeof *j0z);
+    ck_assert_ptr_nonnull(j0z);
+    for (size_t e = 0; e < T.nz; e++)
+        j0z[T.row[e]] += T.val[e] * z[T.col[e]];
     double *R[2] = {Rp, Rm};
     for (int sg = 0; sg < 2; sg++) {
         for (size_t r = 0; r < n; r++)
@@ -344,25 +353,11 @@ static double coupled_jacobian_error(esg_patch_t *p, double h)
     double worst = 0, big = 0, ctl = 0;
     for (size_t r = 0; r < n; r++)
         big = fmax(big, fabs((Rp[r] - Rm[r]) / (2 * h)));
-    /* the control's share, so that the check cannot pass without it */
-    esg_triplets_t T;
-    ck_assert_msg(esg_system_set_x(S, x, &err) == ESG_OK, "%s", err.msg);
-    esg_control_update(p);
-    ck_assert_msg(esg_system_eval(S, Rp, &T, &err) == ESG_OK, "%s", err.msg);
-    memset(Rm, 0, n * sizeof *Rm);
-    for (size_t e = 0; e < T.nz; e++)
-        Rm[T.row[e]] += T.val[e] * z[T.col[e]];
-    for (size_t r = 0; r < n; r++)
-        ctl = fmax(ctl, fabs(y[r] - Rm[r]) / big);
-    for (int sg = 0; sg < 2; sg++) {
-        for (size_t r = 0; r < n; r++)
-            xt[r] = x[r] + (sg ? -h : h) * z[r];
-        ck_assert_msg(esg_system_set_x(S, xt, &err) == ESG_OK, "%s", err.msg);
-        esg_control_update(p);
-        ck_assert_msg(esg_system_eval(S, R[sg], NULL, &err) == ESG_OK, "%s", err.msg);
-    }
-    for (size_t r = 0; r < n; r++)
+    for (size_t r = 0; r < n; r++) {
         worst = fmax(worst, fabs((Rp[r] - Rm[r]) / (2 * h) - y[r]) / big);
+        ctl = fmax(ctl, fabs(y[r] - j0z[r]) / big);
+    }
+    free(j0z);
     printf("coupled Jacobian %s %dx%d: max |G'z - central difference| / max |G'z| %.3g; the "
            "control's share of G'z %.3g\n",
            esg_surface_name(p->surf), p->I, p->J, worst, ctl);

@@ -325,8 +325,8 @@ static esg_patch_t *t3_solved(const esg_surface_t *s)
     ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
     esg_solve_opts_t opt;
     esg_solve_opts_default(&opt);
-    opt.tol = 1e-12;   /* solver error well below the lattice's */
-    opt.freeze_tol = 1e-12;
+    opt.tol = 1e-11;   /* solver error well below the lattice's (1e-12 is this */
+                       /* residual's round-off floor) */
     esg_solve_result_t res;
     esg_status st = esg_solve(&p, 1, NULL, 0, &opt, NULL, NULL, &res, &err);
     ck_assert_msg(st == ESG_OK && res.converged, "T3 on %s: %s", esg_surface_name(s), err.msg);

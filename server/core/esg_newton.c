@@ -6,6 +6,7 @@
 #include "esg_system_impl.h"
 #include "esg_curveside.h"
 #include "esg_untangle.h"
+#include "esg_vec3.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -226,6 +227,7 @@ static void anderson_step(anderson_t *A, const double *c, const double *F, doubl
 
 #define CTL_KRYLOV_MAX 40     /* GMRES basis per cycle                       */
 #define CTL_KRYLOV_CYCLES 3   /* restarts                                    */
+#define CTL_D3_CHUNK 16384    /* nodes per evaluation request of coupled_prepare */
 
 typedef struct {
     size_t n, nctl;           /* unknowns; control values (f, g of every node) */
@@ -234,10 +236,15 @@ typedef struct {
     double *H;                /* [(m+1) m] Hessenberg, column-major           */
     double *cs, *sn, *gam;    /* Givens rotations, rotated residual [m+1]     */
     double *c0, *cp, *cm;     /* [nctl] control: current, at x + eps z, x - eps z */
-    double *xp;               /* [n] perturbed unknowns                       */
     double *Rp, *Rm, *w;      /* [n] residuals, work                          */
-    double *uv, *d18, *xyz;   /* per-patch scratch for the largest patch      */
+    double *d18, *xyz;        /* per-patch scratch for the largest patch      */
+    double *d3;               /* [12 nodes] ruuu, ruuv, ruvv, rvvv per node    */
+                              /* (coupled_prepare), patch by patch            */
+    double *ev;               /* [4 CTL_D3_CHUNK 18] their evaluations         */
+    double *evuv;             /* [8 CTL_D3_CHUNK]                              */
+    size_t nodes;             /* nodes over all patches                        */
     int its;                  /* GMRES iterations of the last solve           */
+    int lin_its;              /* the inner (preconditioner) Krylov iterations */
 } coupled_t;
 
 static void coupled_free(coupled_t *C)
@@ -251,13 +258,14 @@ static void coupled_free(coupled_t *C)
     free(C->c0);
     free(C->cp);
     free(C->cm);
-    free(C->xp);
     free(C->Rp);
     free(C->Rm);
     free(C->w);
-    free(C->uv);
     free(C->d18);
     free(C->xyz);
+    free(C->d3);
+    free(C->ev);
+    free(C->evuv);
     memset(C, 0, sizeof *C);
 }
 
@@ -270,6 +278,7 @@ static int coupled_init(coupled_t *C, const esg_system_t *S, size_t nctl)
         const size_t m = (size_t)S->patch[q]->I * (size_t)S->patch[q]->J;
         if (m > big)
             big = m;
+        C->nodes += m;
     }
     C->n = n;
     C->nctl = nctl;
@@ -285,26 +294,29 @@ static int coupled_init(coupled_t *C, const esg_system_t *S, size_t nctl)
     C->c0 = malloc(nctl * sizeof *C->c0);
     C->cp = malloc(nctl * sizeof *C->cp);
     C->cm = malloc(nctl * sizeof *C->cm);
-    C->xp = malloc(n * sizeof *C->xp);
     C->Rp = malloc(n * sizeof *C->Rp);
     C->Rm = malloc(n * sizeof *C->Rm);
     C->w = malloc(n * sizeof *C->w);
-    C->uv = malloc(2 * big * sizeof *C->uv);
     C->d18 = malloc(18 * big * sizeof *C->d18);
     C->xyz = malloc(3 * big * sizeof *C->xyz);
+    C->d3 = calloc(12 * C->nodes, sizeof *C->d3);
+    C->ev = malloc(4 * CTL_D3_CHUNK * 18 * sizeof *C->ev);
+    C->evuv = malloc(8 * CTL_D3_CHUNK * sizeof *C->evuv);
     if (!C->V || !C->Z || !C->H || !C->cs || !C->sn || !C->gam || !C->c0 || !C->cp || !C->cm ||
-        !C->xp || !C->Rp || !C->Rm || !C->w || !C->uv || !C->d18 || !C->xyz) {
+        !C->Rp || !C->Rm || !C->w || !C->d18 || !C->xyz || !C->d3 ||
+        !C->ev || !C->evuv) {
         coupled_free(C);
         return 0;
     }
     return 1;
 }
 
-/* F(x) into c[nctl] (control_copy's layout) without touching the patches:
-   every patch's (u, v) from x, kept in its surface's domain, evaluated
-   into scratch. */
-static esg_status control_at(esg_system_t *S, coupled_t *C, const double *x, double *c,
-                             esg_error_t *err)
+/* The third derivatives ruuu, ruuv, ruvv, rvvv of every node at the
+   patches' current grid, into C->d3: central differences of the analytic
+   second derivatives over 1e-4 of a cell (kept in the domain), in one
+   evaluation request per CTL_D3_CHUNK nodes. They are what the curvature's
+   dependence on its own node needs beyond the 18 doubles of a point. */
+static esg_status coupled_prepare(esg_system_t *S, coupled_t *C, esg_error_t *err)
 {
     size_t o = 0;
     for (size_t q = 0; q < S->np; q++) {
@@ -312,20 +324,73 @@ static esg_status control_at(esg_system_t *S, coupled_t *C, const double *x, dou
         const size_t m = (size_t)p->I * (size_t)p->J;
         double dom[4];
         esg_surface_domain(p->surf, dom);
-        esg_system_patch_uv(S, q, x, C->uv);
-        for (size_t k = 0; k < m; k++) {
-            C->uv[2 * k] = fmin(fmax(C->uv[2 * k], dom[0]), dom[1]);
-            C->uv[2 * k + 1] = fmin(fmax(C->uv[2 * k + 1], dom[2]), dom[3]);
+        for (size_t k0 = 0; k0 < m; k0 += CTL_D3_CHUNK) {
+            const size_t nk = m - k0 < CTL_D3_CHUNK ? m - k0 : CTL_D3_CHUNK;
+            for (size_t t = 0; t < nk; t++) {
+                const size_t k = k0 + t;
+                const double *d = p->d18 + 18 * k, u = p->uv[2 * k], v = p->uv[2 * k + 1];
+                const double du = 1e-4 * S->h / fmax(sqrt(dot3(d + ESG_RU, d + ESG_RU)), 1e-300);
+                const double dv = 1e-4 * S->h / fmax(sqrt(dot3(d + ESG_RV, d + ESG_RV)), 1e-300);
+                double *e = C->evuv + 8 * t;
+                e[0] = fmin(u + du, dom[1]), e[1] = v;
+                e[2] = fmax(u - du, dom[0]), e[3] = v;
+                e[4] = u, e[5] = fmin(v + dv, dom[3]);
+                e[6] = u, e[7] = fmax(v - dv, dom[2]);
+            }
+            esg_status st = esg_surface_eval(p->surf, 4 * nk, C->evuv, C->ev, err);
+            if (st != ESG_OK)
+                return st;
+            for (size_t t = 0; t < nk; t++) {
+                const double *e = C->evuv + 8 * t, *a = C->ev + 72 * t;
+                const double hu = e[0] - e[2], hv = e[5] - e[7];
+                double *d3 = C->d3 + 12 * (o + k0 + t);
+                for (int x = 0; x < 3; x++) {
+                    /* d/du of ruu, ruv; d/dv of ruv, rvv (ruuv, ruvv averaged) */
+                    const double uuu = (a[ESG_RUU + x] - a[18 + ESG_RUU + x]) / hu;
+                    const double uuv1 = (a[ESG_RUV + x] - a[18 + ESG_RUV + x]) / hu;
+                    const double uvv1 = (a[36 + ESG_RUV + x] - a[54 + ESG_RUV + x]) / hv;
+                    const double uuv2 = (a[36 + ESG_RUU + x] - a[54 + ESG_RUU + x]) / hv;
+                    const double uvv2 = (a[ESG_RVV + x] - a[18 + ESG_RVV + x]) / hu;
+                    const double vvv = (a[36 + ESG_RVV + x] - a[54 + ESG_RVV + x]) / hv;
+                    d3[x] = uuu;
+                    d3[3 + x] = 0.5 * (uuv1 + uuv2);
+                    d3[6 + x] = 0.5 * (uvv1 + uvv2);
+                    d3[9 + x] = vvv;
+                }
+            }
         }
-        esg_status st = esg_surface_eval(p->surf, m, C->uv, C->d18, err);
-        if (st != ESG_OK)
-            return st;
-        for (size_t k = 0; k < m; k++)
-            memcpy(C->xyz + 3 * k, C->d18 + 18 * k, 3 * sizeof(double));
-        esg_control_compute(p, C->xyz, C->d18, c + o, c + o + m);
-        o += 2 * m;
+        o += m;
     }
     return ESG_OK;
+}
+
+/* F at the grid x + t z, linearized: every node's r and its derivatives
+   moved by t (D r) z from the patches' current data and C->d3, into
+   c[nctl] (control_copy's layout). Exact to O(t^2) in the data, so a
+   central difference in t is F_x z; no surface is evaluated. */
+static void control_lin(esg_system_t *S, coupled_t *C, const double *z, double t, double *c)
+{
+    size_t o = 0, nb = 0;
+    for (size_t q = 0; q < S->np; q++) {
+        const esg_patch_t *p = S->patch[q];
+        const size_t m = (size_t)p->I * (size_t)p->J;
+        for (size_t k = 0; k < m; k++) {
+            const size_t col = S->col[S->nbase[q] + k];
+            const double a = t * z[col], b = t * z[col + 1];
+            const double *d = p->d18 + 18 * k, *d3 = C->d3 + 12 * (nb + k);
+            double *e = C->d18 + 18 * k;
+            /* d/du of (r, ru, rv, ruu, ruv, rvv) and d/dv of the same */
+            const double *du[6] = {d + ESG_RU, d + ESG_RUU, d + ESG_RUV, d3, d3 + 3, d3 + 6};
+            const double *dv[6] = {d + ESG_RV, d + ESG_RUV, d + ESG_RVV, d3 + 3, d3 + 6, d3 + 9};
+            for (int w = 0; w < 6; w++)
+                for (int x = 0; x < 3; x++)
+                    e[3 * w + x] = d[3 * w + x] + a * du[w][x] + b * dv[w][x];
+            memcpy(C->xyz + 3 * k, e, 3 * sizeof(double));
+        }
+        esg_control_compute(p, C->xyz, C->d18, c + o, c + o + m);
+        o += 2 * m;
+        nb += m;
+    }
 }
 
 /* y = G'(x) z: y = J0 z from the triplets T, plus R_c F_x z (above). The
@@ -347,15 +412,9 @@ static esg_status coupled_apply(esg_system_t *S, coupled_t *C, const esg_triplet
     /* small: |kappa l|^a is steep where kappa is small, and a cbrt(eps)
        step (6e-6) missed 1e-2 of the derivative there (T5 33x33) */
     const double eps = 1e-7 * (1 + xmax) / zmax;
-    esg_status st;
-    for (size_t r = 0; r < n; r++)
-        C->xp[r] = x[r] + eps * z[r];
-    if ((st = control_at(S, C, C->xp, C->cp, err)) != ESG_OK)
-        return st;
-    for (size_t r = 0; r < n; r++)
-        C->xp[r] = x[r] - eps * z[r];
-    if ((st = control_at(S, C, C->xp, C->cm, err)) != ESG_OK)
-        return st;
+    esg_status st = ESG_OK;
+    control_lin(S, C, z, eps, C->cp);
+    control_lin(S, C, z, -eps, C->cm);
     double dmax = 0, cmax = 0;
     for (size_t k = 0; k < nc; k++) {
         C->cp[k] = (C->cp[k] - C->cm[k]) / (2 * eps);   /* dc = F_x z */
@@ -394,6 +453,7 @@ static esg_status coupled_solve(esg_system_t *S, coupled_t *C, esg_lin_t *L,
     const double *D = S->rscale;
     esg_status st = ESG_OK;
     C->its = 0;
+    C->lin_its = 0;
     control_copy(S, C->c0, 0);
     memset(dx, 0, n * sizeof *dx);
     double beta0 = 0;
@@ -431,6 +491,7 @@ static esg_status coupled_solve(esg_system_t *S, coupled_t *C, esg_lin_t *L,
             int lits = 0;
             if ((st = esg_lin_solve(L, zk, C->w, inner_eta, &lits, err)) != ESG_OK)
                 return st;
+            C->lin_its += lits;
             if ((st = coupled_apply(S, C, T, x, zk, w, err)) != ESG_OK)
                 return st;
             C->its++;
@@ -507,6 +568,8 @@ esg_status esg_system_coupled_apply(esg_system_t *S, const double *z, double *y,
     update_control(S);
     esg_triplets_t T;
     esg_status st = esg_system_eval(S, R, &T, err);
+    if (st == ESG_OK)
+        st = coupled_prepare(S, &C, err);
     if (st == ESG_OK) {
         control_copy(S, C.c0, 0);
         st = coupled_apply(S, &C, &T, x, z, y, err);
@@ -692,7 +755,8 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
                                opt->max_iter, resid, opt->tol);
             break;
         }
-        esg_iter_t info = {.iter = it + 1, .frozen = frozen, .level = opt->seq_level};
+        /* frozen: the control was held for this step (never when coupled) */
+        esg_iter_t info = {.iter = it + 1, .frozen = frozen && !coupled, .level = opt->seq_level};
         info.t_assemble = t_res;
         info.t_eval = t_eval;
         info.chord = opt->chord && !krylov && have_factor && !force_factor && frozen &&
@@ -706,6 +770,11 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
             if (st == ESG_ENOCONV && krylov) {
                 krylov = 0;
                 st = fallback_direct(&L, n, &T, &info, res, err);
+            }
+            if (st == ESG_OK && coupled) {
+                const double tp = now();
+                st = coupled_prepare(S, &cpl, err);   /* third derivatives at x */
+                info.t_eval += now() - tp;
             }
             if (st != ESG_OK)
                 break;
@@ -754,6 +823,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         }
         if (coupled) {
             info.ctl_its = cpl.its;
+            info.lin_its = cpl.lin_its;
             if (opt->seq_level == 0)
                 res->ctl_its += cpl.its;
         }

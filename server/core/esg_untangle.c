@@ -39,11 +39,52 @@ static void normal(const double *d, double *n, double *nu, double *nv)
 /* The Hessian being assembled: triplets over the interior nodes' (u, v)
    (col[k] the first unknown of node k, -1 for an edge node). */
 typedef struct {
-    const long *col;   /* [I J]                                             */
+    long *col;         /* [I J]                                             */
     int32_t *ti, *tj;  /* triplets, cap entries                             */
     double *tv;
     size_t nz, cap;
+    double *n2;        /* [9 I J] n_uu, n_uv, n_vv per node (normal_second) */
+    double *buf, *uvs; /* [72 I J], [8 I J]: normal_second's evaluations    */
 } hess_t;
+
+static void hess_free(hess_t *H)
+{
+    free(H->col);
+    free(H->ti);
+    free(H->tj);
+    free(H->tv);
+    free(H->n2);
+    free(H->buf);
+    free(H->uvs);
+    memset(H, 0, sizeof *H);
+}
+
+/* Scratch for the Hessian of an I x J patch; col[k] = -1 on edge nodes,
+   else the first unknown of node k: 2k (every node numbered) or, with
+   packed, consecutive over the interior. 0 when out of memory. */
+static int hess_alloc(hess_t *H, size_t I, size_t J, int packed)
+{
+    const size_t nn = I * J;
+    memset(H, 0, sizeof *H);
+    H->cap = 144 * (I - 1) * (J - 1) + 4 * nn + 2 * nn;   /* + a shift per unknown */
+    H->col = malloc(nn * sizeof *H->col);
+    H->ti = malloc(H->cap * sizeof *H->ti);
+    H->tj = malloc(H->cap * sizeof *H->tj);
+    H->tv = malloc(H->cap * sizeof *H->tv);
+    H->n2 = malloc(9 * nn * sizeof *H->n2);
+    H->buf = malloc(4 * ESG_EVAL_STRIDE * nn * sizeof *H->buf);
+    H->uvs = malloc(8 * nn * sizeof *H->uvs);
+    if (!H->col || !H->ti || !H->tj || !H->tv || !H->n2 || !H->buf || !H->uvs) {
+        hess_free(H);
+        return 0;
+    }
+    for (size_t k = 0, c = 0; k < nn; k++) {
+        const size_t i = k % I, j = k / I;
+        const int edge = i == 0 || j == 0 || i + 1 == I || j + 1 == J;
+        H->col[k] = edge ? -1 : (long)(packed ? 2 * c++ : 2 * k);
+    }
+    return 1;
+}
 
 /* Scratch of one energy evaluation: dE/dr and dE/dn per node. */
 typedef struct {
@@ -322,41 +363,27 @@ esg_status esg_barrier_hessian(const esg_patch_t *p, double sense, double area, 
 {
     assert(p && p->xyz && p->d18 && area > 0 && Hd);
     const size_t I = (size_t)p->I, J = (size_t)p->J, nn = I * J;
-    const size_t cap = 144 * (I - 1) * (J - 1) + 4 * nn;
     energy_t w = {.p = p, .sense = sense, .area = area, .tau = tau, .jmin = INFINITY,
                   .J0 = J0, .theta = size_weight};
-    long *col = malloc(nn * sizeof *col);
-    int32_t *ti = malloc(cap * sizeof *ti), *tj = malloc(cap * sizeof *tj);
-    double *tv = malloc(cap * sizeof *tv), *n2 = malloc(9 * nn * sizeof *n2),
-           *buf = malloc(4 * ESG_EVAL_STRIDE * nn * sizeof *buf),
-           *uvs = malloc(8 * nn * sizeof *uvs), *g = malloc(2 * nn * sizeof *g);
+    hess_t H;
+    double *g = malloc(2 * nn * sizeof *g);
     w.nrm = malloc(9 * nn * sizeof *w.nrm);
     w.gr = malloc(3 * nn * sizeof *w.gr);
     w.gn = malloc(3 * nn * sizeof *w.gn);
     esg_status st = ESG_OK;
-    if (!col || !ti || !tj || !tv || !n2 || !buf || !uvs || !g || !w.nrm || !w.gr || !w.gn) {
+    if (!hess_alloc(&H, I, J, 0)) {
         st = esg_error_set(err, ESG_ENOMEM, "untangle: out of memory");
-        goto done;
+    } else if (!g || !w.nrm || !w.gr || !w.gn) {
+        st = esg_error_set(err, ESG_ENOMEM, "untangle: out of memory");
+    } else if ((st = normal_second(p, p->uv, sqrt(area), H.n2, H.buf, H.uvs, err)) == ESG_OK) {
+        w.H = &H;
+        w.n2 = H.n2;
+        (void)energy(&w, g);
+        memset(Hd, 0, 4 * nn * nn * sizeof *Hd);
+        for (size_t e = 0; e < H.nz; e++)
+            Hd[(size_t)H.ti[e] * 2 * nn + (size_t)H.tj[e]] += H.tv[e];
     }
-    for (size_t k = 0; k < nn; k++)
-        col[k] = on_edge(p, k) ? -1 : (long)(2 * k);
-    if ((st = normal_second(p, p->uv, sqrt(area), n2, buf, uvs, err)) != ESG_OK)
-        goto done;
-    hess_t H = {col, ti, tj, tv, 0, cap};
-    w.H = &H;
-    w.n2 = n2;
-    (void)energy(&w, g);
-    memset(Hd, 0, 4 * nn * nn * sizeof *Hd);
-    for (size_t e = 0; e < H.nz; e++)
-        Hd[(size_t)ti[e] * 2 * nn + (size_t)tj[e]] += tv[e];
-done:
-    free(col);
-    free(ti);
-    free(tj);
-    free(tv);
-    free(n2);
-    free(buf);
-    free(uvs);
+    hess_free(&H);
     free(g);
     free(w.nrm);
     free(w.gr);
@@ -572,31 +599,29 @@ static esg_status newton(stage_t *S, double *x, double tol, int max_iter, int st
 {
     esg_patch_t *p = S->p;
     const size_t I = (size_t)p->I, J = (size_t)p->J, nn = I * J, n = S->n;
-    const size_t nu = 2 * (I - 2) * (J - 2), cap = 144 * (I - 1) * (J - 1) + 4 * nn + nu;
-    long *col = malloc(nn * sizeof *col); /* first unknown of each interior node */
-    int32_t *ti = malloc(cap * sizeof *ti), *tj = malloc(cap * sizeof *tj);
-    double *tv = malloc(cap * sizeof *tv), *n2 = malloc(9 * nn * sizeof *n2),
-           *buf = malloc(4 * ESG_EVAL_STRIDE * nn * sizeof *buf),
-           *uvs = malloc(8 * nn * sizeof *uvs), *rhs = malloc(nu * sizeof *rhs),
-           *dx = malloc(nu * sizeof *dx), *hd = malloc(nu * sizeof *hd);
+    const size_t nu = 2 * (I - 2) * (J - 2);
+    hess_t H;
+    const int have = hess_alloc(&H, I, J, 1);
+    const long *col = H.col;   /* first unknown of each interior node */
+    int32_t *ti = H.ti, *tj = H.tj;
+    double *tv = H.tv, *n2 = H.n2;
+    double *rhs = malloc(nu * sizeof *rhs), *dx = malloc(nu * sizeof *dx),
+           *hd = malloc(nu * sizeof *hd);
     esg_status st = ESG_OK;
     esg_lin_t *L = NULL;
-    if (!col || !ti || !tj || !tv || !n2 || !buf || !uvs || !rhs || !dx || !hd) {
+    if (!have || !rhs || !dx || !hd) {
         st = esg_error_set(err, ESG_ENOMEM, "untangle: out of memory (%zu unknowns)", nu);
         goto done;
     }
-    for (size_t k = 0, c = 0; k < nn; k++)
-        col[k] = on_edge(p, k) ? -1 : (long)(2 * c++);
     if (!(L = esg_lin_new(ESG_LINEAR_DIRECT, (long)nu, err))) {
         st = err ? err->status : ESG_ENOMEM;
         goto done;
     }
-    hess_t H = {col, ti, tj, tv, 0, cap};
     double E = eval_at(S, x, S->g, &st, err), mu = 0;
     for (int it = 0; it < max_iter && st == ESG_OK && isfinite(E); it++) {
         if (stop_positive && S->w.jmin > 0)
             break;
-        if (normal_second(p, x, S->h, n2, buf, uvs, err) != ESG_OK) {
+        if (normal_second(p, x, S->h, n2, H.buf, H.uvs, err) != ESG_OK) {
             st = err ? err->status : ESG_EEVAL;
             break;
         }
@@ -688,13 +713,7 @@ done:
     if (st == ESG_OK)
         (void)eval_at(S, x, S->g, &st, err);
     esg_lin_destroy(&L);
-    free(col);
-    free(ti);
-    free(tj);
-    free(tv);
-    free(n2);
-    free(buf);
-    free(uvs);
+    hess_free(&H);
     free(rhs);
     free(dx);
     free(hd);
