@@ -47,7 +47,7 @@ wait_for "$RUN/ready" || { echo "bench_cad: esgd did not start" >&2; exit 1; }
 chain() {
     rm -f "$RUN/s.json"
     t0=$(now)
-    "$BIN/esg" cad "$WING" --dims "$1" --flip F2,F4 -o "$RUN/case.json" -q
+    "$BIN/esg" cad "$WING" --dims "$1" -o "$RUN/case.json" -q
     if [ "$2" = remote ]; then
         "$BIN/esg-occt" serve "$WING" --server "$EP" --case "$RUN/case.json" --quiet \
             --session-file "$RUN/s.json" &
@@ -70,7 +70,7 @@ chain() {
     echo "$(awk -v a="$t0" -v b="$t1" 'BEGIN {print b - a}') $solve $iters"
 }
 
-echo "wing.brep (4 faces, 4 crease joins), whole chain: esg cad + esg-occt serve + esg solve;"
+echo "wing.brep (4 faces, all 6 joins), whole chain: esg cad + esg-occt serve + esg solve;"
 echo "lattice route: $LATTICE lattice per face; medians of $RUNS runs"
 printf '%-8s %-8s %10s %10s %6s %12s\n' "per face" route "chain s" "newton s" iters "max |d xyz|"
 for d in $DIMS; do

@@ -47,6 +47,7 @@ typedef struct {
 void cad_case_opts_default(cad_case_opts_t *o)
 {
     memset(o, 0, sizeof *o);
+    o->joins = CAD_JOINS_LINES;
     o->periodic = 1;
     o->collapsed = 1;
     o->tangent_deg = 2;
@@ -381,6 +382,7 @@ typedef struct {
     double kink;
     int floating;
     int shared;
+    int as_intersect;     /* shared along the surfaces' intersection   */
     char reason[200];
 } join_t;
 
@@ -559,16 +561,23 @@ int cad_case_build(const occt_model_t *m, const cad_case_opts_t *o, cJSON **case
                     } else if (a != b && o->joins == CAD_JOINS_NONE) {
                         j->shared = 0;
                         snprintf(j->reason, sizeof j->reason, "--joins none");
-                    } else if (a != b && o->joins == CAD_JOINS_INTERSECT) {
+                    } else if (a != b && (o->joins == CAD_JOINS_INTERSECT ||
+                                          (A->kind == 2 && B->kind == 2))) {
+                        /* a seam needs a parameter line on one side: without
+                           one (or asked to), a crease is the intersection */
                         if (j->floating) {
                             j->shared = 0;
                             snprintf(j->reason, sizeof j->reason,
-                                     "a tangent seam between two surfaces (kink %.3g deg): the "
-                                     "solver cannot share it yet (--joins lines, with the seams "
-                                     "solver)", j->kink);
+                                     "a tangent seam between two surfaces (kink %.3g deg) %s",
+                                     j->kink, o->joins == CAD_JOINS_INTERSECT
+                                                  ? "cannot be an intersection (--joins lines "
+                                                    "shares it as a seam)"
+                                                  : "with curve sides on both: a seam needs a "
+                                                    "parameter line on one side");
                         } else {
                             A->intersect = F[b].patch;
                             B->intersect = F[a].patch;
+                            j->as_intersect = 1;
                         }
                     }
                 }
@@ -781,9 +790,9 @@ int cad_case_build(const occt_model_t *m, const cad_case_opts_t *o, cJSON **case
         esg_json_add_number(x, "kink", J[q].kink);
         cJSON_AddBoolToObject(x, "shared", J[q].shared);
         if (J[q].shared)
-            cJSON_AddStringToObject(x, "as", J[q].fa != J[q].fb && o->joins == CAD_JOINS_INTERSECT
-                                                 ? "intersect"
-                                                 : "lines");
+            cJSON_AddStringToObject(x, "as", J[q].as_intersect ? "intersect"
+                                             : J[q].fa == J[q].fb ? "periodic"
+                                                                  : "seam");
         else
             cJSON_AddStringToObject(x, "reason", J[q].reason);
         cJSON_AddItemToArray(jo, x);

@@ -16,16 +16,17 @@
 
 /* How joins between two faces go into the case. */
 typedef enum {
-    /* What the solver accepts today: a crease between two surfaces is a
-       fixed shared edge on their intersection ({"intersect": other} on both
-       sides); a tangent seam between two surfaces is left unshared (listed
-       in the map with the reason). */
-    CAD_JOINS_INTERSECT = 0,
-    /* Issue 13's seams: both sides stay parameter lines; creases "fixed",
-       tangent seams "floating". */
-    CAD_JOINS_LINES = 1,
-    /* No join between two faces (each patch alone; periodic seams as
-       --periodic says): every face gridded by itself. */
+    /* A seam (the default, METHOD §9): both sides stay parameter lines or
+       curve sides; creases "fixed", tangent seams "floating". A join whose
+       two sides are both curve sides (a seam needs a line on one side) is
+       a crease's intersection, or left unshared when tangent. */
+    CAD_JOINS_LINES = 0,
+    /* Creases as fixed shared edges along the surfaces' intersection
+       ({"intersect": other} on both sides; the tracer follows it); tangent
+       seams unshared. */
+    CAD_JOINS_INTERSECT = 1,
+    /* No join between two faces (each patch alone; periodic seams still
+       joined): every face gridded by itself. */
     CAD_JOINS_NONE = 2,
 } cad_joins;
 

@@ -43,7 +43,7 @@ static void usage(FILE *fp)
             "  list MODEL             faces (type, domain, orientation, wires, edges), edges\n"
             "                         (vertices, faces, kink angle), vertices, sewing: JSON\n"
             "  case MODEL [-o CASE.json] [--map FILE] [--faces F1,F3,...]\n"
-            "       [--spacing H | --dims IxJ] [--control auto] [--joins intersect|lines|none]\n"
+            "       [--spacing H | --dims IxJ] [--control auto] [--joins lines|intersect|none]\n"
             "       [--no-periodic] [--no-collapsed] [--tangent DEG] [--flip F2,...] [--name NAME]\n"
             "                         a case file: one patch per four-sided face, shared\n"
             "                         edges from the B-rep adjacency (stdout without -o);\n"
@@ -403,9 +403,9 @@ int main(int argc, char **argv)
             bad = strcmp(v, "auto") && strcmp(v, "none"), co.control_auto = !strcmp(v, "auto");
         else if (!strcmp(a, "--joins")) {
             bad = strcmp(v, "intersect") && strcmp(v, "lines") && strcmp(v, "none");
-            co.joins = !strcmp(v, "lines")  ? CAD_JOINS_LINES
-                       : !strcmp(v, "none") ? CAD_JOINS_NONE
-                                            : CAD_JOINS_INTERSECT;
+            co.joins = !strcmp(v, "intersect") ? CAD_JOINS_INTERSECT
+                       : !strcmp(v, "none")    ? CAD_JOINS_NONE
+                                               : CAD_JOINS_LINES;
         } else if (!strcmp(a, "--tangent")) {
             co.tangent_deg = strtod(v, &end);
             bad = end == v || *end || !(co.tangent_deg >= 0 && co.tangent_deg < 90);

@@ -192,7 +192,7 @@ fi
 # live by esg-occt, solved, checked against OCCT's surfaces, drawn.
 WING=/usr/share/opencascade/data/occ/wing.brep
 if [ -f "$WING" ]; then
-    if "$BIN/esg" cad "$WING" --dims 41x21 --flip F2,F4 -o "$RUN/wing.json" \
+    if "$BIN/esg" cad "$WING" --dims 41x21 -o "$RUN/wing.json" \
         --map "$RUN/wing.map.json" 2>"$OUT/cad.log"; then
         CAD_MODEL=$WING solve "$RUN/wing.json" brep
         if [ -s "$OUT/wing-brep/report.json" ]; then

@@ -153,9 +153,7 @@ static void wing_case(const char *name, const char *dims)
     char c[512], m[600];
     tmp_path(c, sizeof c, name);
     snprintf(m, sizeof m, "%s.map", c);
-    /* The lower faces run i from the trailing edge too: the intersection
-       tracer cannot start a crank trace at the leading edge (issue 13). */
-    const char *args[] = {"cad", WING, "--dims", dims, "--flip", "F2,F4", "-o", c, "--map", m, NULL};
+    const char *args[] = {"cad", WING, "--dims", dims, "-o", c, "--map", m, NULL};
     ck_assert_int_eq(run("esg", args, "cad.log", 60), 0);
 }
 
@@ -212,10 +210,13 @@ START_TEST(wing_case_topology)
         ck_assert_int_eq(cJSON_GetArrayItem(d, 0)->valueint, 41);
         ck_assert_int_eq(cJSON_GetArrayItem(d, 1)->valueint, 21);
     }
+    /* all six joins: trailing edges and crank fixed, leading edges floating */
     const cJSON *sh = cJSON_GetObjectItemCaseSensitive(c, "shared_edges");
-    ck_assert_int_eq(cJSON_GetArraySize(sh), 4);
+    ck_assert_int_eq(cJSON_GetArraySize(sh), 6);
+    int fixed = 0;
     for (const cJSON *e = sh->child; e; e = e->next)
-        ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(e, "kind")->valuestring, "fixed");
+        fixed += !strcmp(cJSON_GetObjectItemCaseSensitive(e, "kind")->valuestring, "fixed");
+    ck_assert_int_eq(fixed, 4);
     cJSON_Delete(c);
     tmp_path(p, sizeof p, "wing.json.map");
     cJSON *m = read_json(p);
@@ -224,17 +225,10 @@ START_TEST(wing_case_topology)
     int crease = 0, tangent = 0;
     for (const cJSON *j = cJSON_GetObjectItemCaseSensitive(m, "joins")->child; j; j = j->next) {
         const char *cl = cJSON_GetObjectItemCaseSensitive(j, "class")->valuestring;
-        int shared = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(j, "shared"));
-        if (!strcmp(cl, "crease")) {
-            crease++;
-            ck_assert(shared);
-        } else if (!strcmp(cl, "tangent")) {
-            tangent++;
-            /* until the seams solver shares tangent seams between surfaces */
-            ck_assert(!shared);
-            ck_assert(strstr(cJSON_GetObjectItemCaseSensitive(j, "reason")->valuestring,
-                             "tangent seam"));
-        }
+        ck_assert(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(j, "shared")));
+        ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(j, "as")->valuestring, "seam");
+        crease += !strcmp(cl, "crease");
+        tangent += !strcmp(cl, "tangent");
     }
     ck_assert_int_eq(crease, 4);
     ck_assert_int_eq(tangent, 2);
@@ -333,11 +327,11 @@ START_TEST(wing_solved_live_and_lattice)
     for (const cJSON *b = blocks->child; b; b = b->next)
         ck_assert_int_eq((int)num(cJSON_GetObjectItemCaseSensitive(b, "quality"), "folded"), 0);
     const cJSON *sh = cJSON_GetObjectItemCaseSensitive(r, "shared_edges");
-    ck_assert_int_eq(cJSON_GetArraySize(sh), 4);
+    ck_assert_int_eq(cJSON_GetArraySize(sh), 6); /* all six joins */
     for (const cJSON *s = sh->child; s; s = s->next)
         ck_assert_double_lt(num(s, "gap_max"), 1e-12); /* shared nodes coincide */
     cJSON_Delete(r);
-    ck_assert_int_eq(cgns_1to1(out), 8); /* a record from each side of every join */
+    ck_assert_int_eq(cgns_1to1(out), 12); /* a record from each side of every join */
     /* every node on its OCCT face, by OCCT's projection */
     const char *chk[] = {"check", WING, out, "--tol", "1e-12", NULL};
     ck_assert_int_eq(run("esg-occt", chk, "check.log", 60), 0);
@@ -506,11 +500,14 @@ START_TEST(unserved_face_and_killed_engine)
     /* The engine killed mid-solve: the solve fails naming the engine; the
        daemon keeps serving, and a new engine solves. */
     unlink(sf);
-    e = serve(WING, c, sf, "remote", "2x2", "serve2.log");
-    const char *args[] = {"--server", ep, "--timeout", "60", "solve", c, "--session-file", sf,
+    char big[512];
+    wing_case("big.json", "161x81"); /* some 10 s live */
+    tmp_path(big, sizeof big, "big.json");
+    e = serve(WING, big, sf, "remote", "2x2", "serve2.log");
+    const char *args[] = {"--server", ep, "--timeout", "60", "solve", big, "--session-file", sf,
                           "--out", out, "--progress", "none", NULL};
     pid_t s = spawn("esg", args, "killed.log");
-    usleep(1500000); /* the wing takes several seconds live */
+    usleep(1000000);
     kill(e, SIGKILL);
     wait_exit(e, 10);
     int st = wait_exit(s, 60);
