@@ -98,8 +98,23 @@ PY
     done
 done
 echo
+# Quality: the default case (leading edges floating) and the same with every
+# join fixed (--tangent 0), beside Gmsh.
 for d in $DIMS; do
-    /usr/bin/python3 bench/bench_cad_quality.py "$WING" "$d" "$RUN/out-$d-remote"
+    mv "$RUN/out-$d-remote" "$RUN/le-floating"
+    "$BIN/esg" cad "$WING" --dims "$d" --tangent 0 -o "$RUN/case.json" -q
+    "$BIN/esg-occt" serve "$WING" --server "$EP" --case "$RUN/case.json" --quiet \
+        --session-file "$RUN/s2.json" &
+    EPID=$!
+    wait_for "$RUN/s2.json"
+    "$BIN/esg" --server "$EP" --timeout 600 solve "$RUN/case.json" --session-file "$RUN/s2.json" \
+        --out "$RUN/le-fixed" --progress none 2>"$RUN/solve.err" || cat "$RUN/solve.err" >&2
+    kill "$EPID"
+    wait "$EPID" || true
+    EPID=""
+    rm -f "$RUN/s2.json"
+    /usr/bin/python3 bench/bench_cad_quality.py "$WING" "$d" "$RUN/le-floating" "$RUN/le-fixed"
+    rm -rf "$RUN/le-floating" "$RUN/le-fixed"
     echo
 done
 kill -TERM "$DPID"
