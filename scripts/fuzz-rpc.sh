@@ -9,17 +9,21 @@ RUNS=${FUZZ_RUNS:-200000}
 OUT=build/fuzz
 CC=${FUZZ_CC:-clang}
 mkdir -p "$OUT/obj" "$OUT/corpus"
-# The Makefile's own flags for the optional back ends (HYPRE, ...).
+# The Makefile's own flags and source lists (the optional back ends as a
+# default build has them: HYPRE if installed, never PETSc), so that this
+# builds wherever `make` does.
 VARS=$(make -s --no-print-directory -f Makefile -f - esg-print-vars <<'MK'
-esg-print-vars: ; @echo "$(CPPFLAGS) $(HYPRE_CPPFLAGS)|$(PKG_LIBS) $(CGNS_LIBS) $(HYPRE_LIBS) $(LA_LIBS)"
+esg-print-vars: ; @echo "$(CPPFLAGS) $(HYPRE_CPPFLAGS) $(PKG_CFLAGS)|$(PKG_LIBS) $(CGNS_LIBS) $(HYPRE_LIBS) $(LA_LIBS)|$(CORE_SRC) $(PROTO_SRC) $(SERVER_SRC) $(CLIENT_SRC)"
 MK
 )
 CPP=${VARS%%|*}
-LIBS=${VARS#*|}
+REST=${VARS#*|}
+LIBS=${REST%%|*}
+SRCS=${REST#*|}
 CFLAGS="-std=c11 -O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined \
   -fno-sanitize-recover=all -pthread $CPP $(pkg-config --cflags libzmq libcjson)"
 OBJS=""
-for s in $(ls server/core/*.c proto/*.c server/*.c | grep -v esgd_main.c) tests/fuzz/fuzz_rpc.c; do
+for s in $SRCS tests/fuzz/fuzz_rpc.c; do
     o="$OUT/obj/$(echo "$s" | tr / _).o"
     if [ ! -f "$o" ] || [ "$s" -nt "$o" ] || [ tests/fuzz_harness.h -nt "$o" ]; then
         $CC $CFLAGS -c "$s" -o "$o"

@@ -449,7 +449,7 @@ int esg_daemon_main(int argc, char **argv)
     void *router = NULL, *mon = NULL;
     esg_zap_t *zap = NULL;
     esg_pool_t *pool = NULL;
-    char secret[41];
+    char secret[41], server_pub[41] = "";
     esg_in_t *in = NULL, *win = NULL;
     zmq_pollitem_t *items = NULL;
     esg_server_t srv;
@@ -472,13 +472,14 @@ int esg_daemon_main(int argc, char **argv)
             esg_log(ESG_LOG_ERROR, "--curve-secret: this libzmq has no CURVE support");
             goto done;
         }
-        if (esg_zap_read_key(opt.curve_secret, secret, &err) != ESG_OK) {
+        if (esg_zap_read_secret(opt.curve_secret, secret, &err) != ESG_OK) {
             esg_log(ESG_LOG_ERROR, "--curve-secret %s", err.msg);
             goto done;
         }
         /* The handler is bound before the ROUTER exists: no handshake can
            find it missing. */
-        if (!ctx || !(zap = esg_zap_new(ctx, opt.allow_keys, &err))) {
+        if (!ctx || !(zap = esg_zap_new(ctx, opt.allow_keys, &err)) ||
+            esg_zap_check_secret(zap, secret, server_pub, &err) != ESG_OK) {
             esg_log(ESG_LOG_ERROR, "%s", err.msg);
             goto done;
         }
@@ -559,7 +560,8 @@ int esg_daemon_main(int argc, char **argv)
             ESG_PROTO_NAME, nw, opt.export_dir ? ", export into " : "",
             opt.export_dir ? opt.export_dir : "");
     if (zap)
-        esg_log(ESG_LOG_INFO, "CURVE on: %zu client keys allowed", opt.curve_keys);
+        esg_log(ESG_LOG_INFO, "CURVE on: %zu client keys allowed; the server's public key is %s",
+                opt.curve_keys, server_pub);
     esg_log(ESG_LOG_INFO, "%d connections at most (RLIMIT_NOFILE %ld)", conns.slots, fd_limit);
 
     double stop_deadline = 0, next_sweep = 0;

@@ -64,6 +64,41 @@ esg_status esg_zap_read_key(const char *path, char out[41], esg_error_t *err)
     return st;
 }
 
+esg_status esg_zap_read_secret(const char *path, char out[41], esg_error_t *err)
+{
+    FILE *fp = fopen(path, "r");
+    if (!fp)
+        return esg_error_set(err, ESG_EIO, "%s: %s", path, strerror(errno));
+    char line[512];
+    int public = 0;
+    while (fgets(line, sizeof line, fp))
+        if (line[0] == '#' && strstr(line, "public key"))
+            public = 1;
+    fclose(fp);
+    if (public)
+        return esg_error_set(err, ESG_EINVAL,
+                             "%s is a public key (esgd keygen PREFIX writes the secret key to "
+                             "PREFIX.key, the public one to PREFIX.pub)", path);
+    return esg_zap_read_key(path, out, err);
+}
+
+esg_status esg_zap_check_secret(const esg_zap_t *self, const char secret[41], char pub[41],
+                                esg_error_t *err)
+{
+    if (zmq_curve_public(pub, secret) != 0)
+        return esg_error_set(err, ESG_EINVAL, "--curve-secret: not a CURVE secret key");
+    unsigned char bin[32];
+    if (!zmq_z85_decode(bin, secret))
+        return esg_error_set(err, ESG_EINVAL, "--curve-secret: not a Z85 key");
+    for (size_t k = 0; k < self->nkey; k++)
+        if (memcmp(bin, self->key[k], 32) == 0)
+            return esg_error_set(err, ESG_EINVAL,
+                                 "--curve-secret holds a key of the --allow-keys list: a client's "
+                                 "public key given as the server's secret (every handshake "
+                                 "would fail)");
+    return ESG_OK;
+}
+
 esg_zap_t *esg_zap_new(void *zctx, const char *allow_file, esg_error_t *err)
 {
     esg_zap_t *self = calloc(1, sizeof *self);

@@ -16,7 +16,17 @@
    '#' must be a 40-character Z85 key. out receives it NUL-terminated. */
 esg_status esg_zap_read_key(const char *path, char out[41], esg_error_t *err);
 
+/* The same for the daemon's secret key, refusing a file that keygen marked
+   as a public key (a .pub given as --curve-secret refused every client,
+   silently). */
+esg_status esg_zap_read_secret(const char *path, char out[41], esg_error_t *err);
+
 typedef struct esg_zap esg_zap_t;
+
+/* Check the daemon's secret against the allow-list (an allowed public key
+   given as the secret is refused) and derive its public key into pub. */
+esg_status esg_zap_check_secret(const esg_zap_t *self, const char secret[41], char pub[41],
+                                esg_error_t *err);
 
 /* Load the allow-list (one Z85 public key per line, '#' comments) and bind
    the handler on zctx. NULL with err filled on a bad file or socket. */

@@ -1346,6 +1346,34 @@ START_TEST(curve_options_checked)
     ck_assert_int_eq(run_prog("esgd", a2, 10), 1);   /* no key in the secret file */
     const char *a3[] = {"keygen", NULL};
     ck_assert_int_eq(run_prog("esgd", a3, 10), 2);
+    /* A public key given as the secret refuses to start, saying so: the
+       .pub of a pair, and an allowed client's public key. */
+    char pair[512], pub[600], log[600], text[65536];
+    tmp_path(pair, sizeof pair, "pair");
+    const char *kg[] = {"keygen", pair, NULL};
+    ck_assert_int_eq(run_prog("esgd", kg, 10), 0);
+    snprintf(pub, sizeof pub, "%s.pub", pair);
+    fp = fopen(allow, "w");
+    char key[41];
+    read_key_file(pub, key);
+    fprintf(fp, "%s\n", key);
+    fclose(fp);
+    const char *a4[] = {"--curve-secret", pub, "--allow-keys", allow,
+                        "--bind", "tcp://127.0.0.1:*", NULL};
+    ck_assert_int_eq(run_prog("esgd", a4, 10), 1);
+    fp = fopen(secret, "w");   /* the bare key, without keygen's comment */
+    fprintf(fp, "%s\n", key);
+    fclose(fp);
+    const char *a5[] = {"--curve-secret", secret, "--allow-keys", allow,
+                        "--bind", "tcp://127.0.0.1:*", NULL};
+    ck_assert_int_eq(run_prog("esgd", a5, 10), 1);
+    tmp_path(log, sizeof log, "prog.log");
+    fp = fopen(log, "r");
+    ck_assert_ptr_nonnull(fp);
+    text[fread(text, 1, sizeof text - 1, fp)] = '\0';
+    fclose(fp);
+    ck_assert_msg(strstr(text, "is a public key") && strstr(text, "given as the server's secret"),
+                  "no clear message: %s", text);
 }
 END_TEST
 
