@@ -400,7 +400,7 @@ static cJSON *block_json(const esg_patch_t *p)
 }
 
 /* One shared edge of the report: both sides by name, orientation,
-   weights, kind, node count, the largest kink of the grid lines crossing
+   weights, kind, what joins them, node count, the largest kink of the grid lines crossing
    it (degrees, esg_quality_kink) and the largest distance between nodes
    that should coincide. */
 static cJSON *shared_json(esg_patch_t *const *patches, size_t np, const esg_shared_t *sh)
@@ -422,6 +422,14 @@ static cJSON *shared_json(esg_patch_t *const *patches, size_t np, const esg_shar
                                  (x[2] - y[2]) * (x[2] - y[2])));
         }
     }
+    /* what joins the sides (METHOD §9) */
+    const esg_edge_t *xa = &a->edge[sh->sa], *xb = &b->edge[sh->sb];
+    const char *join = sh->pa == sh->pb   ? "periodic"
+                       : a->surf == b->surf ? "interface"
+                       : xa->kind == ESG_EDGE_INTERSECT && xa->other == b->surf &&
+                               xb->kind == ESG_EDGE_INTERSECT && xb->other == a->surf
+                           ? "intersection"
+                           : "seam";
     cJSON *o = cJSON_CreateObject(), *ea = NULL, *eb = NULL;
     const double w[2] = {sh->wa, sh->wb};
     int ok = o && (ea = cJSON_AddObjectToObject(o, "a")) &&
@@ -434,6 +442,7 @@ static cJSON *shared_json(esg_patch_t *const *patches, size_t np, const esg_shar
              add_arr(o, "weights", w, 2) &&
              cJSON_AddStringToObject(o, "kind",
                                      sh->kind == ESG_SHARE_FLOATING ? "floating" : "fixed") &&
+             cJSON_AddStringToObject(o, "join", join) &&
              cJSON_AddNumberToObject(o, "nodes", n) && add_num(o, "kink_max", kink) &&
              add_num(o, "gap_max", gap);
     if (!ok) {

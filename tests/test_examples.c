@@ -466,6 +466,7 @@ START_TEST(t9_wing_fuselage)
     ck_assert(num(w.quality, "folded") == 0 && num(b.quality, "folded") == 0);
     ck_assert(kink > 0 && kink < 180);
     ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(sh, "kind")->valuestring, "fixed");
+    ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(sh, "join")->valuestring, "intersection");
     ck_assert(num(sh, "nodes") == w.I);
     const cJSON *wt = cJSON_GetObjectItemCaseSensitive(sh, "weights");
     ck_assert(cJSON_GetArrayItem(wt, 0)->valuedouble == 0.2 &&
@@ -514,6 +515,7 @@ START_TEST(split_saddle_equals_single_block)
     for (const cJSON *s = shared->child; s; s = s->next) {
         ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(s, "kind")->valuestring, "floating");
         ck_assert(num(s, "gap_max") == 0);
+        ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(s, "join")->valuestring, "interface");
         kmax = fmax(kmax, num(s, "kink_max"));
     }
     printf("examples/split-saddle: %d iterations, %.0f unknowns (single block %.0f), max node "
@@ -553,6 +555,7 @@ START_TEST(cylinder_ogrid)
     ck_assert_double_lt(e, 1e-10);
     ck_assert(num(rep, "unknowns") == 2.0 * (b.I - 1) * b.J);
     ck_assert_double_lt(num(sh, "gap_max"), 1e-12);
+    ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(sh, "join")->valuestring, "periodic");
     /* the grid line turns at the seam as at every node of the circle */
     ck_assert_double_lt(fabs(num(sh, "kink_max") - 360.0 / (b.I - 1)), 1e-6);
     ck_assert(num(b.quality, "folded") == 0);
@@ -624,6 +627,7 @@ START_TEST(sphere_two_surfaces)
     for (const cJSON *sh = cJSON_GetObjectItemCaseSensitive(rep, "shared_edges")->child; sh;
          sh = sh->next) {
         ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(sh, "kind")->valuestring, "floating");
+        ck_assert_str_eq(cJSON_GetObjectItemCaseSensitive(sh, "join")->valuestring, "seam");
         gap = fmax(gap, num(sh, "gap_max"));
     }
     printf("examples/sphere-two-surfaces: %d iterations (one periodic patch %d), max node "
