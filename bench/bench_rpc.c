@@ -10,7 +10,13 @@
         medians and ratios to builtin;
      3. warm re-solves at 65x33 after a 1% change of a control parameter
         (automatic control C of the swept wing T3, a manual box of T5):
-        iterations and latency, cold vs warm.
+        iterations and latency, cold vs warm;
+     4. multi-surface cases (T9; examples/wing-seam.json when present)
+        served by esg-engine as remote and as lattice, against builtin: the
+        whole route from the engine's start to the converged grid (corners,
+        tracing and point inversions included), eval requests, and the
+        distance of the grids to builtin's.
+   `bench_rpc RUNS CALLS brep` runs section 4 only.
    Machines are shared and noisy: every comparison is measured side by side
    in one run, rounds interleaved, and quoted as medians. Every child
    process is killed and reaped on every exit path; every wait is bounded. */
@@ -684,6 +690,135 @@ static void bench_t2(int runs)
 }
 
 /* ================================================================== */
+/* 4. multi-surface cases through engines: remote and lattice          */
+
+/* stats.evals_forwarded of the daemon. */
+static double evals_forwarded(esg_client_t *cl)
+{
+    cJSON *r = call_ok(cl, "stats", NULL);
+    double v = esg_client_num(r, "evals_forwarded");
+    cJSON_Delete(r);
+    return v;
+}
+
+/* One whole route for `file`: builtin (a new session), remote or lattice
+   (an esg-engine started now, serving the case's surfaces): from the
+   engine's start to the solve's reply. *xyz gets every patch's nodes, in
+   case order. */
+static double brep_route(const char *file, int mode, double **xyz, size_t *nxyz, double *evals)
+{
+    char case_path[2200], sfile[600], log[64], name[64];
+    snprintf(case_path, sizeof case_path, "%s/%s", ex_dir, file);
+    snprintf(name, sizeof name, "session-brep-%d.json", mode);
+    snprintf(log, sizeof log, "engine-brep-%d.log", mode);
+    tmp_path(sfile, sizeof sfile, name);
+    unlink(sfile);
+    cJSON *root = read_case(file);
+    esg_client_t *st = connect_to(ep_tcp);
+    const double e0 = evals_forwarded(st);
+    const double t0 = esg_rpc_now();
+    pid_t eng = 0;
+    esg_client_t *cl = connect_to(ep_tcp);
+    if (mode == 0) {
+        cJSON_Delete(call_ok(cl, "session.open", NULL));
+    } else {
+        const char *args[] = {case_path, "--server", ep_tcp, "--session-file", sfile, "--quiet",
+                              "--as", mode == 1 ? "remote" : "lattice", NULL};
+        eng = spawn("esg-engine", args, log);
+        if (eng < 0 || wait_file(sfile, eng, 60) != 0)
+            die("esg-engine wrote no session file");
+        if (mode == 2) {
+            int es = wait_exit(eng, 60);
+            if (es == -1 || !WIFEXITED(es) || WEXITSTATUS(es) != 0)
+                die("the lattice engine failed");
+            eng = 0;
+        }
+        resume_from_file(cl, sfile);
+    }
+    esg_rpc_fault_t f = {0};
+    if (esg_client_send_case(cl, root, CALL_TIMEOUT, &f) != 0) {
+        fprintf(stderr, "bench_rpc: send case: %s\n", f.msg);
+        die("cannot send the case");
+    }
+    cJSON *r = call_ok(cl, "solve", solve_params(root, NULL));
+    const double wall = esg_rpc_now() - t0;
+    if (!cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(r, "converged")))
+        die("a solve did not converge");
+    cJSON_Delete(r);
+    *evals = evals_forwarded(st) - e0;
+    *nxyz = 0;
+    *xyz = NULL;
+    const cJSON *pa = cJSON_GetObjectItemCaseSensitive(root, "patches");
+    for (const cJSON *x = pa ? pa->child : NULL; x; x = x->next) {
+        size_t n = 0;
+        double *g = get_xyz(cl, esg_client_str(x, "name"), &n);
+        double *all = realloc(*xyz, 3 * (*nxyz + n) * sizeof *all);
+        if (!all)
+            die("out of memory");
+        memcpy(all + 3 * *nxyz, g, 3 * n * sizeof *g);
+        *xyz = all;
+        *nxyz += n;
+        free(g);
+    }
+    cJSON_Delete(call_ok(cl, "session.close", NULL));
+    esg_client_destroy(&cl);
+    esg_client_destroy(&st);
+    if (eng > 0)
+        stop_child(eng, 5);
+    cJSON_Delete(root);
+    return wall;
+}
+
+static void bench_brep(int runs)
+{
+    static const char *const cases[] = {"t9.json", "wing-seam.json"};
+    static const char *const names[3] = {"builtin", "remote", "lattice 201x101"};
+    printf("\n4. multi-surface cases through one daemon, engines on tcp 127.0.0.1: the whole "
+           "route from the engine's start (define, TFI with corners, tracing and inversions,\n"
+           "   solve) to the converged grid; %d rounds, the three routes in turn in each\n",
+           runs);
+    printf("   %-15s %-16s | %8s %8s | %8s | %9s\n", "case", "surfaces", "wall s", "ratio",
+           "evals", "max|dxyz|");
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        char path[2200];
+        snprintf(path, sizeof path, "%s/%s", ex_dir, cases[c]);
+        if (access(path, R_OK) != 0) {
+            printf("   %-15s (not in %s)\n", cases[c], ex_dir);
+            continue;
+        }
+        double w[3][16], ev[3] = {0}, d[3] = {0};
+        double *ref = NULL;
+        size_t nref = 0;
+        for (int r = 0; r < runs && r < 16; r++)
+            for (int q = 0; q < 3; q++) {
+                int m = (q + r) % 3;
+                double *xyz = NULL;
+                size_t n = 0;
+                w[m][r] = brep_route(cases[c], m, &xyz, &n, &ev[m]);
+                if (m == 0 && !ref) {
+                    ref = xyz;
+                    nref = n;
+                    continue;
+                }
+                if (m != 0 && ref && n == nref)
+                    for (size_t k = 0; k < 3 * n; k++)
+                        d[m] = fmax(d[m], fabs(xyz[k] - ref[k]));
+                free(xyz);
+            }
+        const int nr = runs < 16 ? runs : 16;
+        const double lat = median(w[2], (size_t)nr);
+        for (int m = 0; m < 3; m++)
+            printf("   %-15s %-16s | %8.3f %7.2fx | %8.0f | %9.2e\n", cases[c], names[m],
+                   median(w[m], (size_t)nr), median(w[m], (size_t)nr) / lat, ev[m], d[m]);
+        free(ref);
+    }
+    printf("   wall = engine start to the solve's reply (client side, medians); ratio = to the "
+           "lattice route; evals = eval requests the daemon sent the engine (last round);\n"
+           "   max|dxyz| = largest node distance to builtin's grid. Target (issue 13): remote "
+           "<= 1.5x lattice, grids equal to 1e-12\n");
+}
+
+/* ================================================================== */
 /* 3. warm re-solves at 65x33                                          */
 
 #define MAX_VARIANTS 4
@@ -863,9 +998,14 @@ int main(int argc, char **argv)
     double t0 = esg_rpc_now();
     pid_t d = start_daemon();
     printf("bench_rpc: esgd %s and esg-engine from %s; figures, not a test\n", ep_tcp, bin_dir);
-    bench_hello(calls);
-    bench_t2(runs);
-    bench_warm(runs);
+    if (argc > 3 && strcmp(argv[3], "brep") == 0) {
+        bench_brep(runs);
+    } else {
+        bench_hello(calls);
+        bench_t2(runs);
+        bench_warm(runs);
+        bench_brep(runs);
+    }
     stop_child(d, 10);
     kill_all();
     printf("\nbench_rpc: %.1f s\n", esg_rpc_now() - t0);

@@ -2,9 +2,11 @@
    the builtin and lattice curves against their formulas, T0 on four curve
    sides, the analytic Jacobian of the curve rows, grid sequencing across
    curve sides, and every error a curve side can give. */
+#include "esg_builtin.h"
 #include "esg_case.h"
 #include "esg_curve.h"
 #include "esg_curveside.h"
+#include "esg_intersect.h"
 #include "esg_json.h"
 #include "esg_patch.h"
 #include "esg_solve.h"
@@ -438,6 +440,63 @@ START_TEST(shared_curve_side)
 }
 END_TEST
 
+/* ---- the tracer -------------------------------------------------------- */
+
+/* The unit circle where the cylinder x^2 + y^2 = 1 cuts the plane z = 0,
+   whose domain keeps y >= -0.3: from angle 0 to angle pi + 0.05 the curve
+   leaves nearly perpendicular to its chord, on the side away from it, and
+   only the arc through (0, 1) stays in the domain.
+   Traced either way (the patch's index direction), and with the surfaces
+   either way round (the normals' order decides the tangent's sign), it is
+   found, nodes on the upper half at equal arc length. */
+START_TEST(trace_perpendicular_to_chord)
+{
+    esg_error_t err = {0};
+    esg_surface_t *pl = NULL, *cyl = NULL;
+    const esg_param_t pp[13] = {{"ox", 0},    {"oy", 0},    {"oz", 0},   {"ax", 1},   {"ay", 0},
+                                {"az", 0},    {"bx", 0},    {"by", 1},   {"bz", 0},   {"umin", -2},
+                                {"umax", 2},  {"vmin", -0.3}, {"vmax", 2}};
+    const esg_param_t cp[2] = {{"R", 1}, {"axis", 2}};
+    ck_assert_msg(esg_builtin_new("plane", "pl", pp, 13, &pl, &err) == ESG_OK, "%s", err.msg);
+    ck_assert_msg(esg_builtin_new("cylinder", "cyl", cp, 2, &cyl, &err) == ESG_OK, "%s", err.msg);
+    enum { N = 9 };
+    const double pi = 3.141592653589793;
+    for (int order = 0; order < 2; order++)
+        for (int dir = 0; dir < 2; dir++) {
+            const esg_surface_t *s1 = order ? cyl : pl, *s2 = order ? pl : cyl;
+            /* (plane u, v) and (cylinder angle, height) of both ends */
+            const double th = pi + 0.05;
+            double A[4] = {1, 0, 0, 0}, B[4] = {cos(th), sin(th), th, 0};
+            if (order) {
+                double t[4] = {A[2], A[3], A[0], A[1]}, q[4] = {B[2], B[3], B[0], B[1]};
+                memcpy(A, t, sizeof A);
+                memcpy(B, q, sizeof B);
+            }
+            double out[4 * N];
+            esg_status st = esg_intersect_trace(s1, s2, dir ? B : A, dir ? A : B, N, out, &err);
+            ck_assert_msg(st == ESG_OK, "order %d dir %d: %s", order, dir, err.msg);
+            for (int k = 0; k < N; k++) {
+                double e[18];
+                ck_assert(esg_surface_eval(pl, 1, out + 4 * k + (order ? 2 : 0), e, &err) ==
+                          ESG_OK);
+                double ang = atan2(e[1], e[0]);
+                if (ang < -0.5)
+                    ang += 2 * pi;
+                const double want = th * (dir ? N - 1 - k : k) / (N - 1);
+                ck_assert_msg(fabs(hypot(e[0], e[1]) - 1) < 1e-12, "node %d off the circle", k);
+                ck_assert_msg(e[1] > sin(th) - 1e-12,
+                              "order %d dir %d: node %d on the lower half (y = %g)", order, dir,
+                              k, e[1]);
+                ck_assert_msg(fabs(ang - want) < 1e-4,
+                              "order %d dir %d: node %d at angle %g, not %g", order, dir, k, ang,
+                              want);
+            }
+        }
+    esg_surface_destroy(&pl);
+    esg_surface_destroy(&cyl);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *su = suite_create("curve");
@@ -450,6 +509,7 @@ static Suite *suite(void)
     tcase_add_test(tc, saddle_curves_sequencing);
     tcase_add_test(tc, curve_errors);
     tcase_add_test(tc, shared_curve_side);
+    tcase_add_test(tc, trace_perpendicular_to_chord);
     suite_add_tcase(su, tc);
     return su;
 }

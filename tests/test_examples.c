@@ -889,6 +889,70 @@ START_TEST(t0_curves_through_the_daemon)
 }
 END_TEST
 
+/* T9 with both surfaces served live by esg-engine (remote): corners,
+   tracing and point inversions ask the engine for whole steps at once
+   (METHOD §9), so the solve sends a few hundred eval requests, not the
+   18,176 one-point requests it sent before, and the grid is builtin's, byte
+   for byte. */
+START_TEST(t9_remote_engine_batched)
+{
+    char run_dir[512], rem_dir[512], ready[512], bind[600], sess[512];
+    cJSON *rep = run_example("t9", run_dir, sizeof run_dir);
+    cJSON_Delete(rep);
+    snprintf(rem_dir, sizeof rem_dir, "%s/remote-t9", tmpdir);
+    snprintf(ready, sizeof ready, "%s/ready-rt9", tmpdir);
+    snprintf(sess, sizeof sess, "%s/session-rt9.json", tmpdir);
+    snprintf(bind, sizeof bind, "ipc://%s/esgd-rt9.sock", tmpdir);
+    const char *dargs[] = {"--bind", bind, "--ready-file", ready, "--threads", "1", "--quiet",
+                           NULL};
+    pid_t daemon = spawn("esgd", dargs, "esgd-rt9.log");
+    for (int k = 0; k < 2000 && access(ready, R_OK) != 0; k++)
+        usleep(10000);
+    ck_assert_msg(access(ready, R_OK) == 0, "esgd did not write its ready file");
+    const char *eargs[] = {"examples/t9.json", "--server", bind, "--as", "remote",
+                           "--session-file", sess, "--quiet", NULL};
+    pid_t engine = spawn("esg-engine", eargs, "engine-rt9.log");
+    for (int k = 0; k < 2000 && access(sess, R_OK) != 0; k++)
+        usleep(10000);
+    ck_assert_msg(access(sess, R_OK) == 0, "esg-engine wrote no session file");
+    const char *solve[] = {"--server", bind, "--session-file", sess, "solve",
+                           "examples/t9.json", "--out", rem_dir, "-q", NULL};
+    run_ok("esg", solve, "esg solve examples/t9.json, remote surfaces");
+    const char *stats[] = {"--server", bind, "stats", NULL};
+    run_ok("esg", stats, "esg stats");
+    char logpath[600];
+    snprintf(logpath, sizeof logpath, "%s/prog.log", tmpdir);
+    char *text = slurp(logpath);
+    esg_error_t e = {0};
+    cJSON *st = esg_json_parse(text, strlen(text), &e);
+    free(text);
+    ck_assert_msg(st, "esg stats: %s", e.msg);
+    const double evals = num(st, "evals_forwarded");
+    cJSON_Delete(st);
+    ck_assert_double_gt(evals, 0);
+    ck_assert_double_lt(evals, 1000);
+    cJSON *r1 = read_report(run_dir), *r2 = read_report(rem_dir);
+    for (int k = 0; k < 2; k++) {
+        block_t x = get_block(r1, k), y = get_block(r2, k);
+        double d = 0;
+        for (int q = 0; q < 3 * x.I * x.J; q++)
+            d = fmax(d, fabs(x.xyz[q] - y.xyz[q]));
+        printf("examples/t9 with remote surfaces: %.0f eval requests; block %d %.3g from "
+               "builtin's\n", evals, k, d);
+        ck_assert_msg(d <= 1e-12, "block %d: remote grid %.3g from builtin's", k, d);
+        free(x.xyz);
+        free(y.xyz);
+    }
+    cJSON_Delete(r1);
+    cJSON_Delete(r2);
+    kill(engine, SIGTERM);
+    wait_for(engine, 20, "esg-engine shutdown");
+    kill(daemon, SIGTERM);
+    int ds = wait_for(daemon, 20, "esgd shutdown");
+    ck_assert_msg(WIFEXITED(ds) && WEXITSTATUS(ds) == 0, "esgd exit status 0x%x", ds);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *s = suite_create("examples");
@@ -906,6 +970,7 @@ static Suite *suite(void)
     tcase_add_test(tc, orthogonal_curved_edge);
     tcase_add_test(tc, t9_through_the_daemon);
     tcase_add_test(tc, t0_curves_through_the_daemon);
+    tcase_add_test(tc, t9_remote_engine_batched);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -1,6 +1,7 @@
 /* esg_intersect.c: closest points, intersection corners and intersection
    curves (METHOD §2), by small dense Newton solves. */
 #include "esg_intersect.h"
+#include "esg_lattice.h"
 #include "esg_vec3.h"
 
 #include <math.h>
@@ -482,59 +483,261 @@ static void param_step(const esg_surface_t *s, const double uv[2], const double 
     duv[1] = (E * b - F * a) / det;
 }
 
-esg_status esg_intersect_trace(const esg_surface_t *s1, const esg_surface_t *s2,
-                               const double a[4], const double b[4], int n, double *out,
-                               esg_error_t *err)
+/* ---- batched curve points ------------------------------------------- */
+
+/* Put m points x[4k..] = (u1, v1, u2, v2) on the intersection curve of s1
+   and s2, each in the plane through p[3k] normal to t[3k]: Newton on every
+   point in lockstep, so that each round is one evaluation of each surface
+   (METHOD §9, batched evaluation). ESG_ENOCONV names the first point that
+   does not reach |r1 - r2| + |t.(r1 - p)| <= 1e-13 (1 + |p|). */
+static esg_status points_batch(const esg_surface_t *s1, const esg_surface_t *s2, size_t m,
+                               const double *p, const double *t, double *x, esg_error_t *err)
+{
+    enum { MAX_ROUNDS = 120 };
+    esg_status st = ESG_OK;
+    double *e1 = malloc(18 * m * sizeof *e1), *e2 = malloc(18 * m * sizeof *e2);
+    double *uv1 = malloc(2 * m * sizeof *uv1), *uv2 = malloc(2 * m * sizeof *uv2);
+    double *xt = malloc(4 * m * sizeof *xt), *step = malloc(4 * m * sizeof *step);
+    double *phi = malloc(m * sizeof *phi), *lam = malloc(m * sizeof *lam);
+    size_t *act = malloc(m * sizeof *act);
+    unsigned char *done = calloc(m, 1);
+    if (!e1 || !e2 || !uv1 || !uv2 || !xt || !step || !phi || !lam || !act || !done) {
+        st = esg_error_set(err, ESG_ENOMEM, "trace: out of memory");
+        goto out;
+    }
+#define RESID(k, a, b, out_phi)                                                   \
+    do {                                                                          \
+        double F_[4], dp_[3];                                                     \
+        for (int c_ = 0; c_ < 3; c_++) {                                          \
+            F_[c_] = (a)[c_] - (b)[c_];                                           \
+            dp_[c_] = (a)[c_] - p[3 * (k) + c_];                                  \
+        }                                                                         \
+        F_[3] = dot3(t + 3 * (k), dp_);                                           \
+        (out_phi) = F_[0] * F_[0] + F_[1] * F_[1] + F_[2] * F_[2] + F_[3] * F_[3]; \
+    } while (0)
+    for (size_t k = 0; k < m; k++) {
+        clamp_uv(s1, x + 4 * k);
+        clamp_uv(s2, x + 4 * k + 2);
+        memcpy(uv1 + 2 * k, x + 4 * k, 2 * sizeof *x);
+        memcpy(uv2 + 2 * k, x + 4 * k + 2, 2 * sizeof *x);
+    }
+    if ((st = esg_surface_eval(s1, m, uv1, e1, err)) != ESG_OK ||
+        (st = esg_surface_eval(s2, m, uv2, e2, err)) != ESG_OK)
+        goto out;
+    for (size_t k = 0; k < m; k++) {
+        RESID(k, e1 + 18 * k, e2 + 18 * k, phi[k]);
+        lam[k] = 1;
+        step[4 * k] = NAN;
+    }
+    for (int round = 0; round < MAX_ROUNDS; round++) {
+        size_t na = 0;
+        for (size_t k = 0; k < m; k++) {
+            if (done[k])
+                continue;
+            const double tol = 1e-13 * (1 + sqrt(dot3(p + 3 * k, p + 3 * k)));
+            if (sqrt(phi[k]) <= tol) {
+                done[k] = 1;
+                continue;
+            }
+            if (isnan(step[4 * k])) {
+                const double *a1 = e1 + 18 * k, *a2 = e2 + 18 * k;
+                double A[16], b[4], y[4], dp[3];
+                for (int c = 0; c < 3; c++) {
+                    A[4 * c] = a1[ESG_RU + c];
+                    A[4 * c + 1] = a1[ESG_RV + c];
+                    A[4 * c + 2] = -a2[ESG_RU + c];
+                    A[4 * c + 3] = -a2[ESG_RV + c];
+                    b[c] = -(a1[c] - a2[c]);
+                    dp[c] = a1[c] - p[3 * k + c];
+                }
+                A[12] = dot3(t + 3 * k, a1 + ESG_RU);
+                A[13] = dot3(t + 3 * k, a1 + ESG_RV);
+                A[14] = A[15] = 0;
+                b[3] = -dot3(t + 3 * k, dp);
+                if (esg_dense_solve(4, A, b, y) != 0) {
+                    st = esg_error_set(err, ESG_ENOCONV,
+                                       "the curve point near (%.6g, %.6g, %.6g) is singular (the "
+                                       "surfaces touch tangentially there?)",
+                                       p[3 * k], p[3 * k + 1], p[3 * k + 2]);
+                    goto out;
+                }
+                memcpy(step + 4 * k, y, sizeof y);
+                lam[k] = 1;
+            }
+            for (int c = 0; c < 4; c++)
+                xt[4 * na + c] = x[4 * k + c] + lam[k] * step[4 * k + c];
+            clamp_uv(s1, xt + 4 * na);
+            clamp_uv(s2, xt + 4 * na + 2);
+            memcpy(uv1 + 2 * na, xt + 4 * na, 2 * sizeof *x);
+            memcpy(uv2 + 2 * na, xt + 4 * na + 2, 2 * sizeof *x);
+            act[na++] = k;
+        }
+        if (na == 0)
+            break;
+        double *f1 = malloc(18 * na * sizeof *f1), *f2 = malloc(18 * na * sizeof *f2);
+        if (!f1 || !f2) {
+            free(f1);
+            free(f2);
+            st = esg_error_set(err, ESG_ENOMEM, "trace: out of memory");
+            goto out;
+        }
+        if ((st = esg_surface_eval(s1, na, uv1, f1, err)) != ESG_OK ||
+            (st = esg_surface_eval(s2, na, uv2, f2, err)) != ESG_OK) {
+            free(f1);
+            free(f2);
+            goto out;
+        }
+        for (size_t a = 0; a < na; a++) {
+            const size_t k = act[a];
+            double pt;
+            RESID(k, f1 + 18 * a, f2 + 18 * a, pt);
+            if (pt < phi[k]) {
+                memcpy(x + 4 * k, xt + 4 * a, 4 * sizeof *x);
+                memcpy(e1 + 18 * k, f1 + 18 * a, 18 * sizeof *e1);
+                memcpy(e2 + 18 * k, f2 + 18 * a, 18 * sizeof *e2);
+                phi[k] = pt;
+                step[4 * k] = NAN;
+            } else if ((lam[k] *= 0.5) < 1e-9) {
+                done[k] = 2;   /* no descent left */
+            }
+        }
+        free(f1);
+        free(f2);
+    }
+#undef RESID
+    for (size_t k = 0; k < m; k++)
+        if (!(sqrt(phi[k]) <= 1e-11 * (1 + sqrt(dot3(p + 3 * k, p + 3 * k))))) {
+            st = esg_error_set(err, ESG_ENOCONV,
+                               "no point of the intersection curve near (%.6g, %.6g, %.6g) "
+                               "(distance %.3g)",
+                               p[3 * k], p[3 * k + 1], p[3 * k + 2], sqrt(phi[k]));
+            break;
+        }
+out:
+    free(e1);
+    free(e2);
+    free(uv1);
+    free(uv2);
+    free(xt);
+    free(step);
+    free(phi);
+    free(lam);
+    free(act);
+    free(done);
+    return st;
+}
+
+/* ---- surrogates ------------------------------------------------------- */
+
+/* Samples per direction of a tracing surrogate. */
+#define SURROGATE_N 129
+
+/* A C1 bicubic Hermite stand-in for s over its whole domain, built from one
+   batched evaluation of SURROGATE_N^2 points (r, ru, rv, ruv): the tracer
+   marches on it, so that a remote engine is asked once per surface, and
+   the curve's nodes are then put on the real surfaces (points_batch).
+   Caller owns *out. */
+static esg_status surrogate(const esg_surface_t *s, esg_surface_t **out, esg_error_t *err)
+{
+    enum { NS = SURROGATE_N };
+    double dom[4], u[NS], v[NS];
+    esg_surface_domain(s, dom);
+    for (int k = 0; k < NS; k++) {
+        u[k] = k == NS - 1 ? dom[1] : dom[0] + (dom[1] - dom[0]) * k / (NS - 1);
+        v[k] = k == NS - 1 ? dom[3] : dom[2] + (dom[3] - dom[2]) * k / (NS - 1);
+    }
+    double *uv = malloc(2 * NS * NS * sizeof *uv), *ev = malloc(18 * NS * NS * sizeof *ev);
+    double *rows = malloc(12 * NS * NS * sizeof *rows);
+    esg_status st = ESG_OK;
+    esg_lattice_t *lat = NULL;
+    if (!uv || !ev || !rows) {
+        st = esg_error_set(err, ESG_ENOMEM, "trace: out of memory");
+        goto done;
+    }
+    for (int j = 0; j < NS; j++)
+        for (int i = 0; i < NS; i++) {
+            uv[2 * (i + NS * j)] = u[i];
+            uv[2 * (i + NS * j) + 1] = v[j];
+        }
+    if ((st = esg_surface_eval(s, NS * NS, uv, ev, err)) != ESG_OK)
+        goto done;
+    for (size_t k = 0; k < (size_t)NS * NS; k++) {
+        memcpy(rows + 12 * k, ev + 18 * k, 9 * sizeof *rows);            /* r, ru, rv */
+        memcpy(rows + 12 * k + 9, ev + 18 * k + ESG_RUV, 3 * sizeof *rows); /* ruv */
+    }
+    if (!(lat = esg_lattice_new(NS, NS, u, v, err)) ||
+        (st = esg_lattice_put_rows(lat, 0, NS, rows, err)) != ESG_OK ||
+        (st = esg_lattice_commit(lat, esg_surface_name(s), out, err)) != ESG_OK) {
+        if (st == ESG_OK)
+            st = err && err->status ? err->status : ESG_ENOMEM;
+    }
+done:
+    esg_lattice_destroy(&lat);
+    free(uv);
+    free(ev);
+    free(rows);
+    return st;
+}
+
+/* ---- marching --------------------------------------------------------- */
+
+/* A traced polyline: per point x (u1, v1, u2, v2), r1 and the arc length. */
+#define PSTRIDE 8
+typedef struct {
+    double *p;           /* [PSTRIDE np]                                     */
+    size_t np, cap;
+    double len;          /* arc length to the last point                     */
+} poly_t;
+
+static int poly_push(poly_t *P, const double x[4], const double r[3], double s)
+{
+    if (P->np == P->cap) {
+        size_t cap = P->cap ? 2 * P->cap : 256;
+        double *q = realloc(P->p, cap * PSTRIDE * sizeof *q);
+        if (!q)
+            return -1;
+        P->p = q;
+        P->cap = cap;
+    }
+    double *o = P->p + PSTRIDE * P->np++;
+    memcpy(o, x, 4 * sizeof *o);
+    memcpy(o + 4, r, 3 * sizeof *o);
+    o[7] = s;
+    P->len = s;
+    return 0;
+}
+
+/* March along the curve of s1 and s2 from a towards b, leaving a along
+   sign * (the tangent turned towards the chord), with steps of at most ds0,
+   for at most max_len (and 1000 chords).
+   *P receives the points (also when b is not reached: the tracer may join
+   two partial traces). ESG_OK when b is reached. */
+static esg_status march(const esg_surface_t *s1, const esg_surface_t *s2, const double a[4],
+                        const double b[4], double sign, double ds0, double L0, double max_len,
+                        poly_t *P, esg_error_t *err)
 {
     esg_status st;
-    double x[4], r[3], t[3], ra[3], rb[3], tb[3];
-    double xb[4];
+    double x[4], r[3], t[3], ra[3], rb[3], tb[3], xb[4];
     memcpy(xb, b, sizeof xb);
     memcpy(x, a, sizeof x);
     if ((st = curve_tangent(s1, s2, xb, rb, tb, err)) != ESG_OK ||
         (st = curve_tangent(s1, s2, x, ra, t, err)) != ESG_OK)
         return st;
     double chord[3] = {rb[0] - ra[0], rb[1] - ra[1], rb[2] - ra[2]};
-    const double L0 = sqrt(dot3(chord, chord));
-    if (!(L0 > 0))
-        return esg_error_set(err, ESG_EINVAL, "the curve's two ends are the same point");
-    if (dot3(t, chord) < 0)
-        for (int k = 0; k < 3; k++)
-            t[k] = -t[k];
-    const double ds0 = L0 / (8.0 * (n > 2 ? n - 1 : 1)) < L0 / 64 ? L0 / (8.0 * (n - 1))
-                                                              : L0 / 64;
-    size_t cap = 256, np = 0;
-    double *pts = malloc(cap * 5 * sizeof *pts);   /* x[4], arc length */
-    if (!pts)
-        return esg_error_set(err, ESG_ENOMEM, "trace: out of memory");
-#define PUSH(xx, ss)                                                      \
-    do {                                                                  \
-        if (np == cap) {                                                  \
-            double *q_ = realloc(pts, 2 * cap * 5 * sizeof *pts);         \
-            if (!q_) {                                                    \
-                st = esg_error_set(err, ESG_ENOMEM, "trace: out of memory"); \
-                goto done;                                                \
-            }                                                             \
-            pts = q_;                                                     \
-            cap *= 2;                                                     \
-        }                                                                 \
-        memcpy(pts + 5 * np, (xx), 4 * sizeof(double));                   \
-        pts[5 * np + 4] = (ss);                                           \
-        np++;                                                             \
-    } while (0)
+    const double flip = (dot3(t, chord) < 0 ? -1 : 1) * sign;
+    for (int k = 0; k < 3; k++)
+        t[k] *= flip;
     double s = 0, ds = ds0;
-    PUSH(x, 0.0);
-    const size_t max_steps = 400000;
-    int arrived = 0;
+    if (poly_push(P, x, ra, 0))
+        return esg_error_set(err, ESG_ENOMEM, "trace: out of memory");
     memcpy(r, ra, sizeof r);
-    for (size_t step = 0; step < max_steps; step++) {
+    for (size_t step = 0; step < 400000; step++) {
         double tob[3] = {rb[0] - r[0], rb[1] - r[1], rb[2] - r[2]};
         double db = sqrt(dot3(tob, tob));
         if (db <= 1.5 * ds && dot3(tob, t) > 0) {
-            s += db;
-            PUSH(b, s);
-            arrived = 1;
-            break;
+            if (poly_push(P, b, rb, s + db))
+                return esg_error_set(err, ESG_ENOMEM, "trace: out of memory");
+            return ESG_OK;
         }
         double xn[4], rn[3], tn[3];
         int ok = 0;
@@ -561,64 +764,178 @@ esg_status esg_intersect_trace(const esg_surface_t *s1, const esg_surface_t *s2,
             if (!ok)
                 ds *= 0.5;
         }
-        if (!ok) {
-            st = esg_error_set(err, ESG_ENOCONV,
-                               "the intersection curve could not be followed beyond "
-                               "(%.6g, %.6g, %.6g)",
-                               r[0], r[1], r[2]);
-            goto done;
-        }
+        if (!ok)
+            return esg_error_set(err, ESG_ENOCONV,
+                                 "the intersection curve could not be followed beyond "
+                                 "(%.6g, %.6g, %.6g)",
+                                 r[0], r[1], r[2]);
         double dd[3] = {rn[0] - r[0], rn[1] - r[1], rn[2] - r[2]};
         s += sqrt(dot3(dd, dd));
         memcpy(x, xn, sizeof x);
         memcpy(r, rn, sizeof r);
         memcpy(t, tn, sizeof t);
-        PUSH(x, s);
+        if (poly_push(P, x, r, s))
+            return esg_error_set(err, ESG_ENOMEM, "trace: out of memory");
         if (ds < ds0)
             ds = fmin(ds0, 1.5 * ds);
-        if (s > 1000 * L0)
+        if (s > fmin(1000 * L0, max_len))
             break;
     }
-    if (!arrived) {
-        st = esg_error_set(err, ESG_ENOCONV,
-                           "the intersection curve traced from (%.6g, %.6g, %.6g) never "
-                           "reaches (%.6g, %.6g, %.6g)",
-                           ra[0], ra[1], ra[2], rb[0], rb[1], rb[2]);
+    return esg_error_set(err, ESG_ENOCONV,
+                         "the intersection curve traced from (%.6g, %.6g, %.6g) never "
+                         "reaches (%.6g, %.6g, %.6g)",
+                         ra[0], ra[1], ra[2], rb[0], rb[1], rb[2]);
+}
+
+/* Reverse a polyline in place (arc length measured from the other end). */
+static void poly_reverse(poly_t *P)
+{
+    for (size_t i = 0, j = P->np ? P->np - 1 : 0; i < j; i++, j--)
+        for (int c = 0; c < PSTRIDE; c++) {
+            double t = P->p[PSTRIDE * i + c];
+            P->p[PSTRIDE * i + c] = P->p[PSTRIDE * j + c];
+            P->p[PSTRIDE * j + c] = t;
+        }
+    for (size_t i = 0; i < P->np; i++)
+        P->p[PSTRIDE * i + 7] = P->len - P->p[PSTRIDE * i + 7];
+}
+
+/* Two partial traces, A from a and B from b, that stopped where the curve
+   could not be followed (a kink): join A's first points with B's, reversed,
+   where they come within tol of each other. 0 when joined into *A. */
+static int poly_join(poly_t *A, poly_t *B, double tol)
+{
+    size_t bi = 0, bj = 0;
+    double best = INFINITY;
+    for (size_t i = 0; i < A->np; i++)
+        for (size_t j = 0; j < B->np; j++) {
+            double d[3];
+            sub3(A->p + PSTRIDE * i + 4, B->p + PSTRIDE * j + 4, d);
+            if (norm3(d) < best) {
+                best = norm3(d);
+                bi = i;
+                bj = j;
+            }
+        }
+    if (!(best <= tol) || bi == 0 || bj == 0)
+        return -1;
+    A->np = bi + 1;
+    double s = A->p[PSTRIDE * bi + 7];
+    for (size_t j = bj; j-- > 0;) {
+        double d[3];
+        sub3(B->p + PSTRIDE * j + 4, A->p + PSTRIDE * (A->np - 1) + 4, d);
+        s += norm3(d);
+        if (poly_push(A, B->p + PSTRIDE * j, B->p + PSTRIDE * j + 4, s))
+            return -1;
+    }
+    return 0;
+}
+
+esg_status esg_intersect_trace(const esg_surface_t *s1, const esg_surface_t *s2,
+                               const double a[4], const double b[4], int n, double *out,
+                               esg_error_t *err)
+{
+    if (n < 2)
+        return esg_error_set(err, ESG_EINVAL, "trace: needs at least 2 nodes, got %d", n);
+    esg_surface_t *S1 = NULL, *S2 = NULL;
+    poly_t cand[4] = {{0}}, *best = NULL;
+    double *P = NULL, *T = NULL;
+    esg_status st;
+    if ((st = surrogate(s1, &S1, err)) != ESG_OK || (st = surrogate(s2, &S2, err)) != ESG_OK)
+        goto done;
+    {
+        double ea[18], eb[18], x[4];
+        memcpy(x, a, sizeof x);
+        if ((st = eval1(S1, x, ea, err)) != ESG_OK)
+            goto done;
+        memcpy(x, b, sizeof x);
+        if ((st = eval1(S1, x, eb, err)) != ESG_OK)
+            goto done;
+        double chord[3];
+        sub3(eb, ea, chord);
+        const double L0 = norm3(chord);
+        if (!(L0 > 0)) {
+            st = esg_error_set(err, ESG_EINVAL, "the curve's two ends are the same point");
+            goto done;
+        }
+        const double ds0 = fmin(L0 / (8.0 * (n > 2 ? n - 1 : 1)), L0 / 64);
+        /* Whether the curve is found must not depend on its direction at
+           the ends or on which end the side starts at: march from a both
+           ways, then from b both ways; among the traces that arrive the
+           shortest wins; failing all, two partial traces that meet. */
+        esg_error_t first = {0};
+        for (int c = 0; c < 4; c++) {
+            esg_error_t e = {0};
+            const int from_b = c >= 2;
+            st = march(S1, S2, from_b ? b : a, from_b ? a : b, (c & 1) ? -1.0 : 1.0, ds0, L0,
+                       best ? best->len : INFINITY, &cand[c], &e);
+            if (st == ESG_ENOMEM) {
+                if (err)
+                    *err = e;
+                goto done;
+            }
+            if (c == 0)
+                first = e;
+            if (st == ESG_OK) {
+                if (from_b)
+                    poly_reverse(&cand[c]);
+                if (!best || cand[c].len < best->len)
+                    best = &cand[c];
+            }
+            if (c == 1 && best)
+                break;
+        }
+        for (int ca = 0; !best && ca < 2; ca++)
+            for (int cb = 2; !best && cb < 4; cb++)
+                if (poly_join(&cand[ca], &cand[cb], 2 * ds0) == 0)
+                    best = &cand[ca];
+        if (!best) {
+            st = first.status ? first.status : ESG_ENOCONV;
+            if (err)
+                *err = first;
+            goto done;
+        }
+    }
+    /* the nodes at equal arc length, put on the real surfaces together */
+    P = malloc(3 * (size_t)n * sizeof *P);
+    T = malloc(3 * (size_t)n * sizeof *T);
+    if (!P || !T) {
+        st = esg_error_set(err, ESG_ENOMEM, "trace: out of memory");
         goto done;
     }
-    /* equal arc length */
+    const double *pts = best->p;
+    const size_t np = best->np;
+    const double s = best->len;
     memcpy(out, a, 4 * sizeof *out);
     memcpy(out + 4 * (n - 1), b, 4 * sizeof *out);
     size_t seg = 0;
     for (int m = 1; m < n - 1; m++) {
         double target = s * m / (n - 1);
-        while (seg + 2 < np && pts[5 * (seg + 1) + 4] < target)
+        while (seg + 2 < np && pts[PSTRIDE * (seg + 1) + 7] < target)
             seg++;
-        const double *p0 = pts + 5 * seg, *p1 = pts + 5 * (seg + 1);
-        double w = (target - p0[4]) / (p1[4] - p0[4]);
-        double xm[4], e0[18], e1[18], q0[4], q1[4];
-        for (int k = 0; k < 4; k++) {
-            xm[k] = (1 - w) * p0[k] + w * p1[k];
-            q0[k] = p0[k];
-            q1[k] = p1[k];
-        }
-        if ((st = eval1(s1, q0, e0, err)) != ESG_OK || (st = eval1(s1, q1, e1, err)) != ESG_OK)
-            goto done;
-        double pm[3], tm[3];
+        const double *p0 = pts + PSTRIDE * seg, *p1 = pts + PSTRIDE * (seg + 1);
+        const double w = (target - p0[7]) / (p1[7] - p0[7]);
+        double *pm = P + 3 * (m - 1), *tm = T + 3 * (m - 1);
+        for (int k = 0; k < 4; k++)
+            out[4 * m + k] = (1 - w) * p0[k] + w * p1[k];
         for (int k = 0; k < 3; k++) {
-            pm[k] = (1 - w) * e0[k] + w * e1[k];
-            tm[k] = e1[k] - e0[k];
+            pm[k] = (1 - w) * p0[4 + k] + w * p1[4 + k];
+            tm[k] = p1[4 + k] - p0[4 + k];
         }
-        double lt = sqrt(dot3(tm, tm));
+        const double lt = norm3(tm);
         for (int k = 0; k < 3; k++)
             tm[k] /= lt;
-        if ((st = esg_intersect_point(s1, s2, pm, tm, xm, err)) != ESG_OK)
-            goto done;
-        memcpy(out + 4 * m, xm, 4 * sizeof *out);
     }
-    st = ESG_OK;
+    if (n > 2)
+        st = points_batch(s1, s2, (size_t)n - 2, P, T, out + 4, err);
+    else
+        st = ESG_OK;
 done:
-#undef PUSH
-    free(pts);
+    for (int c = 0; c < 4; c++)
+        free(cand[c].p);
+    free(P);
+    free(T);
+    esg_surface_destroy(&S1);
+    esg_surface_destroy(&S2);
     return st;
 }

@@ -184,37 +184,83 @@ const char *esg_patch_edge_desc(const esg_patch_t *p, int s, char *buf, size_t n
 }
 
 /* A guess for the parameter-line-meets-intersection corner when none was
-   given: the point of the line nearest to the other surface. */
+   given: the point of the line nearest to the other surface (65 samples of
+   the line, inverted onto it in one batch). */
 static esg_status guess_on_line(const esg_patch_t *p, const esg_edge_t *line,
                                 const esg_surface_t *other, double x[4], esg_error_t *err)
 {
     enum { NS = 65 };
-    double dom[4], best = INFINITY, bx[4] = {0};
+    double dom[4], uv[2 * NS], e[18 * NS], pts[3 * NS], uv2[2 * NS], d[NS];
     esg_surface_domain(p->surf, dom);
     const int fixu = line->kind == ESG_EDGE_ULINE;
     const double lo = fixu ? dom[2] : dom[0], hi = fixu ? dom[3] : dom[1];
-    double prev2[2] = {NAN, NAN};
     for (int k = 0; k < NS; k++) {
-        double uv[2], e[18], uv2[2] = {prev2[0], prev2[1]}, d;
-        uv[fixu ? 0 : 1] = line->value;
-        uv[fixu ? 1 : 0] = lo + (hi - lo) * k / (NS - 1);
-        esg_status st = esg_surface_eval(p->surf, 1, uv, e, err);
-        if (st == ESG_OK)
-            st = esg_surface_project(other, e, uv2, &d, err);
-        if (st != ESG_OK)
-            return st;
-        prev2[0] = uv2[0];
-        prev2[1] = uv2[1];
-        if (d < best) {
-            best = d;
-            bx[0] = uv[0];
-            bx[1] = uv[1];
-            bx[2] = uv2[0];
-            bx[3] = uv2[1];
-        }
+        uv[2 * k + (fixu ? 0 : 1)] = line->value;
+        uv[2 * k + (fixu ? 1 : 0)] = lo + (hi - lo) * k / (NS - 1);
+        uv2[2 * k] = uv2[2 * k + 1] = NAN;
     }
-    memcpy(x, bx, sizeof bx);
+    esg_status st = esg_surface_eval(p->surf, NS, uv, e, err);
+    for (int k = 0; st == ESG_OK && k < NS; k++)
+        memcpy(pts + 3 * k, e + 18 * k, 3 * sizeof *pts);
+    if (st == ESG_OK)
+        st = esg_surface_invert(other, NS, pts, uv2, d, err);
+    if (st != ESG_OK)
+        return st;
+    int best = 0;
+    for (int k = 1; k < NS; k++)
+        if (d[k] < d[best])
+            best = k;
+    x[0] = uv[2 * best];
+    x[1] = uv[2 * best + 1];
+    x[2] = uv2[2 * best];
+    x[3] = uv2[2 * best + 1];
     return ESG_OK;
+}
+
+/* A guess for the corner of two intersections when none was given: the
+   point of a 17 x 17 sample of the patch's surface nearest to both other
+   surfaces (inverted onto each in one batch). */
+static esg_status guess_two_cuts(const esg_patch_t *p, const esg_surface_t *o1,
+                                 const esg_surface_t *o2, double x[2], esg_error_t *err)
+{
+    enum { NS = 17, M = NS * NS };
+    double dom[4];
+    esg_surface_domain(p->surf, dom);
+    double *uv = malloc(2 * M * sizeof *uv), *e = malloc(18 * M * sizeof *e);
+    double *pts = malloc(3 * M * sizeof *pts), *w = malloc(4 * M * sizeof *w);
+    double *d = malloc(2 * M * sizeof *d);
+    esg_status st = ESG_OK;
+    if (!uv || !e || !pts || !w || !d) {
+        st = esg_error_set(err, ESG_ENOMEM, "patch '%s': out of memory", p->name);
+        goto done;
+    }
+    for (int j = 0; j < NS; j++)
+        for (int i = 0; i < NS; i++) {
+            uv[2 * (i + NS * j)] = dom[0] + (dom[1] - dom[0]) * i / (NS - 1);
+            uv[2 * (i + NS * j) + 1] = dom[2] + (dom[3] - dom[2]) * j / (NS - 1);
+        }
+    for (int k = 0; k < 4 * M; k++)
+        w[k] = NAN;
+    if ((st = esg_surface_eval(p->surf, M, uv, e, err)) != ESG_OK)
+        goto done;
+    for (int k = 0; k < M; k++)
+        memcpy(pts + 3 * k, e + 18 * k, 3 * sizeof *pts);
+    if ((st = esg_surface_invert(o1, M, pts, w, d, err)) != ESG_OK ||
+        (st = esg_surface_invert(o2, M, pts, w + 2 * M, d + M, err)) != ESG_OK)
+        goto done;
+    int best = 0;
+    for (int k = 1; k < M; k++)
+        if (d[k] + d[M + k] < d[best] + d[M + best])
+            best = k;
+    x[0] = uv[2 * best];
+    x[1] = uv[2 * best + 1];
+done:
+    free(uv);
+    free(e);
+    free(pts);
+    free(w);
+    free(d);
+    return st;
 }
 
 /* Corner c (0..3) where side a (imin/imax) meets side b (jmin/jmax): its
@@ -273,24 +319,8 @@ static esg_status find_corner(esg_patch_t *p, int c, int a, int b, double uv[2],
             x[0] = x[1] = NAN;
         }
         double e[18], d;
-        if (isnan(x[0])) {   /* sample the surface for the point nearest both */
-            double dom[4], best = INFINITY;
-            esg_surface_domain(p->surf, dom);
-            for (int j = 0; j < 17 && st == ESG_OK; j++)
-                for (int i = 0; i < 17 && st == ESG_OK; i++) {
-                    double uvs[2] = {dom[0] + (dom[1] - dom[0]) * i / 16,
-                                     dom[2] + (dom[3] - dom[2]) * j / 16};
-                    double w2[2] = {NAN, NAN}, w3[2] = {NAN, NAN}, d2 = 0, d3 = 0;
-                    if ((st = esg_surface_eval(p->surf, 1, uvs, e, err)) == ESG_OK &&
-                        (st = esg_surface_project(ea->other, e, w2, &d2, err)) == ESG_OK &&
-                        (st = esg_surface_project(eb->other, e, w3, &d3, err)) == ESG_OK &&
-                        d2 + d3 < best) {
-                        best = d2 + d3;
-                        x[0] = uvs[0];
-                        x[1] = uvs[1];
-                    }
-                }
-        }
+        if (isnan(x[0]))   /* sample the surface for the point nearest both */
+            st = guess_two_cuts(p, ea->other, eb->other, x, err);
         x[2] = x[3] = x[4] = x[5] = NAN;
         if (st == ESG_OK && (st = esg_surface_eval(p->surf, 1, x, e, err)) == ESG_OK &&
             (st = esg_surface_project(ea->other, e, x + 2, &d, err)) == ESG_OK)
