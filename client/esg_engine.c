@@ -179,8 +179,13 @@ int main(int argc, char **argv)
         fprintf(stderr, PROG ": out of memory\n");
     else if (served == 0)
         fprintf(stderr, PROG ": no surface of %s matches --surface\n", case_path);
-    else
+    else {
+        if (nonly == 0) {   /* the case's curves too, unless --surface picks */
+            o.curves = c->curve;
+            o.ncurves = c->ncurve;
+        }
         rc = esg_engine_serve(surf, served, &o, &stop_signal);
+    }
     free(surf);
     esg_case_destroy(&c);
     return rc;

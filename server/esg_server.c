@@ -661,13 +661,37 @@ static int h_curve_define(call_t *c)
     if (!obj)
         return c->fault.code;
     const cJSON *nm = cJSON_GetObjectItemCaseSensitive(obj, "name");
-    if (cJSON_IsString(nm) && esg_session_find_curve(c->sess, nm->valuestring) >= 0)
-        return fault(c, ESG_RPC_EXISTS, "curve '%s' already exists", nm->valuestring);
+    const long existing = cJSON_IsString(nm) ? esg_session_find_curve(c->sess, nm->valuestring) : -1;
     esg_curve_obj_t o = {0};
     esg_error_t e = {0};
-    if (esg_curve_from_json(obj, "params.curve", &o.curve, &e) != ESG_OK)
+    int binary = 1;
+    if (esg_remote_curve_from_json(obj, "params.curve", c->sess->id, c->addr, c->addr_len,
+                                   &o.remote, &binary, &o.curve, &e) != ESG_OK)
         return fault(c, e.status == ESG_ENOMEM ? ESG_RPC_INTERNAL_ERROR : ESG_RPC_INVALID_PARAMS,
                      "%s", e.msg);
+    if (existing >= 0) {
+        /* an engine that came back defines its remote curve again */
+        esg_curve_obj_t *x = &c->sess->curve[existing];
+        double a[2], b[2];
+        esg_curve_domain(x->curve, a);
+        esg_curve_domain(o.curve, b);
+        const int rebind = x->remote && o.remote && a[0] == b[0] && a[1] == b[1];
+        esg_curve_destroy(&o.curve);
+        if (!rebind)
+            return fault(c, ESG_RPC_EXISTS,
+                         "curve '%s' already exists (only a remote curve with the same domain "
+                         "can be defined again, by its engine)",
+                         nm->valuestring);
+        esg_remote_curve_rebind(x->curve, c->addr, c->addr_len, binary);
+        cJSON *r = new_result(c);
+        cJSON *d = esg_json_array(a, 2);
+        if (!r || !d || !cJSON_AddStringToObject(r, "name", x->name) ||
+            !cJSON_AddItemToObject(r, "domain", d) || !cJSON_AddBoolToObject(r, "rebound", 1)) {
+            cJSON_Delete(d);
+            return oom(c);
+        }
+        return 0;
+    }
     snprintf(o.name, sizeof o.name, "%s", esg_curve_name(o.curve));
     if (!(o.def = cJSON_Duplicate(obj, 1)) || esg_session_add_curve(c->sess, &o)) {
         esg_curve_destroy(&o.curve);

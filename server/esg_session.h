@@ -33,6 +33,7 @@ typedef struct {
     char name[ESG_NAME_MAX + 1];
     esg_curve_t *curve;         /* owned                                         */
     cJSON *def;                 /* owned: the definition as accepted             */
+    int remote;                 /* evaluated by an engine (curve.eval)           */
 } esg_curve_obj_t;
 
 /* A named patch. */

@@ -723,7 +723,10 @@ static esg_session_t *load_session(const char *sd, esg_error_t *err)
     }
     cJSON_ArrayForEach(x, cJSON_GetObjectItemCaseSensitive(root, "curves")) {
         esg_curve_obj_t o = {0};
-        if (st != ESG_OK || (st = esg_curve_from_json(x, "state.curve", &o.curve, err)) != ESG_OK)
+        /* a remote curve comes back unbound: its engine defines it again */
+        if (st != ESG_OK || (st = esg_remote_curve_from_json(x, "state.curve", s->id, NULL, 0,
+                                                             &o.remote, NULL, &o.curve, err)) !=
+                                ESG_OK)
             break;
         snprintf(o.name, sizeof o.name, "%s", esg_curve_name(o.curve));
         if (!(o.def = cJSON_Duplicate(x, 1)) || esg_session_add_curve(s, &o)) {

@@ -440,6 +440,50 @@ START_TEST(shared_curve_side)
 }
 END_TEST
 
+/* T1 (the polar plane cut by x = 0.1, x = 1, y = 0.1, y = 1) with imin
+   given instead as a distorted line from (0.1, 0) to (0.1, 1.3), longer
+   than the side: its corners are where the curve meets the planes y = 0.1
+   and y = 1 (curve-surface corners). The uniform grid of [0.1, 1]^2. */
+START_TEST(t1_curve_meets_intersections)
+{
+    esg_error_t err = {0};
+    FILE *fp = fopen("examples/t1.json", "rb");
+    ck_assert_ptr_nonnull(fp);
+    char text[16384];
+    size_t n = fread(text, 1, sizeof text - 1, fp);
+    fclose(fp);
+    cJSON *root = esg_json_parse(text, n, &err);
+    ck_assert_msg(root, "%s", err.msg);
+    cJSON_AddItemToObject(root, "curves",
+                          cJSON_Parse("[{\"name\": \"x0c\", \"kind\": \"builtin\", "
+                                      "\"builtin\": \"line\", \"params\": {\"x0\": 0.1, "
+                                      "\"x1\": 0.1, \"y1\": 1.3, \"distort\": 0.5}}]"));
+    cJSON *edges = cJSON_GetObjectItemCaseSensitive(
+        cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(root, "patches"), 0), "edges");
+    cJSON_ReplaceItemInObjectCaseSensitive(edges, "imin", cJSON_Parse("{\"curve\": \"x0c\"}"));
+    esg_case_t *c = NULL;
+    ck_assert_msg(esg_case_from_json(root, &c, &err) == ESG_OK, "%s", err.msg);
+    cJSON_Delete(root);
+    esg_patch_t *p = c->patch[0];
+    ck_assert_msg(esg_patch_init_tfi(p, &err) == ESG_OK, "%s", err.msg);
+    esg_solve_result_t res;
+    ck_assert_msg(esg_solve(c->patch, 1, NULL, 0, &c->opt, NULL, NULL, &res, &err) == ESG_OK,
+                  "%s", err.msg);
+    ck_assert(res.converged);
+    double e = 0;
+    for (int j = 0; j < p->J; j++)
+        for (int i = 0; i < p->I; i++) {
+            const double *r = p->xyz + 3 * (i + p->I * j);
+            e = fmax(e, fmax(fabs(r[0] - (0.1 + 0.9 * i / (p->I - 1))),
+                             fabs(r[1] - (0.1 + 0.9 * j / (p->J - 1)))));
+        }
+    printf("T1 with imin on a curve: %d iterations, max node error %.3g\n", res.iterations, e);
+    ck_assert_double_lt(e, 1e-10);
+    esg_solve_result_free(&res);
+    esg_case_destroy(&c);
+}
+END_TEST
+
 /* ---- the tracer -------------------------------------------------------- */
 
 /* The unit circle where the cylinder x^2 + y^2 = 1 cuts the plane z = 0,
@@ -510,6 +554,7 @@ static Suite *suite(void)
     tcase_add_test(tc, curve_errors);
     tcase_add_test(tc, shared_curve_side);
     tcase_add_test(tc, trace_perpendicular_to_chord);
+    tcase_add_test(tc, t1_curve_meets_intersections);
     suite_add_tcase(su, tc);
     return su;
 }

@@ -889,6 +889,65 @@ START_TEST(t0_curves_through_the_daemon)
 }
 END_TEST
 
+/* examples/t0-curves with its surface and its five curves served by
+   esg-engine: as remote (curve.eval answered live) the grid is esgd run's
+   byte for byte; as lattices (201 samples of c, c', c'' per curve, the
+   surface at 201 x 101) it is still the uniform grid. */
+START_TEST(t0_curves_from_an_engine)
+{
+    char run_dir[512], dir[2][512], ready[512], bind[600], sess[2][512];
+    cJSON *rep = run_example("t0-curves", run_dir, sizeof run_dir);
+    block_t ref = get_block(rep, 0);
+    snprintf(ready, sizeof ready, "%s/ready-ec", tmpdir);
+    snprintf(bind, sizeof bind, "ipc://%s/esgd-ec.sock", tmpdir);
+    const char *dargs[] = {"--bind", bind, "--ready-file", ready, "--threads", "1", "--quiet",
+                           NULL};
+    pid_t daemon = spawn("esgd", dargs, "esgd-ec.log");
+    for (int k = 0; k < 2000 && access(ready, R_OK) != 0; k++)
+        usleep(10000);
+    ck_assert_msg(access(ready, R_OK) == 0, "esgd did not write its ready file");
+    static const char *const as[2] = {"remote", "lattice"};
+    for (int m = 0; m < 2; m++) {
+        snprintf(dir[m], sizeof dir[m], "%s/t0c-%s", tmpdir, as[m]);
+        snprintf(sess[m], sizeof sess[m], "%s/session-ec-%s.json", tmpdir, as[m]);
+        const char *eargs[] = {"examples/t0-curves.json", "--server", bind, "--as", as[m],
+                               "--session-file", sess[m], "--quiet", NULL};
+        pid_t engine = spawn("esg-engine", eargs, "engine-ec.log");
+        for (int k = 0; k < 2000 && access(sess[m], R_OK) != 0; k++)
+            usleep(10000);
+        ck_assert_msg(access(sess[m], R_OK) == 0, "esg-engine (%s) wrote no session file", as[m]);
+        const char *solve[] = {"--server", bind, "--session-file", sess[m], "solve",
+                               "examples/t0-curves.json", "--out", dir[m], "-q", NULL};
+        run_ok("esg", solve, "esg solve examples/t0-curves.json, engine curves");
+        if (m == 0)
+            kill(engine, SIGTERM);
+        wait_for(engine, 20, "esg-engine");
+        cJSON *r = read_report(dir[m]);
+        block_t b = get_block(r, 0);
+        double d = 0, e = 0;
+        for (int j = 0; j < b.J; j++)
+            for (int i = 0; i < b.I; i++) {
+                const double *x = b.xyz + 3 * (i + b.I * j), *y = ref.xyz + 3 * (i + b.I * j);
+                d = fmax(d, dist3(x, y));
+                e = fmax(e, fmax(fabs(x[0] - (double)i / (b.I - 1)),
+                                 fabs(x[1] - (double)j / (b.J - 1))));
+            }
+        printf("examples/t0-curves, %s surface and curves: %.3g from esgd run's grid, %.3g "
+               "from the uniform grid\n", as[m], d, e);
+        if (m == 0)
+            ck_assert_double_eq(d, 0);
+        ck_assert_double_lt(e, 1e-10);
+        free(b.xyz);
+        cJSON_Delete(r);
+    }
+    free(ref.xyz);
+    cJSON_Delete(rep);
+    kill(daemon, SIGTERM);
+    int ds = wait_for(daemon, 20, "esgd shutdown");
+    ck_assert_msg(WIFEXITED(ds) && WEXITSTATUS(ds) == 0, "esgd exit status 0x%x", ds);
+}
+END_TEST
+
 /* T9 with both surfaces served live by esg-engine (remote): corners,
    tracing and point inversions ask the engine for whole steps at once
    (METHOD §9), so the solve sends a few hundred eval requests, not the
@@ -971,6 +1030,7 @@ static Suite *suite(void)
     tcase_add_test(tc, t9_through_the_daemon);
     tcase_add_test(tc, t0_curves_through_the_daemon);
     tcase_add_test(tc, t9_remote_engine_batched);
+    tcase_add_test(tc, t0_curves_from_an_engine);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -31,7 +31,49 @@ typedef struct {
     double *uv;            /* eval input, reused                    */
     size_t uvcap;
     unsigned long evals, points;
+    esg_curve_t *const *curve; /* curves served (curve.eval)            */
+    size_t ncurve;
 } engine_t;
+
+/* The daemon's curve.eval request: params {session, curve, t: [n]};
+   result {out: [n, 9]} (c, c', c''), as frames when t came as frames. */
+static int on_curve_eval(engine_t *e, const esg_msg_t *req, esg_out_t *out, cJSON **result,
+                         esg_rpc_fault_t *f)
+{
+    const char *name = esg_client_str(req->params, "curve");
+    const esg_curve_t *c = NULL;
+    for (size_t k = 0; name && k < e->ncurve; k++)
+        if (strcmp(esg_curve_name(e->curve[k]), name) == 0)
+            c = e->curve[k];
+    if (!c)
+        return esg_rpc_fault(f, ESG_RPC_NOT_FOUND, "params.curve: this engine has no curve '%s'",
+                             name ? name : "");
+    const cJSON *tj = cJSON_GetObjectItemCaseSensitive(req->params, "t");
+    size_t n = 0;
+    if (esg_msg_get_array(req, tj, "params.t", 1, (size_t)1 << 26, &e->uv, &e->uvcap, &n, f))
+        return f->code;
+    if (n * ESG_CURVE_STRIDE > e->cap) {
+        double *p = realloc(e->buf, n * ESG_CURVE_STRIDE * sizeof *p);
+        if (!p)
+            return esg_rpc_fault(f, ESG_RPC_INTERNAL_ERROR, "out of memory for %zu points", n);
+        e->buf = p;
+        e->cap = n * ESG_CURVE_STRIDE;
+    }
+    esg_error_t err = {0};
+    if (esg_curve_eval(c, n, e->uv, e->buf, &err) != ESG_OK)
+        return esg_rpc_fault(f, ESG_RPC_INVALID_PARAMS, "params.t: %s", err.msg);
+    e->evals++;
+    e->points += n;
+    cJSON *r = cJSON_CreateObject();
+    cJSON *arr = esg_out_array(out, e->buf, n, ESG_CURVE_STRIDE, cJSON_IsObject(tj));
+    if (!r || !arr || !cJSON_AddItemToObject(r, "out", arr)) {
+        cJSON_Delete(r);
+        cJSON_Delete(arr);
+        return esg_rpc_fault(f, ESG_RPC_INTERNAL_ERROR, "out of memory");
+    }
+    *result = r;
+    return 0;
+}
 
 static const esg_surface_t *find_surface(const engine_t *e, const char *name)
 {
@@ -47,9 +89,11 @@ static int on_request(void *ctx, const esg_msg_t *req, esg_out_t *out, cJSON **r
                       esg_rpc_fault_t *f)
 {
     engine_t *e = ctx;
+    if (strcmp(req->method, "curve.eval") == 0)
+        return on_curve_eval(e, req, out, result, f);
     if (strcmp(req->method, "eval") != 0)
-        return esg_rpc_fault(f, ESG_RPC_METHOD_NOT_FOUND, "%s serves only eval, not %s", e->prog,
-                             req->method);
+        return esg_rpc_fault(f, ESG_RPC_METHOD_NOT_FOUND, "%s serves only eval and curve.eval, "
+                             "not %s", e->prog, req->method);
     const char *name = esg_client_str(req->params, "surface");
     const esg_surface_t *s = name ? find_surface(e, name) : NULL;
     if (!s)
@@ -190,10 +234,57 @@ static int define_remote(esg_client_t *cl, const esg_surface_t *s, const esg_eng
     return 0;
 }
 
+/* Define curve c in the session: remote (answered by curve.eval), or a
+   lattice of n samples of c, c', c'' over its domain. */
+static int define_curve(esg_client_t *cl, const esg_curve_t *c, const esg_engine_opts_t *o)
+{
+    double dom[2];
+    esg_curve_domain(c, dom);
+    cJSON *p = cJSON_CreateObject(), *cj = cJSON_CreateObject();
+    cJSON_AddItemToObject(p, "curve", cj);
+    cJSON_AddStringToObject(cj, "name", esg_curve_name(c));
+    if (o->lattice) {
+        const size_t n = o->nu > 2 ? o->nu : 2;
+        double *t = malloc(n * sizeof *t), *v = malloc(9 * n * sizeof *v);
+        esg_error_t err = {0};
+        int bad = !t || !v;
+        for (size_t k = 0; !bad && k < n; k++)
+            t[k] = k + 1 == n ? dom[1] : dom[0] + (dom[1] - dom[0]) * (double)k / (double)(n - 1);
+        if (!bad && esg_curve_eval(c, n, t, v, &err) != ESG_OK) {
+            fprintf(stderr, "%s: curve '%s': %s\n", o->prog, esg_curve_name(c), err.msg);
+            bad = 1;
+        }
+        cJSON *pts = bad ? NULL : cJSON_CreateArray();
+        for (size_t k = 0; pts && k < n; k++)
+            cJSON_AddItemToArray(pts, esg_json_array(v + 9 * k, 9));
+        if (!bad) {
+            cJSON_AddStringToObject(cj, "kind", "lattice");
+            cJSON_AddItemToObject(cj, "t", esg_json_array(t, n));
+            cJSON_AddItemToObject(cj, "points", pts);
+        }
+        free(t);
+        free(v);
+        if (bad) {
+            cJSON_Delete(p);
+            return 1;
+        }
+    } else {
+        cJSON_AddStringToObject(cj, "kind", "remote");
+        cJSON_AddItemToObject(cj, "domain", esg_json_array(dom, 2));
+        cJSON_AddStringToObject(cj, "transport", o->transport);
+    }
+    esg_msg_t rep;
+    if (call(cl, o->prog, "curve.define", p, o->timeout, &rep, esg_curve_name(c)))
+        return 1;
+    esg_msg_clear(&rep);
+    return 0;
+}
+
 int esg_engine_serve(esg_surface_t *const *surf, size_t n, const esg_engine_opts_t *o,
                      volatile sig_atomic_t *stop)
 {
-    engine_t e = {.surf = surf, .nsurf = n, .prog = o->prog};
+    engine_t e = {.surf = surf, .nsurf = n, .prog = o->prog, .curve = o->curves,
+                  .ncurve = o->ncurves};
     int rc = 1;
     esg_rpc_fault_t f = {0};
     esg_client_t *cl = esg_client_connect(o->server, o->prog, o->timeout, &f);
@@ -222,6 +313,13 @@ int esg_engine_serve(esg_surface_t *const *surf, size_t n, const esg_engine_opts
         if (!o->quiet)
             fprintf(stderr, "%s: session %s: surface '%s' served as %s\n", o->prog, sid,
                     esg_surface_name(surf[k]), o->lattice ? "lattice (committed)" : "remote");
+    }
+    for (size_t k = 0; k < o->ncurves; k++) {
+        if (define_curve(cl, o->curves[k], o))
+            goto done;
+        if (!o->quiet)
+            fprintf(stderr, "%s: session %s: curve '%s' served as %s\n", o->prog, sid,
+                    esg_curve_name(o->curves[k]), o->lattice ? "lattice" : "remote");
     }
     esg_error_t we = {0};
     if (o->session_file &&

@@ -6,10 +6,12 @@
    ruv on a uniform (u,v) lattice of the surface's domain, in chunks of
    rows, then commit), and write the session file. proto/PROTOCOL.md, "RPC:
    engine callbacks". Any evaluator wrapped as an esg_surface_t can be
-   served. */
+   served, and any esg_curve_t (remote: curve.eval; lattice: c, c', c''
+   at samples). */
 #ifndef ESG_ENGINE_SERVE_H
 #define ESG_ENGINE_SERVE_H
 
+#include "esg_curve.h"
 #include "esg_surface.h"
 
 #include <signal.h>
@@ -27,6 +29,9 @@ typedef struct {
     double timeout;            /* seconds to wait for each daemon reply               */
     double exit_after;         /* remote: return after this many idle seconds (0: never) */
     int quiet;                 /* no log lines                                        */
+    esg_curve_t *const *curves; /* curves served besides the surfaces (borrowed), or  */
+    size_t ncurves;            /* NULL/0: as remote (curve.eval) or, with lattice, as */
+                               /* lattice curves of nu samples of c, c', c''          */
 } esg_engine_opts_t;
 
 /* Fills the defaults of esg-engine (201x101, binary, 30 s). */

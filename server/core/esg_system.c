@@ -649,7 +649,8 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
     S->cls = malloc(nn * sizeof *S->cls);
     S->shift = malloc(2 * nn * sizeof *S->shift);
     S->scol = malloc(nn * sizeof *S->scol);
-    if (!S->col || !S->x2col || !S->owner || !S->cls || !S->shift || !S->scol)
+    S->cspace = calloc(nn, sizeof *S->cspace);
+    if (!S->col || !S->x2col || !S->owner || !S->cls || !S->shift || !S->scol || !S->cspace)
         goto oom;
     for (size_t q = 0; q < np; q++)
         fill_stencil_data(S, q);
@@ -745,6 +746,11 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
                 esg_curve_domain(p->chain[s].curve[k], dom);
                 S->lo[c] = dom[0];
                 S->hi[c] = dom[1];
+                /* the spacing row goes where the tangent moves the node most */
+                const size_t kk = esg_patch_side_node(p, s, t, 0);
+                const double *d = p->d18 + 18 * kk, *ct = p->c9[s] + 9 * (size_t)t + ESG_CT;
+                S->cspace[S->nbase[q] + kk] = fabs(dot3(ct, d + ESG_RU)) / norm3(d + ESG_RU) <
+                                              fabs(dot3(ct, d + ESG_RV)) / norm3(d + ESG_RV);
             }
         }
     }
@@ -776,6 +782,7 @@ void esg_system_destroy(esg_system_t **self_p)
     free(S->col);
     free(S->x2col);
     free(S->scol);
+    free(S->cspace);
     free(S->blk);
     free(S->owner);
     free(S->shift);
@@ -1089,7 +1096,8 @@ static double edge_control(const esg_system_t *S, size_t q, int s, int t, double
 }
 
 /* The two edge equations of a sliding node on a curve side (METHOD §9),
-   in rows base, base+1, and the curve's unit tangent tv = c'/|c'| with its
+   in its u and v rows (esg_system_impl.h, cspace), and the curve's unit
+   tangent tv = c'/|c'| with its
    derivatives dt[0..2] along (u, v, t). Without a pcurve the node's point
    r(u,v) is the foot of c(t) on the surface:
      ru . (r - c(t)) = 0,   rv . (r - c(t)) = 0;
@@ -1098,32 +1106,34 @@ static void curve_rows(esg_system_t *S, const esg_patch_t *p, int s, int t, cons
                        double *R, int jac, double tv[3], double dt[4][3], double *Tl)
 {
     const size_t base = st->col[0], sc = S->scol[st->id[0]];
+    const size_t ru_row = S->cspace[st->id[0]] ? base : sc;      /* the u row */
+    const size_t rv_row = S->cspace[st->id[0]] ? sc : base + 1;  /* the v row */
     const double *dk = st->D[0], *c = p->c9[s] + 9 * (size_t)t;
     const int piece = p->cpiece[s][t];
     const size_t k = esg_patch_side_node(p, s, t, 0);
     if (p->chain[s].pcurve[piece]) {
         const double *pc = p->pc9[s] + 9 * (size_t)t;
-        R[base] = p->uv[2 * k] - pc[0];
-        R[base + 1] = p->uv[2 * k + 1] - pc[1];
+        R[ru_row] = p->uv[2 * k] - pc[0];
+        R[rv_row] = p->uv[2 * k + 1] - pc[1];
         if (jac) {
-            TRIP(base, base, 1.0);
-            TRIP(base, sc, -pc[ESG_CT]);
-            TRIP(base + 1, base + 1, 1.0);
-            TRIP(base + 1, sc, -pc[ESG_CT + 1]);
+            TRIP(ru_row, base, 1.0);
+            TRIP(ru_row, sc, -pc[ESG_CT]);
+            TRIP(rv_row, base + 1, 1.0);
+            TRIP(rv_row, sc, -pc[ESG_CT + 1]);
         }
     } else {
         const double *ru = dk + ESG_RU, *rv = dk + ESG_RV, *ct = c + ESG_CT;
         double d[3];
         sub3(dk, c, d);
-        R[base] = dot3(ru, d);
-        R[base + 1] = dot3(rv, d);
+        R[ru_row] = dot3(ru, d);
+        R[rv_row] = dot3(rv, d);
         if (jac) {
-            TRIP(base, base, dot3(dk + ESG_RUU, d) + dot3(ru, ru));
-            TRIP(base, base + 1, dot3(dk + ESG_RUV, d) + dot3(ru, rv));
-            TRIP(base, sc, -dot3(ru, ct));
-            TRIP(base + 1, base, dot3(dk + ESG_RUV, d) + dot3(rv, ru));
-            TRIP(base + 1, base + 1, dot3(dk + ESG_RVV, d) + dot3(rv, rv));
-            TRIP(base + 1, sc, -dot3(rv, ct));
+            TRIP(ru_row, base, dot3(dk + ESG_RUU, d) + dot3(ru, ru));
+            TRIP(ru_row, base + 1, dot3(dk + ESG_RUV, d) + dot3(ru, rv));
+            TRIP(ru_row, sc, -dot3(ru, ct));
+            TRIP(rv_row, base, dot3(dk + ESG_RUV, d) + dot3(rv, ru));
+            TRIP(rv_row, base + 1, dot3(dk + ESG_RVV, d) + dot3(rv, rv));
+            TRIP(rv_row, sc, -dot3(rv, ct));
         }
     }
     const double *T = c + ESG_CT, *Tt = c + ESG_CTT;
@@ -1317,7 +1327,7 @@ static void edge_node(esg_system_t *S, size_t q, int s, int t, const stencil_t *
         curve_rows(S, p, s, t, st, R, jac, tv, dt, &Tl);
         cols[2] = S->scol[st->id[0]];
         nun = 3;
-        srow = cols[2];
+        srow = base + S->cspace[st->id[0]];
     } else {
         const int fixed = e->kind == ESG_EDGE_ULINE ? 0 : 1;   /* which of u,v is fixed */
         const size_t crow = base + (size_t)fixed;
@@ -1426,9 +1436,10 @@ esg_status esg_system_eval(esg_system_t *S, double *R, esg_triplets_t *trip, esg
                         const double *d = st.D[0];
                         const double lu = norm3(d + ESG_RU), lv = norm3(d + ESG_RV);
                         const int pc = p->chain[s].pcurve[p->cpiece[s][is_iside(s) ? j : i]] != NULL;
-                        S->rscale[row] = pc ? lu / h : 1.0 / (h * lu);
-                        S->rscale[row + 1] = pc ? lv / h : 1.0 / (h * lv);
-                        S->rscale[S->scol[id]] = 1.0 / h;
+                        const size_t sc = S->scol[id], sp = row + S->cspace[id];
+                        S->rscale[S->cspace[id] ? row : sc] = pc ? lu / h : 1.0 / (h * lu);
+                        S->rscale[S->cspace[id] ? sc : row + 1] = pc ? lv / h : 1.0 / (h * lv);
+                        S->rscale[sp] = 1.0 / h;
                     }
                 }
             }

@@ -42,6 +42,9 @@ struct esg_system {
                               /* on an intersection edge, or SIZE_MAX             */
     size_t *scol;             /* [nnode] the curve parameter column of a sliding   */
                               /* node on a curve side (METHOD §9), or SIZE_MAX      */
+    unsigned char *cspace;    /* [nnode] curve nodes: the spacing equation is row   */
+                              /* u (0) or v (1), the (u|v) edge row then row t, so  */
+                              /* that every row has a diagonal (Krylov, ILU)        */
     size_t *owner;            /* [nnode] id of the copy that carries the rows      */
     double *shift;            /* [2 nnode] a copy's (u,v) minus its owner's: the   */
                               /* period across a periodic side, else 0 (esg_seam.c) */
