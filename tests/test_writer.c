@@ -863,6 +863,7 @@ static Suite *writer_suite(void)
     tcase_add_test(tc, vtk_name_collisions);
     tcase_add_test(tc, vtk_errors);
     tcase_add_test(tc, vtk_binary_round_trip);
+    tcase_set_timeout(tc, 120);   /* 60000 nodes in three encodings, under ASan too */
     suite_add_tcase(s, tc);
     return s;
 }
