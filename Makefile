@@ -26,7 +26,9 @@ endif
 # pkg-config answers are looked up once, on first use (after scripts/deps.sh).
 memo = $(eval $1 := $(shell $2))$($1)
 PKG_CFLAGS = $(call memo,PKG_CFLAGS,pkg-config --cflags libzmq libcjson cairo check)
-PKG_LIBS   = $(call memo,PKG_LIBS,pkg-config --libs libzmq libcjson cairo)
+ZMQ_LIBS   = $(call memo,ZMQ_LIBS,pkg-config --libs libzmq)
+CJSON_LIBS = $(call memo,CJSON_LIBS,pkg-config --libs libcjson)
+CAIRO_LIBS = $(call memo,CAIRO_LIBS,pkg-config --libs cairo)
 CHECK_LIBS = $(call memo,CHECK_LIBS,pkg-config --libs check)
 
 CPPFLAGS := -Iserver/core -Iserver -Iproto -Iclient -I/usr/include/suitesparse \
@@ -38,7 +40,10 @@ CFLAGS_ALL = -std=c11 $(OPT) $(WARN) -fPIC -pthread -MMD -MP $(PKG_CFLAGS) $(HYP
 LA_LIBS := -Wl,--no-as-needed -lopenblas -Wl,--as-needed -lumfpack -lamd -lsuitesparseconfig
 # Debian's libcgns-dev ships no pkg-config file.
 CGNS_LIBS := -lcgns
-LDLIBS_ALL = $(PKG_LIBS) $(CGNS_LIBS) -lz $(PETSC_LIBS) $(HYPRE_LIBS) $(LA_LIBS) -lm -pthread $(LDFLAGS)
+# What each library needs from the system, beyond the libraries below it.
+CORE_NEEDS  = $(CGNS_LIBS) -lz $(PETSC_LIBS) $(HYPRE_LIBS) $(LA_LIBS) -lm -pthread
+PROTO_NEEDS = $(ZMQ_LIBS) $(CJSON_LIBS)
+PLOT_NEEDS  = $(CAIRO_LIBS)
 
 # Krylov-AMG inside Newton (hypre's GMRES + BoomerAMG, esg_linsolve_hypre.c):
 # on by default (Debian's libhypre-dev, OpenMPI with it; scripts/deps.sh
@@ -67,7 +72,8 @@ CORE_SRC   := $(filter-out $(if $(filter 1,$(HYPRE)),,server/core/esg_linsolve_h
                 $(wildcard server/core/*.c))
 PROTO_SRC  := $(wildcard proto/*.c)
 SERVER_SRC := $(filter-out server/esgd_main.c,$(wildcard server/*.c))
-CLIENT_SRC := $(wildcard client/lib/*.c)
+PLOT_SRC   := client/lib/esg_plot.c client/lib/esg_plot_cli.c
+CLIENT_SRC := $(filter-out $(PLOT_SRC),$(wildcard client/lib/*.c))
 TEST_SRC   := $(wildcard tests/test_*.c)
 # Python suites (Debian's /usr/bin/python3, run from the top directory).
 PY_TESTS   := $(wildcard client/python/tests/test_*.py tests/test_*.py)
@@ -75,14 +81,25 @@ BENCH_SRC  := $(wildcard bench/bench_*.c)
 
 obj = $(patsubst %.c,$(BUILD)/%.o,$1)
 
+# The layers, as the link lines enforce them (a program links the libraries
+# it uses and what they need, nothing else; Check only in tests):
+#   core    server/core: numerics, grid writers and readers, files. No sockets, no JSON
+#   proto   the JSON, case, report and RPC codecs: core, cJSON, ZeroMQ
+#   plot    the pictures (cairo; client/lib/esg_plot*.c): core
+#   server  the daemon's modules: proto, plot, core; never the client library
+#   client  libesgclient (connect, call, serve evals, case files): proto, core
 LIBCORE   := $(LIB)/libesgcore.a
 LIBPROTO  := $(LIB)/libesgproto.a
+LIBPLOT   := $(LIB)/libesgplot.a
 LIBSERVER := $(LIB)/libesgserver.a
 LIBCLIENT := $(LIB)/libesgclient.a
-LIBS_ALL  := $(LIBSERVER) $(LIBCLIENT) $(LIBPROTO) $(LIBCORE)
+LIBS_ALL  := $(LIBSERVER) $(LIBCLIENT) $(LIBPLOT) $(LIBPROTO) $(LIBCORE)
+ESGD_LIBS   := $(LIBSERVER) $(LIBPLOT) $(LIBPROTO) $(LIBCORE)
+ESG_LIBS    := $(LIBCLIENT) $(LIBPLOT) $(LIBPROTO) $(LIBCORE)
+ENGINE_LIBS := $(LIBCLIENT) $(LIBPROTO) $(LIBCORE)
 ESG_VERSION  := $(shell sed -n 's/^.define ESG_VERSION "\(.*\)"/\1/p' proto/esg_rpc.h)
 SOMAJOR      := $(firstword $(subst ., ,$(ESG_VERSION)))
-SHARED_NAMES := esgcore esgproto esgclient
+SHARED_NAMES := esgcore esgproto esgplot esgclient
 SHLIBS       := $(foreach n,$(SHARED_NAMES),$(LIB)/lib$(n).so.$(ESG_VERSION))
 
 PROGRAMS := $(if $(wildcard server/esgd_main.c),$(BIN)/esgd) $(if $(wildcard client/esg.c),$(BIN)/esg) \
@@ -115,17 +132,21 @@ $(BUILD)/%.o: %.c $(FLAGS_STAMP) | $(DEPS_STAMP)
 
 $(LIBCORE): $(call obj,$(CORE_SRC))
 $(LIBPROTO): $(call obj,$(PROTO_SRC))
+$(LIBPLOT): $(call obj,$(PLOT_SRC))
 $(LIBSERVER): $(call obj,$(SERVER_SRC))
 $(LIBCLIENT): $(call obj,$(CLIENT_SRC))
+# An archive also depends on the Makefile: a member moved to another library
+# leaves no stale copy behind.
+$(LIBCORE) $(LIBPROTO) $(LIBPLOT) $(LIBSERVER) $(LIBCLIENT): Makefile
 $(LIB)/%.a:
 	@mkdir -p $(@D)
 	rm -f $@
-	ar rcs $@ $^
+	ar rcs $@ $(filter %.o,$^)
 
 # Shared libraries beside the static ones: libesgX.so.VERSION with the soname
 # libesgX.so.MAJOR, and the two links. Each names the libraries it uses
 # (-Wl,--no-undefined: none is missing).
-SH_EXTERN = $(PKG_LIBS) $(CGNS_LIBS) -lz $(PETSC_LIBS) $(HYPRE_LIBS) $(LA_LIBS) -lm -pthread
+SH_EXTERN = $(PROTO_NEEDS) $(PLOT_NEEDS) $(CORE_NEEDS)
 soname = $(firstword $(subst .so., ,$(notdir $1))).so.$(SOMAJOR)
 define shlib
 	@mkdir -p $(@D)
@@ -138,19 +159,23 @@ $(LIB)/libesgcore.so.%: $(call obj,$(CORE_SRC))
 	$(call shlib,)
 $(LIB)/libesgproto.so.%: $(call obj,$(PROTO_SRC)) $(LIB)/libesgcore.so.%
 	$(call shlib,-lesgcore)
+$(LIB)/libesgplot.so.%: $(call obj,$(PLOT_SRC)) $(LIB)/libesgcore.so.%
+	$(call shlib,-lesgcore)
 $(LIB)/libesgclient.so.%: $(call obj,$(CLIENT_SRC)) $(LIB)/libesgproto.so.% $(LIB)/libesgcore.so.%
 	$(call shlib,-lesgproto -lesgcore)
 
+# $(call link,LIBRARIES,SYSTEM LIBRARIES): the objects among the
+# prerequisites, then exactly these.
 define link
 	@mkdir -p $(@D)
-	$(CC) $(CFLAGS_ALL) -o $@ $(filter %.o,$^) $(LIBS_ALL) $(CHECK_LIBS) $(LDLIBS_ALL)
+	$(CC) $(CFLAGS_ALL) -o $@ $(filter %.o,$^) $1 $2 $(LDFLAGS)
 endef
-$(BIN)/esgd: $(call obj,server/esgd_main.c) $(LIBS_ALL)
-	$(link)
-$(BIN)/esg: $(call obj,client/esg.c) $(LIBS_ALL)
-	$(link)
-$(BIN)/esg-engine: $(call obj,client/esg_engine.c) $(LIBS_ALL)
-	$(link)
+$(BIN)/esgd: $(call obj,server/esgd_main.c) $(ESGD_LIBS)
+	$(call link,$(ESGD_LIBS),$(PROTO_NEEDS) $(PLOT_NEEDS) $(CORE_NEEDS))
+$(BIN)/esg: $(call obj,client/esg.c) $(ESG_LIBS)
+	$(call link,$(ESG_LIBS),$(PROTO_NEEDS) $(PLOT_NEEDS) $(CORE_NEEDS))
+$(BIN)/esg-engine: $(call obj,client/esg_engine.c) $(ENGINE_LIBS)
+	$(call link,$(ENGINE_LIBS),$(PROTO_NEEDS) $(CORE_NEEDS))
 # bin/esg-occt (cad/): the OpenCASCADE engine. Its one C++ file is the
 # boundary (cad/occt_model.h); the OCCT headers are -isystem (not -Wextra
 # clean), and only the toolkits it uses are linked.
@@ -166,13 +191,17 @@ $(BUILD)/cad/%.o: cad/%.cpp | $(DEPS_STAMP)
 	@mkdir -p $(@D)
 	$(CXX) -Icad $(CXXFLAGS_ALL) -c $< -o $@
 $(BUILD)/cad/%.o: CPPFLAGS += -Icad
-$(BIN)/esg-occt: $(CAD_C_OBJ) $(CAD_CXX_OBJ) $(LIBS_ALL)
+$(BIN)/esg-occt: $(CAD_C_OBJ) $(CAD_CXX_OBJ) $(ENGINE_LIBS)
 	@mkdir -p $(@D)
-	$(CXX) $(CXXFLAGS_ALL) -o $@ $(CAD_C_OBJ) $(CAD_CXX_OBJ) $(LIBS_ALL) $(LDLIBS_ALL) $(OCCT_LIBS)
+	$(CXX) $(CXXFLAGS_ALL) -o $@ $(CAD_C_OBJ) $(CAD_CXX_OBJ) $(ENGINE_LIBS) $(PROTO_NEEDS) \
+	    $(CORE_NEEDS) $(OCCT_LIBS) $(LDFLAGS)
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(LIBS_ALL)
-	$(link)
-$(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIBS_ALL)
-	$(link)
+	$(call link,$(LIBS_ALL),$(CHECK_LIBS) $(PROTO_NEEDS) $(PLOT_NEEDS) $(CORE_NEEDS))
+# The benchmarks use the core; bench_rpc the client library too.
+$(BUILD)/bench/bench_rpc: $(BUILD)/bench/bench_rpc.o $(ENGINE_LIBS)
+	$(call link,$(ENGINE_LIBS),$(PROTO_NEEDS) $(CORE_NEEDS))
+$(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIBCORE)
+	$(call link,$(LIBCORE),$(CORE_NEEDS))
 
 # Every test binary runs from the top directory with ESG_BIN pointing at the
 # programs under test; the run fails if any test fails.
@@ -220,12 +249,12 @@ demo: $(PROGRAMS)
 # share/doc/esg. Checked by scripts/check-install.sh (part of `make test`).
 INSTALL_HDRS = $(filter-out %_impl.h,$(wildcard client/lib/*.h proto/*.h server/core/*.h))
 IDIR = $(DESTDIR)$(PREFIX)
-install: $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(BIN)/esg-occt $(LIBCLIENT) $(LIBPROTO) $(LIBCORE) \
-         $(SHLIBS)
+install: $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(BIN)/esg-occt $(LIBCLIENT) $(LIBPLOT) \
+         $(LIBPROTO) $(LIBCORE) $(SHLIBS)
 	install -d $(IDIR)/bin $(IDIR)/lib/pkgconfig $(IDIR)/include/esg $(IDIR)/share/man/man1 \
 	    $(IDIR)/share/doc/esg/examples
 	install -m 755 $(BIN)/esgd $(BIN)/esg $(BIN)/esg-engine $(BIN)/esg-occt $(IDIR)/bin/
-	install -m 644 $(LIBCLIENT) $(LIBPROTO) $(LIBCORE) $(IDIR)/lib/
+	install -m 644 $(LIBCLIENT) $(LIBPLOT) $(LIBPROTO) $(LIBCORE) $(IDIR)/lib/
 	install -m 755 $(SHLIBS) $(IDIR)/lib/
 	for n in $(SHARED_NAMES); do \
 	    ln -sf lib$$n.so.$(ESG_VERSION) $(IDIR)/lib/lib$$n.so.$(SOMAJOR) && \

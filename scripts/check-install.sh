@@ -43,7 +43,8 @@ fi
 
 missing=""
 for f in bin/esgd bin/esg bin/esg-engine bin/esg-occt lib/libesgclient.a lib/libesgproto.a \
-         lib/libesgcore.a lib/libesgclient.so lib/libesgproto.so lib/libesgcore.so \
+         lib/libesgcore.a lib/libesgplot.a lib/libesgclient.so lib/libesgproto.so lib/libesgcore.so \
+         lib/libesgplot.so \
          include/esg/esg_client.h include/esg/esg_plot.h include/esg/esg_error.h \
          include/esg/esg_rpc.h lib/pkgconfig/esgclient.pc share/man/man1/esgd.1 \
          share/man/man1/esg.1 share/man/man1/esg-engine.1 share/doc/esg/esgd.service \
@@ -185,8 +186,8 @@ else
 fi
 # shellcheck disable=SC2046
 if ${CC:-cc} -std=c11 -Wall -Werror -o "$tmp/hello-static" "$tmp/hello.c" \
-       $(pkg-config --cflags esgclient) "$prefix/lib/libesgclient.a" "$prefix/lib/libesgproto.a" \
-       "$prefix/lib/libesgcore.a" $(sed -n 's/^Libs.private: //p' "$prefix/lib/pkgconfig/esgclient.pc") \
+       $(pkg-config --cflags esgclient) "$prefix/lib/libesgclient.a" "$prefix/lib/libesgplot.a" \
+       "$prefix/lib/libesgproto.a" "$prefix/lib/libesgcore.a" $(sed -n 's/^Libs.private: //p' "$prefix/lib/pkgconfig/esgclient.pc") \
        $(pkg-config --libs libzmq libcjson cairo) > "$log" 2>&1; then
     ok "and statically with the archives and Libs.private"
 else
