@@ -368,6 +368,18 @@ static const char *get_name_opt(call_t *c, const char *key, int required)
 
 static const char *get_name(call_t *c, const char *key) { return get_name_opt(c, key, 1); }
 
+/* The "name" of a definition object, named `field` in faults (the one name
+   rule); NULL with the fault set. */
+static const char *def_name(call_t *c, const cJSON *obj, const char *field)
+{
+    const cJSON *nm = cJSON_GetObjectItemCaseSensitive(obj, "name");
+    if (!cJSON_IsString(nm)) {
+        fault(c, ESG_RPC_INVALID_PARAMS, "%s must be a string", field);
+        return NULL;
+    }
+    return check_name(c, nm->valuestring, field) ? NULL : nm->valuestring;
+}
+
 static int get_bool(call_t *c, const char *key, int dflt, int *out)
 {
     const cJSON *x = cJSON_GetObjectItemCaseSensitive(c->params, key);
@@ -715,12 +727,9 @@ static int h_surface_define(call_t *c)
     const cJSON *obj = get_object(c, "surface");
     if (!obj)
         return c->fault.code;
-    const cJSON *nm = cJSON_GetObjectItemCaseSensitive(obj, "name");
-    if (!cJSON_IsString(nm))
-        return fault(c, ESG_RPC_INVALID_PARAMS, "params.surface.name must be a string");
-    if (check_name(c, nm->valuestring, "params.surface.name"))
+    const char *name = def_name(c, obj, "params.surface.name");
+    if (!name)
         return c->fault.code;
-    const char *name = nm->valuestring;
     const cJSON *kd = cJSON_GetObjectItemCaseSensitive(obj, "kind");
     const char *kind = cJSON_IsString(kd) ? kd->valuestring : NULL;
     if (!kind)
@@ -937,18 +946,16 @@ static int h_patch_define(call_t *c)
     const cJSON *obj = get_object(c, "patch");
     if (!obj)
         return c->fault.code;
-    const cJSON *nm = cJSON_GetObjectItemCaseSensitive(obj, "name");
-    if (!cJSON_IsString(nm))
-        return fault(c, ESG_RPC_INVALID_PARAMS, "params.patch.name must be a string");
-    if (check_name(c, nm->valuestring, "params.patch.name"))
+    const char *pname = def_name(c, obj, "params.patch.name");
+    if (!pname)
         return c->fault.code;
-    if (esg_session_find_patch(c->sess, nm->valuestring) >= 0)
-        return fault(c, ESG_RPC_EXISTS, "patch '%s' already exists", nm->valuestring);
+    if (esg_session_find_patch(c->sess, pname) >= 0)
+        return fault(c, ESG_RPC_EXISTS, "patch '%s' already exists", pname);
     esg_patch_obj_t o = {0};
     int rc = decode_patch(c, obj, 0, &o.patch);
     if (rc)
         return rc;
-    snprintf(o.name, sizeof o.name, "%s", nm->valuestring);
+    snprintf(o.name, sizeof o.name, "%s", pname);
     o.def = cJSON_Duplicate(obj, 1);
     if (!o.def || esg_session_add_patch(c->sess, &o)) {
         esg_patch_destroy(&o.patch);
