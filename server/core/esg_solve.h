@@ -195,7 +195,7 @@ esg_status esg_system_coupled_apply(esg_system_t *self, const double *z, double 
    the mean cell size; the max over rows) of a residual vector. */
 double esg_system_scaled_norm(const esg_system_t *self, const double *R);
 
-/* Convergence test: ESG_OK when residual < tol. Separate, GSL style. */
+/* Convergence test: 1 when residual < tol, else 0. Separate, GSL style. */
 int esg_test_residual(double residual, double tol);
 
 /* Driver: TFI must already be done. Solves in place (the patches hold the
