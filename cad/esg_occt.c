@@ -28,6 +28,23 @@
 
 static volatile sig_atomic_t stop_signal;
 
+/* LeakSanitizer (the SAN=1 build) reads this: OpenCASCADE's toolkits keep
+   allocations (its memory manager's pools, the STEP/IGES readers' static
+   editors and protocols) for the life of the process; they are not ours.
+   Memory ESG allocates itself is still checked. Unused otherwise. */
+const char *__lsan_default_suppressions(void);
+const char *__lsan_default_suppressions(void)
+{
+    return "leak:libTKernel.so\nleak:libTKXSBase.so\nleak:libTKSTEP\nleak:libTKIGES.so\n"
+           "leak:libTKShHealing.so\nleak:libTKBRep.so\nleak:libTKTopAlgo.so\n";
+}
+
+const char *__lsan_default_options(void);
+const char *__lsan_default_options(void)
+{
+    return "print_suppressions=0";
+}
+
 static void on_signal(int sig)
 {
     stop_signal = sig;
