@@ -13,7 +13,7 @@ mkdir -p "$OUT/obj" "$OUT/corpus"
 # default build has them: HYPRE if installed, never PETSc), so that this
 # builds wherever `make` does.
 VARS=$(make -s --no-print-directory -f Makefile -f - esg-print-vars <<'MK'
-esg-print-vars: ; @echo "$(CPPFLAGS) $(HYPRE_CPPFLAGS) $(PKG_CFLAGS)|$(PKG_LIBS) $(CGNS_LIBS) $(HYPRE_LIBS) $(LA_LIBS)|$(CORE_SRC) $(PROTO_SRC) $(SERVER_SRC) $(CLIENT_SRC)"
+esg-print-vars: ; @echo "$(CPPFLAGS) $(HYPRE_CPPFLAGS) $(PKG_CFLAGS)|$(LDLIBS_ALL)|$(CORE_SRC) $(PROTO_SRC) $(SERVER_SRC) $(CLIENT_SRC)"
 MK
 )
 CPP=${VARS%%|*}
@@ -23,9 +23,12 @@ SRCS=${REST#*|}
 CFLAGS="-std=c11 -O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined \
   -fno-sanitize-recover=all -pthread $CPP $(pkg-config --cflags libzmq libcjson)"
 OBJS=""
+# An object is rebuilt when its source or any header is newer (a struct that
+# changed size under stale objects reads as a stack overflow).
+NEWEST_H=$(ls -t $(find server proto client tests -name '*.h') | head -1)
 for s in $SRCS tests/fuzz/fuzz_rpc.c; do
     o="$OUT/obj/$(echo "$s" | tr / _).o"
-    if [ ! -f "$o" ] || [ "$s" -nt "$o" ] || [ tests/fuzz_harness.h -nt "$o" ]; then
+    if [ ! -f "$o" ] || [ "$s" -nt "$o" ] || [ "$NEWEST_H" -nt "$o" ]; then
         $CC $CFLAGS -c "$s" -o "$o"
     fi
     OBJS="$OBJS $o"

@@ -1656,7 +1656,18 @@ END_TEST
    they are dropped on arrival. */
 START_TEST(replies_before_hello_not_held)
 {
+    /* Under ASan the daemon's freed memory would sit in the quarantine and
+       count in its RSS: none for this daemon (ignored without ASan). */
+    const char *asan = getenv("ASAN_OPTIONS");
+    char *saved = asan ? strdup(asan) : NULL, opts[1024];
+    snprintf(opts, sizeof opts, "%s%squarantine_size_mb=0", asan ? asan : "", asan ? ":" : "");
+    setenv("ASAN_OPTIONS", opts, 1);
     start_daemon(NULL);
+    if (saved)
+        setenv("ASAN_OPTIONS", saved, 1);
+    else
+        unsetenv("ASAN_OPTIONS");
+    free(saved);
     long before = rss_kb(daemon_pid);
     void *ctx = zmq_ctx_new();
     void *d = zmq_socket(ctx, ZMQ_DEALER);
