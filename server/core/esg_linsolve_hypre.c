@@ -32,6 +32,7 @@
    the same inverse to those rows of its input: M^-1 = V(E B^-1 A) E B^-1
    W^-1, GMRES still on W A. */
 #include "esg_csr.h"
+#include "esg_pblock.h"
 #include "esg_linsolve_impl.h"
 #include "esg_mem.h"
 
@@ -128,13 +129,9 @@ typedef struct {
     double *work;            /* [n] scaled right-hand side                  */
     const double *w;         /* [n] borrowed row weights, or NULL           */
     int max_its;             /* GMRES iteration limit                       */
-    const size_t *blk;       /* [2 nblk] borrowed point blocks: rows and    */
-    size_t nblk;             /* columns a, a+1, b, b+1 (esg_lin_set_blocks)  */
-    long *xrc;               /* [2 nx] extra pattern entries (row, col): the */
-    size_t nx;               /* rows of a block share their column union     */
-    unsigned char *bon;      /* [nblk] block has its union pattern           */
-    unsigned char *bact;     /* [nblk] and an inverse for the current matrix */
-    double *binv;            /* [16 nblk] those inverses, row-major          */
+    const size_t *blk;       /* [2 nblk] borrowed point blocks (set_blocks)  */
+    size_t nblk;
+    esg_pblock_t B;          /* the blocks on the pattern (esg_pblock.h)     */
     HYPRE_IJMatrix A, WA;    /* E A (AMG); W A (GMRES), or NULL: E A        */
     HYPRE_IJVector b, x, t;  /* t: the preconditioner's scaled input        */
     HYPRE_Solver amg, gmres;
@@ -198,92 +195,8 @@ static void hyp_free(void *state)
     free(H->rs);
     free(H->ew);
     free(H->work);
-    free(H->xrc);
-    free(H->bon);
-    free(H->bact);
-    free(H->binv);
+    esg_pblock_free(&H->B);
     free(H);
-}
-
-/* Row `a` (0..3) of point block g: a, a+1, b, b+1 for the pair (a, b);
-   the block's columns are the same indices. */
-static long block_row(const hyp_t *H, size_t g, int a)
-{
-    return (long)H->blk[2 * g + (size_t)(a >> 1)] + (a & 1);
-}
-
-enum { BLOCK_COLS = 48 };   /* most columns the four rows of a block may have */
-
-/* The extra pattern entries that give every row of a point block the union
-   of the four rows' columns (so that the block's inverse can multiply the
-   rows in place); blocks that overlap, leave the matrix or touch more than
-   BLOCK_COLS columns are left as they are (bon 0). */
-static esg_status block_pattern(hyp_t *H, const esg_triplets_t *T)
-{
-    const long n = H->n;
-    const size_t nb = H->nblk;
-    H->nx = 0;
-    if (!nb)
-        return ESG_OK;
-    int32_t *rg = malloc((size_t)n * sizeof *rg);   /* row -> block, or -1 */
-    long *uc = malloc(nb * BLOCK_COLS * sizeof *uc);
-    int *nu = calloc(nb, sizeof *nu);
-    H->bon = calloc(nb, 1);
-    H->bact = calloc(nb, 1);
-    H->binv = malloc(16 * nb * sizeof *H->binv);
-    esg_status st = ESG_ENOMEM;
-    if (!rg || !uc || !nu || !H->bon || !H->bact || !H->binv)
-        goto done;
-    for (long r = 0; r < n; r++)
-        rg[r] = -1;
-    for (size_t g = 0; g < nb; g++) {
-        int ok = nb < INT32_MAX;
-        for (int a = 0; a < 4 && ok; a++) {
-            long r = block_row(H, g, a);
-            ok = r >= 0 && r < n && rg[r] < 0;
-        }
-        for (int a = 0; a < 4 && ok; a++)
-            rg[block_row(H, g, a)] = (int32_t)g;
-        H->bon[g] = (unsigned char)ok;
-    }
-    /* the union of each block's columns: its own four first, then the rest */
-    for (size_t g = 0; g < nb; g++)
-        for (int b = 0; b < 4 && H->bon[g]; b++)
-            uc[g * BLOCK_COLS + (size_t)nu[g]++] = block_row(H, g, b);
-    for (size_t k = 0; k < T->nz; k++) {
-        int32_t g = rg[T->row[k]];
-        if (g < 0 || !H->bon[g])
-            continue;
-        long c = T->col[k], *u = uc + (size_t)g * BLOCK_COLS;
-        int i = 0;
-        while (i < nu[g] && u[i] != c)
-            i++;
-        if (i < nu[g])
-            continue;
-        if (nu[g] == BLOCK_COLS)
-            H->bon[g] = 0;
-        else
-            u[nu[g]++] = c;
-    }
-    size_t nx = 0;
-    for (size_t g = 0; g < nb; g++)
-        if (H->bon[g])
-            nx += 4 * (size_t)nu[g];
-    if (!(H->xrc = malloc((2 * nx + 1) * sizeof *H->xrc)))
-        goto done;
-    for (size_t g = 0; g < nb; g++)
-        for (int a = 0; a < 4 && H->bon[g]; a++)
-            for (int i = 0; i < nu[g]; i++) {
-                H->xrc[2 * H->nx] = block_row(H, g, a);
-                H->xrc[2 * H->nx + 1] = uc[g * BLOCK_COLS + (size_t)i];
-                H->nx++;
-            }
-    st = ESG_OK;
-done:
-    free(rg);
-    free(uc);
-    free(nu);
-    return st;
 }
 
 /* The CSR pattern (esg_csr.h) of the triplets, every diagonal and the
@@ -291,9 +204,9 @@ done:
 static esg_status build_pattern(hyp_t *H, const esg_triplets_t *T, esg_error_t *err)
 {
     const long n = H->n;
-    if (block_pattern(H, T) != ESG_OK)
+    if (esg_pblock_pattern(&H->B, H->blk, H->nblk, T, 0, n) != ESG_OK)
         return esg_error_set(err, ESG_ENOMEM, "solve: out of memory for the matrix");
-    esg_status st = esg_csr_build(&H->C, T, n, 0, n, H->xrc, H->nx, err);
+    esg_status st = esg_csr_build(&H->C, T, n, 0, n, H->B.xrc, H->B.nx, err);
     if (st != ESG_OK)
         return st;
     H->ncols = malloc((size_t)n * sizeof *H->ncols);
@@ -307,11 +220,7 @@ static esg_status build_pattern(hyp_t *H, const esg_triplets_t *T, esg_error_t *
         H->ncols[r] = H->C.rowptr[r + 1] - H->C.rowptr[r];
         H->rows[r] = (HYPRE_BigInt)r;
     }
-    /* a block's four rows now have the same columns */
-    for (size_t g = 0; g < H->nblk; g++)
-        for (int a = 1; a < 4 && H->bon[g]; a++)
-            if (H->ncols[block_row(H, g, a)] != H->ncols[block_row(H, g, 0)])
-                H->bon[g] = 0;
+    esg_pblock_check(&H->B, &H->C);   /* a block's four rows now have one pattern */
     return ESG_OK;
 }
 
@@ -367,116 +276,6 @@ static esg_status make_matrix(const hyp_t *H, HYPRE_IJMatrix *A, const double *v
     return bad ? ESG_EINVAL : ESG_OK;
 }
 
-/* In place, A^-1 of a 4x4 row-major matrix by Gauss-Jordan elimination
-   with partial pivoting; 0 when a pivot is below 1e-13 of the largest
-   entry (numerically singular). */
-static int invert4(double A[16])
-{
-    double M[4][8], big = 0;
-    for (int i = 0; i < 4; i++)
-        for (int j = 0; j < 4; j++) {
-            M[i][j] = A[4 * i + j];
-            M[i][4 + j] = i == j;
-            big = fmax(big, fabs(M[i][j]));
-        }
-    if (!(big > 0) || !isfinite(big))
-        return 0;
-    for (int c = 0; c < 4; c++) {
-        int p = c;
-        for (int i = c + 1; i < 4; i++)
-            if (fabs(M[i][c]) > fabs(M[p][c]))
-                p = i;
-        if (fabs(M[p][c]) < 1e-13 * big)
-            return 0;
-        for (int j = 0; j < 8; j++) {
-            double t = M[c][j];
-            M[c][j] = M[p][j];
-            M[p][j] = t;
-        }
-        const double d = 1.0 / M[c][c];
-        for (int j = 0; j < 8; j++)
-            M[c][j] *= d;
-        for (int i = 0; i < 4; i++)
-            if (i != c && M[i][c] != 0) {
-                const double f = M[i][c];
-                for (int j = 0; j < 8; j++)
-                    M[i][j] -= f * M[c][j];
-            }
-    }
-    for (int i = 0; i < 4; i++)
-        for (int j = 0; j < 4; j++)
-            A[4 * i + j] = M[i][4 + j];
-    return 1;
-}
-
-/* The point blocks of the preconditioner's matrix: each block's four rows
-   multiplied by the inverse of the block (its entries in its own four
-   columns), so that those rows have the identity there and BoomerAMG sees
-   a usable diagonal (the coincidence rows of an intersection node have
-   none). The same inverse multiplies those rows of every residual the
-   preconditioner gets (precond_solve). */
-static void invert_blocks(hyp_t *H)
-{
-    for (size_t g = 0; g < H->nblk; g++) {
-        H->bact[g] = 0;
-        if (!H->bon[g])
-            continue;
-        HYPRE_Int s[4], m = H->ncols[block_row(H, g, 0)], pos[4];
-        for (int a = 0; a < 4; a++)
-            s[a] = H->C.rowptr[block_row(H, g, a)];
-        int found = 1;
-        for (int b = 0; b < 4 && found; b++) {   /* the block's columns in the rows */
-            const HYPRE_BigInt c = (HYPRE_BigInt)block_row(H, g, b);
-            HYPRE_Int lo = 0, hi = m - 1;
-            while (lo < hi) {
-                HYPRE_Int mid = (lo + hi) / 2;
-                if (H->C.colind[s[0] + mid] < c)
-                    lo = mid + 1;
-                else
-                    hi = mid;
-            }
-            pos[b] = lo;
-            found = m > 0 && H->C.colind[s[0] + lo] == c;
-        }
-        double *Bi = H->binv + 16 * g;
-        for (int a = 0; a < 4 && found; a++)
-            for (int b = 0; b < 4; b++)
-                Bi[4 * a + b] = H->val[s[a] + pos[b]];
-        if (!found || !invert4(Bi))
-            continue;
-        for (HYPRE_Int u = 0; u < m; u++) {
-            double o[4];
-            for (int a = 0; a < 4; a++)
-                o[a] = H->val[s[a] + u];
-            for (int a = 0; a < 4; a++)
-                H->val[s[a] + u] = Bi[4 * a] * o[0] + Bi[4 * a + 1] * o[1] +
-                                   Bi[4 * a + 2] * o[2] + Bi[4 * a + 3] * o[3];
-        }
-        H->bact[g] = 1;
-    }
-}
-
-/* y[rows of g] = E B_g^-1 (x[rows of g] ./ d[rows of g]) for every active
-   block (d = W, or NULL for 1): what the preconditioner's matrix did to
-   those rows, done to a vector. */
-static void blocks_apply(const hyp_t *H, const double *x, const double *d, double *y)
-{
-    for (size_t g = 0; g < H->nblk; g++) {
-        if (!H->bact[g])
-            continue;
-        const double *Bi = H->binv + 16 * g;
-        long r[4];
-        double o[4];
-        for (int a = 0; a < 4; a++) {
-            r[a] = block_row(H, g, a);
-            o[a] = d ? x[r[a]] / d[r[a]] : x[r[a]];
-        }
-        for (int a = 0; a < 4; a++)
-            y[r[a]] = H->rs[r[a]] * (Bi[4 * a] * o[0] + Bi[4 * a + 1] * o[1] +
-                                     Bi[4 * a + 2] * o[2] + Bi[4 * a + 3] * o[3]);
-    }
-}
-
 /* GMRES' preconditioner for W A: z = V-cycle(E A) applied to E W^-1 r.
    BoomerAMG is set up beforehand on E A, so the setup hook does nothing. */
 static HYPRE_Int precond_setup(HYPRE_Solver s, HYPRE_ParCSRMatrix A, HYPRE_ParVector r,
@@ -500,7 +299,7 @@ static HYPRE_Int precond_solve(HYPRE_Solver s, HYPRE_ParCSRMatrix A, HYPRE_ParVe
     for (long i = 0; i < H->n; i++)
         tv[i] = rv[i] * H->ew[i];   /* t = E W^-1 r */
     if (H->w)
-        blocks_apply(H, rv, H->w, tv);   /* their rows: E B^-1 W^-1 r */
+        esg_pblock_apply(&H->B, rv, H->w, H->rs, tv);   /* their rows: E B^-1 W^-1 r */
     HYPRE_ParVectorSetConstantValues(z, 0.0);
     return HYPRE_BoomerAMGSolve(H->amg, pA, pt, z);
 }
@@ -546,7 +345,7 @@ static esg_status setup_locked(hyp_t *H, const esg_triplets_t *T, double *t_sym,
         HYPRE_ClearAllErrors();
         return esg_error_set(err, ESG_EINVAL, "solve: hypre could not assemble the matrix");
     }
-    invert_blocks(H);
+    esg_pblock_invert(&H->B, &H->C, H->val);
     for (long r = 0; r < n; r++) {
         double m = 0;
         for (HYPRE_Int s = H->C.rowptr[r]; s < H->C.rowptr[r + 1]; s++)
@@ -634,7 +433,7 @@ static esg_status solve_locked(hyp_t *H, double *x, const double *b, double rtol
     for (long r = 0; r < n; r++)
         H->work[r] = b[r] * (H->w ? H->w[r] : H->rs[r]);   /* W b (E b without weights) */
     if (!H->w)
-        blocks_apply(H, b, NULL, H->work);   /* GMRES runs on the AMG matrix then */
+        esg_pblock_apply(&H->B, b, NULL, H->rs, H->work);   /* GMRES runs on the AMG matrix then */
     HYPRE_ParCSRMatrix pA;
     HYPRE_ParVector pb, px;
     HYPRE_IJVectorSetValues(H->b, (HYPRE_Int)n, H->rows, H->work);
