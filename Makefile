@@ -234,11 +234,13 @@ bench-cad: $(PROGRAMS)
 
 # The PETSc rows of the scaling table (bench/bench_petsc.sh): the PETSc build
 # as for test-petsc, mpirun -n 1 and -n 2, beside the release esgd's direct
-# and Krylov paths (not rebuilt here). make bench-petsc [MAXN=1025] [BENCH_PATHS=a,b].
+# and Krylov paths (not rebuilt here). make bench-petsc [MAXN=1025|2049] [BENCH_PATHS=a,b]
+# [BENCH_CASES=wing|saddle] [BENCH_SIZES="1025"].
 bench-petsc:
 	$(MAKE) BUILD=build/petsc OUT=build/petsc PETSC=1 all
 	ESG_BIN=$(abspath build/petsc/bin) ESG_RELEASE_BIN=$(abspath $(BIN)) \
-	    sh bench/bench_petsc.sh $(or $(MAXN),513) $(BENCH_PATHS)
+	    BENCH_SIZES="$(BENCH_SIZES)" sh bench/bench_petsc.sh $(or $(MAXN),513) \
+	    $(or $(BENCH_PATHS),direct,krylov+seq,petsc-n1,petsc-n2) $(BENCH_CASES)
 
 demo: $(PROGRAMS)
 	sh scripts/demo.sh

@@ -8,8 +8,9 @@
 #   petsc-n1    mpirun -n 1 (PETSC=1 build) --solver petsc, sequencing on;
 #   petsc-n2    mpirun -n 2, the same;
 # both with the backend's default KSP/PC (GMRES(50), right-preconditioned,
-# ASM with one block per rank, overlap 1, ILU(0); a failed PC or solve
-# switches to MUMPS LU), and side by side, measured the same way (the
+# BoomerAMG through PCHYPRE on the point-block-scaled matrix; a failed PC
+# or solve switches to MUMPS LU; each rank assembles its own rows), and
+# side by side, measured the same way (the
 # release build's `esgd run` on case files written the same way), the
 # comparison paths of bench_scale:
 #   direct      --solver direct (UMFPACK), sequencing off;
@@ -29,7 +30,8 @@
 # tree measured here (mpirun start-up, PETSc/MPI initialization, case read,
 # solve, writing the grid files), and peak RSS: the maximum RSS of each
 # esgd process, by GNU time's %M (or, without GNU time, by a python
-# wrapper's getrusage(RUSAGE_CHILDREN)), summed over the ranks (shared
+# wrapper's getrusage(RUSAGE_CHILDREN)), summed over the ranks, and the
+# largest rank's (shared
 # library pages count once per rank; mpirun and its daemons are not
 # counted); load: the 1-minute load average when that run ended (our own
 # 1 or 2 processes included: on a shared machine, a sign of contention).
@@ -39,7 +41,9 @@
 # Figures, not a test.
 #
 #   bench_petsc.sh [MAXN [PATHS [CASES]]]
-#                  MAXN: largest N, 129, 257, 513 (default) or 1025;
+#                  MAXN: largest N, 129, 257, 513 (default), 1025 or 2049;
+#                  BENCH_SIZES (environment): only these N (e.g. "1025" or
+#                  "2049"), a space list;
 #                  PATHS: a comma list of the path names above (default
 #                  direct,krylov+seq,petsc-n1,petsc-n2; the direct paths are
 #                  skipped above 513); CASES: wing, saddle or wing,saddle
@@ -55,9 +59,9 @@ MAXN=${1:-513}
 PATHS=${2:-direct,krylov+seq,petsc-n1,petsc-n2}
 CASES=${3:-wing,saddle}
 case $MAXN in
-129 | 257 | 513 | 1025) ;;
+129 | 257 | 513 | 1025 | 2049) ;;
 *)
-    echo "usage: bench_petsc.sh [129|257|513|1025 [PATHS [CASES]]]" >&2
+    echo "usage: bench_petsc.sh [129|257|513|1025|2049 [PATHS [CASES]]]" >&2
     exit 2
     ;;
 esac
@@ -94,10 +98,12 @@ if [ -x "$RELEASE_BIN/esgd" ]; then
 fi
 
 /usr/bin/python3 - "$MAXN" "$PATHS" "$PETSC_BIN" "$RELEASE_BIN" "$TMP" "$TIMEOUT" \
-    "$RSS_TOOL" "$STALE" "$CASES" <<'EOF'
+    "$RSS_TOOL" "$STALE" "$CASES" "${BENCH_SIZES:-}" <<'EOF'
 import json, math, os, shutil, subprocess, sys, time
 
-maxn, paths_arg, petsc_bin, release_bin, tmp, timeout, rss_tool, stale, cases = sys.argv[1:10]
+maxn, paths_arg, petsc_bin, release_bin, tmp, timeout, rss_tool, stale, cases, only = \
+    sys.argv[1:11]
+only = [int(x) for x in only.split()]
 cases = [w for w, c in ((1, "wing"), (0, "saddle")) if c in cases.split(",")]
 if not cases:
     sys.exit("bench_petsc: CASES must be wing, saddle or wing,saddle")
@@ -156,16 +162,17 @@ def case_file(wing, N, seq):
     return path
 
 def read_rss(prefix):
-    """Sum of the last integer line of PREFIX and PREFIX.* (kB), files found."""
+    """Sum and max of the last integer line of PREFIX and PREFIX.* (kB), files found."""
     d, base = os.path.split(prefix)
-    total, n = 0, 0
+    total, n, big = 0, 0, 0
     for fn in sorted(os.listdir(d)):
         if fn == base or fn.startswith(base + "."):
             lines = [l.strip() for l in open(os.path.join(d, fn)) if l.strip().isdigit()]
             if lines:
                 total += int(lines[-1])
+                big = max(big, int(lines[-1]))
                 n += 1
-    return total, n
+    return total, n, big
 
 serial = [0]
 def run_once(wing, N, path):
@@ -190,8 +197,8 @@ def run_once(wing, N, path):
                        stderr=subprocess.PIPE, universal_newlines=True)
     wall = time.monotonic() - t0
     s = {"ok": False, "wall": wall, "rc": p.returncode, "err": "", "load": os.getloadavg()[0]}
-    rss, nfiles = read_rss(rssf)
-    s["rss_kb"], s["rss_files"] = rss, nfiles
+    rss, nfiles, big = read_rss(rssf)
+    s["rss_kb"], s["rss_files"], s["rss_max_kb"] = rss, nfiles, big
     errlines = [l for l in p.stderr.splitlines() if l.strip()]
     if p.returncode == 124:
         s["err"] = "timed out after %d s" % timeout
@@ -232,7 +239,7 @@ print("its = Newton iterations finest+coarser; kits = Krylov iterations (finest)
       "setup = numeric factorization or PC setup")
 print("total = the solver's time (report.json); wall = the whole process tree, measured "
       "here; RSS = peak RSS of each esgd process (%s), summed over the ranks" % rss_how)
-print("petsc: %s under mpirun -n K, default KSP/PC (GMRES(50) + ASM/ILU(0), overlap 1), "
+print("petsc: %s under mpirun -n K, default KSP/PC (GMRES(50) + BoomerAMG through PCHYPRE), "
       "sequencing on; others: %s (release build), one process" % (petsc_esgd, release_esgd))
 if stale and any(not p.startswith("petsc") for p in want):
     print("note: sources newer than the release esgd (not rebuilt here): %s" % stale)
@@ -241,9 +248,9 @@ mpi = subprocess.run(["mpirun", "--version"], stdout=subprocess.PIPE,
 print("host: %d cores, load average %s at start; %s; OPENBLAS_NUM_THREADS=1; timeout %d s "
       "per run" % (os.cpu_count(), " ".join("%.2f" % x for x in os.getloadavg()),
                    mpi[0] if mpi else "mpirun ?", timeout))
-print("%-6s %-9s %-10s %6s %6s %3s | %6s %6s %6s %7s %7s | %7s %7s | %8s %5s"
+print("%-6s %-9s %-10s %6s %6s %3s | %6s %6s %6s %7s %7s | %7s %7s | %8s %8s %5s"
       % ("case", "grid", "path", "its", "kits", "fb", "eval", "assem", "symb", "setup",
-         "solve", "total", "wall", "RSS MB", "load"))
+         "solve", "total", "wall", "RSS MB", "rank max", "load"))
 sys.stdout.flush()
 
 def fit(xs, ys):
@@ -258,9 +265,11 @@ t_begin = time.monotonic()
 for wing in cases:
     cname = "wing" if wing else "saddle"
     pts = {p: [] for p in want}
-    for N in (129, 257, 513, 1025):
+    for N in (129, 257, 513, 1025, 2049):
         if N > maxn:
             break
+        if only and N not in only:
+            continue
         runs = 3 if N <= 257 else 1
         for path in want:
             if path.startswith("direct") and N > 513:
@@ -281,10 +290,11 @@ for wing in cases:
             if m.get("fb_note"):
                 note += "  (" + m["fb_note"] + ")"
             print("%-6s %s %-10s %3d+%-2d %6d %3d | %6.2f %6.2f %6.2f %7.2f %7.2f | %7.2f %7.2f "
-                  "| %8.0f %5.2f%s"
+                  "| %8.0f %8.0f %5.2f%s"
                   % (cname, grid, path, m["iters"], m["coarse"], m["kits"], m["fb"],
                      m["t_eval"], m["t_asm"], m["t_sym"], m["t_num"], m["t_solve"],
-                     m["t_total"], m["wall"], m["rss_kb"] / 1024.0, m["load"], note))
+                     m["t_total"], m["wall"], m["rss_kb"] / 1024.0, m["rss_max_kb"] / 1024.0,
+                     m["load"], note))
             sys.stdout.flush()
             pts[path].append((N, math.log(N * N), math.log(m["wall"]), math.log(m["t_total"])))
     for path in want:

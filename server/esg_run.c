@@ -23,15 +23,18 @@ static void usage(FILE *fp)
 {
     fprintf(fp,
             "usage: esgd run CASE.json --out DIR [--format binary|ascii|zlib] [--quiet]\n"
-            "                [--solver auto|direct|krylov|petsc] [-- PETSC-OPTIONS...]\n"
+            "                [--solver auto|direct|krylov|petsc] [--part-stats]\n"
+            "                [-- PETSC-OPTIONS...]\n"
             "  solves CASE.json in process and writes DIR/report.json, DIR/grid.xyz\n"
             "  (Plot3D; DIR/grid.p3d describes it), DIR/grid.vtm and its .vts files\n"
             "  (VTK XML: appended binary, text with --format ascii, compressed with\n"
             "  zlib), and DIR/grid.cgns (CGNS).\n"
             "  --solver overrides the case's solver.linear. With petsc (a PETSC=1\n"
-            "  build), run it as `mpirun -n K esgd run ...`: the linear solves are\n"
-            "  shared by the K processes, rank 0 prints and writes; the arguments\n"
-            "  after -- are PETSc's (-ksp_type, -pc_type, ...), as is PETSC_OPTIONS.\n"
+            "  build), run it as `mpirun -n K esgd run ...`: each of the K processes\n"
+            "  assembles its part of the rows and the linear solves are shared;\n"
+            "  rank 0 prints and writes; --part-stats: every process prints the\n"
+            "  sizes of its part; the arguments after -- are PETSc's (-ksp_type,\n"
+            "  -pc_type, ...), as is PETSC_OPTIONS.\n"
             "  Exit 0 when converged, 1 on a bad case or a failed solve, 2 on a\n"
             "  usage error.\n");
 }
@@ -95,6 +98,7 @@ int esg_run_main(int argc, char **argv)
     esg_p3d_format fmt = ESG_P3D_BINARY;
     esg_vtk_format vfmt = ESG_VTK_BINARY;
     int quiet = 0, solver = 0;   /* solver: 0, or 1 + the esg_linear of --solver */
+    int part_stats = 0;          /* --part-stats: each process prints its part's sizes */
     esg_linear linear = ESG_LINEAR_AUTO;
     int pargc = 1;               /* PETSc's options: argv[0] and those after -- */
     char **pargv = NULL;
@@ -109,6 +113,8 @@ int esg_run_main(int argc, char **argv)
             break;
         } else if (strcmp(a, "--quiet") == 0 || strcmp(a, "-q") == 0) {
             quiet = 1;
+        } else if (strcmp(a, "--part-stats") == 0) {
+            part_stats = 1;
         } else if (strcmp(a, "--solver") == 0) {
             static const char *const names[] = {"auto", "direct", "krylov", "petsc"};
             static const esg_linear kinds[] = {ESG_LINEAR_AUTO, ESG_LINEAR_DIRECT,
@@ -207,6 +213,11 @@ int esg_run_main(int argc, char **argv)
                     err.msg);
         goto done;
     }
+    if (part_stats)   /* every process, its own part (esg_solve_result_t part_*) */
+        fprintf(stderr,
+                PROG ": part %d of %d: %zu nodes, %zu with geometry, %zu rows, %zu triplets\n",
+                res.part_rank, res.part_size, res.part_nodes, res.part_geometry, res.part_rows,
+                res.part_triplets);
     if (st == ESG_OK && !res.converged) {
         st = ESG_ENOCONV;
         snprintf(err.msg, sizeof err.msg, "residual %.3e above solver.tol", res.residual);

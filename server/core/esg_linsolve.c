@@ -296,3 +296,28 @@ int esg_lin_fallbacks(const esg_lin_t *L)
 {
     return L && L->ops->fallbacks ? L->ops->fallbacks(L->state) : 0;
 }
+
+void esg_lin_comm(const esg_lin_t *L, int *rank, int *size)
+{
+    *rank = 0;
+    *size = 1;
+    if (L->ops->comm)
+        L->ops->comm(L->state, rank, size);
+}
+
+void esg_lin_set_rows(esg_lin_t *L, long lo, long hi)
+{
+    if (L->ops->set_rows)
+        L->ops->set_rows(L->state, lo, hi);
+}
+
+void esg_lin_allreduce(const esg_lin_t *L, double *v, int k, int max)
+{
+    if (L->ops->allreduce)
+        L->ops->allreduce(L->state, v, k, max);
+}
+
+esg_status esg_lin_allgather(const esg_lin_t *L, double *x, esg_error_t *err)
+{
+    return L->ops->allgather ? L->ops->allgather(L->state, x, err) : ESG_OK;
+}

@@ -62,13 +62,34 @@ int esg_lin_fallbacks(const esg_lin_t *self);
 /* Nonzeros of the matrix (after the first setup). */
 size_t esg_lin_nnz(const esg_lin_t *self);
 
+/* A distributed solver's processes (ESG_LINEAR_PETSC under mpirun): this
+   one's rank and their number; 0 and 1 for every other backend. */
+void esg_lin_comm(const esg_lin_t *self, int *rank, int *size);
+
+/* The rows [lo, hi) this process owns (before the first setup; every
+   process gives its range, the ranges in rank order covering 0 .. n-1;
+   default: pairs of rows split evenly). Then setup needs only the
+   triplets of these rows, solve reads only b[lo .. hi) and writes only
+   x[lo .. hi) and x at the ghost columns (those of the owned rows' entries
+   outside them), leaving the rest of x as it was. Ignored by one-process
+   backends. */
+void esg_lin_set_rows(esg_lin_t *self, long lo, long hi);
+
+/* v[0 .. k) summed (max = 0) or maximized (max = 1) over the processes,
+   the identical result on every one; nothing on one process. */
+void esg_lin_allreduce(const esg_lin_t *self, double *v, int k, int max);
+
+/* The whole x on every process, from each one's rows (esg_lin_set_rows);
+   nothing on one process. */
+esg_status esg_lin_allgather(const esg_lin_t *self, double *x, esg_error_t *err);
+
 /* The distributed backend (ESG_LINEAR_PETSC) across the processes of an
    MPI job: start MPI and PETSc once, before the first solver, with
    PETSc's options from argv (argv[0] the program; may be NULL) and the
    PETSC_OPTIONS environment variable; *rank and *size get this process's
-   place in the job. Every process must then run the identical solve (each
-   assembles the whole system, owns a range of its rows, and gets the whole
-   solution back). esg_lin_dist_end finalizes PETSc and MPI. Without it,
+   place in the job. Every process must then run the same solve (Newton
+   assembles each process's rows there, esg_lin_set_rows).
+   esg_lin_dist_end finalizes PETSc and MPI. Without it,
    a PETSc solver runs on one process (PETSc started on first use).
    ESG_EINVAL when PETSc is not built in. */
 esg_status esg_lin_dist_begin(int argc, char **argv, int *rank, int *size, esg_error_t *err);

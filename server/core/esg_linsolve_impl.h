@@ -24,6 +24,11 @@ typedef struct {
     void (*set_blocks)(void *state, const size_t *blk, size_t nblk);       /* optional */
     void (*set_max_iter)(void *state, int max_iter);                       /* optional */
     int (*fallbacks)(const void *state);                                   /* optional */
+    /* distributed backends (optional: one process otherwise) */
+    void (*comm)(const void *state, int *rank, int *size);
+    void (*set_rows)(void *state, long lo, long hi);
+    void (*allreduce)(const void *state, double *v, int k, int max);
+    esg_status (*allgather)(const void *state, double *x, esg_error_t *err);
     /* process-wide start and end of a distributed backend (optional) */
     esg_status (*begin)(int argc, char **argv, int *rank, int *size, esg_error_t *err);
     void (*end)(void);

@@ -21,15 +21,68 @@ static double now(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* Sum of squares of the scaled residual: the line-search merit. */
-static double merit(const esg_system_t *S, const double *R)
+/* Sum of squares of the scaled residual: the line-search merit (over every
+   process's rows in a distributed solve). */
+static double merit(const esg_system_t *S, const esg_lin_t *L, const double *R)
 {
-    double s = 0;
-    for (size_t r = 0; r < S->n; r++) {
-        double a = R[r] * S->rscale[r];
-        s += a * a;
-    }
+    double s = esg_system_merit(S, R);
+    esg_lin_allreduce(L, &s, 1, 0);
     return s;
+}
+
+/* The scaled residual (esg_system_scaled_norm) over every process's rows. */
+static double snorm(const esg_system_t *S, const esg_lin_t *L, const double *R)
+{
+    double m = esg_system_scaled_norm(S, R);
+    esg_lin_allreduce(L, &m, 1, 1);
+    return m;
+}
+
+/* One outcome on every process of a distributed solve: a failure on any
+   of them is a failure on all (the worst status code; the processes that
+   had none say where it happened). */
+static esg_status agree(const esg_lin_t *L, esg_status st, esg_error_t *err)
+{
+    double v = (double)st;
+    esg_lin_allreduce(L, &v, 1, 1);
+    if (v > 0 && st == ESG_OK)
+        st = esg_error_set(err, (esg_status)(int)v, "solve: failed on another process");
+    return st;
+}
+
+/* A distributed solve (the PETSc backend over its processes): this
+   process's part of the system (esg_system_partition), its rows given to
+   the solver; the part's sizes into res (finest level). */
+static esg_status distribute(esg_system_t *S, esg_lin_t *L, const esg_solve_opts_t *opt,
+                             esg_solve_result_t *res, esg_error_t *err)
+{
+    int rank, size;
+    size_t rlo, rhi;
+    esg_lin_comm(L, &rank, &size);
+    esg_status st = esg_system_partition(S, rank, size, &rlo, &rhi, err);
+    if (st != ESG_OK)
+        return st;
+    esg_lin_set_rows(L, (long)rlo, (long)rhi);
+    if (opt->seq_level == 0) {
+        res->part_rank = rank;
+        res->part_size = size;
+        res->part_rows = rhi - rlo;
+        esg_system_part_counts(S, &res->part_nodes, &res->part_geometry);
+    }
+    return ESG_OK;
+}
+
+/* The whole grid on every process again (after a distributed step, each
+   holds its rows and ghosts): x gathered, every node's geometry. */
+static esg_status regather(esg_system_t *S, const esg_lin_t *L, double *x, esg_error_t *err)
+{
+    esg_status st = esg_lin_allgather(L, x, err);
+    if (st != ESG_OK)
+        return st;
+    esg_system_eval_all(S, 1);
+    st = esg_system_set_x(S, x, err);
+    esg_system_eval_all(S, 0);
+    return agree(L, st, err);
 }
 
 static int any_auto(const esg_system_t *S)
@@ -656,6 +709,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     anderson_t aa = {0};
     coupled_t cpl = {0};
     int accel = 0;                          /* Anderson on (after an unstable update) */
+    int dist = 0;                           /* rows split over processes (PETSc) */
     size_t nctl = 0;
     esg_system_t *S = esg_system_new(patches, np, shared, nshared, opt, err);
     if (!S)
@@ -693,7 +747,20 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         goto done;
     }
     int krylov = kind == ESG_LINEAR_KRYLOV;
-    if (krylov) {
+    /* PETSc: the rows split over its processes; exact Newton and chord
+       steps as with the direct solver (each solve to 1e-12; the backend
+       falls back to LU by itself), so that the iterates are the direct
+       path's (T4 has several roots; inexact steps found another one) */
+    dist = kind == ESG_LINEAR_PETSC;
+    const int inexact = krylov;
+    if (dist && (st = distribute(S, L, opt, res, err)) != ESG_OK)
+        goto done;
+    if (dist) {
+        size_t nblk;
+        const size_t *blk = esg_system_blocks(S, &nblk);
+        esg_lin_set_blocks(L, blk, nblk);  /* intersection nodes (esg_linsolve.h) */
+    }
+    if (inexact) {
         size_t nblk;
         const size_t *blk = esg_system_blocks(S, &nblk);
         esg_lin_set_scale(L, S->rscale);   /* rtol in the merit's norm */
@@ -732,10 +799,10 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
 
     esg_triplets_t T;
     double t0 = now();
-    if ((st = esg_system_eval(S, R, NULL, err)) != ESG_OK)
+    if ((st = agree(L, esg_system_eval(S, R, NULL, err), err)) != ESG_OK)
         goto done;
     double t_res = now() - t0, t_eval = 0;
-    double resid = esg_system_scaled_norm(S, R);
+    double resid = snorm(S, L, R);
     if (opt->seq_level == 0)
         res->residual0 = resid;
     res->residual = resid;
@@ -759,13 +826,15 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         esg_iter_t info = {.iter = it + 1, .frozen = frozen && !coupled, .level = opt->seq_level};
         info.t_assemble = t_res;
         info.t_eval = t_eval;
-        info.chord = opt->chord && !krylov && have_factor && !force_factor && frozen &&
+        info.chord = opt->chord && !inexact && have_factor && !force_factor && frozen &&
                      resid < opt->chord_tol;
         if (!info.chord) {
             t0 = now();
-            if ((st = esg_system_eval(S, R, &T, err)) != ESG_OK)
+            if ((st = agree(L, esg_system_eval(S, R, &T, err), err)) != ESG_OK)
                 break;
             info.t_assemble += now() - t0;
+            if (dist && opt->seq_level == 0)
+                res->part_triplets = T.nz;
             st = esg_lin_setup(L, &T, &info.t_symbolic, &info.t_numeric, err);
             if (st == ESG_ENOCONV && krylov) {
                 krylov = 0;
@@ -787,7 +856,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         t0 = now();
         for (size_t r = 0; r < n; r++)
             rhs[r] = -R[r];
-        if (krylov) {
+        if (inexact) {
             /* Eisenstat-Walker choice 2: eta = 0.9 (|F_k| / |F_k-1|)^2, with
                the safeguard 0.9 eta_prev^2 and bounds [1e-12, 0.01] (0.5
                stagnates on examples/t5-manual, strong manual control; 0.1
@@ -797,7 +866,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
                inexact step leaves comes back amplified (T5 129^2: eta
                1e-3 stalls at 1e-6, 1e-6 takes 23 iterations, 1e-9 19 as
                the direct solver) */
-            const double m = sqrt(merit(S, R));
+            const double m = sqrt(merit(S, L, R));
             if (merit_prev > 0) {
                 double e = 0.9 * (m / merit_prev) * (m / merit_prev), sg = 0.9 * eta * eta;
                 eta = sg > 0.1 && sg > e ? sg : e;
@@ -841,7 +910,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         }
         /* backtracking on the residual (control functions held fixed); a
            chord step gets one full trial and must contract 10x */
-        const double phi0 = merit(S, R);
+        const double phi0 = merit(S, L, R);
         double lambda = 1.0;
         int accepted = 0;
         t_eval = 0;
@@ -851,7 +920,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
                 xt[r] = x[r] + lambda * dx[r];
             esg_system_clamp(S, xt);
             t0 = now();
-            esg_status est = esg_system_set_x(S, xt, err);
+            esg_status est = agree(L, esg_system_set_x(S, xt, err), err);
             t_eval += now() - t0;
             if (est == ESG_EDEGENERATE)
                 continue;               /* a trial on a singular point: shorter step */
@@ -862,7 +931,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
             if (coupled)
                 update_control(S);
             t0 = now();
-            est = esg_system_eval(S, Rt, NULL, err);
+            est = agree(L, esg_system_eval(S, Rt, NULL, err), err);
             info.t_assemble += now() - t0;
             if (est == ESG_EEVAL)
                 continue;
@@ -870,7 +939,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
                 st = est;
                 goto done;
             }
-            double phi = merit(S, Rt);
+            double phi = merit(S, L, Rt);
             if (info.chord) {
                 accepted = phi <= 1e-2 * phi0;
                 break;
@@ -901,7 +970,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         if (!accepted && info.chord) {
             /* the old factorization no longer contracts: back, and refactor */
             t0 = now();
-            if ((st = esg_system_set_x(S, x, err)) != ESG_OK)
+            if ((st = agree(L, esg_system_set_x(S, x, err), err)) != ESG_OK)
                 break;
             if (coupled)
                 update_control(S);
@@ -920,13 +989,17 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         memcpy(x, xt, n * sizeof *x);
         info.lambda = lambda;
         info.step = max_move(S, xyz0) / S->h;
+        esg_lin_allreduce(L, &info.step, 1, 1);
 
         /* the next residual; control recomputed until frozen */
         t0 = now();
         if (!frozen) {
             /* F(x); relaxed while the full update would raise the residual
                above both the last one and this step's (old-control) one */
-            const double r_step = esg_system_scaled_norm(S, Rt), r_last = resid;
+            const double r_step = snorm(S, L, Rt), r_last = resid;
+            /* the control functions come from the whole grid (esg_control.h) */
+            if (dist && (st = regather(S, L, x, err)) != ESG_OK)
+                break;
             control_copy(S, c_old, 0);
             update_control(S);
             control_copy(S, c_new, 0);
@@ -943,9 +1016,9 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
             omega = 1.0;
             for (;;) {
                 ctl_gap = relax_control(S, c_old, c_new, omega);
-                if ((st = esg_system_eval(S, R, NULL, err)) != ESG_OK)
+                if ((st = agree(L, esg_system_eval(S, R, NULL, err), err)) != ESG_OK)
                     break;
-                const double r = esg_system_scaled_norm(S, R);
+                const double r = snorm(S, L, R);
                 if (r <= fmax(r_last, 4 * r_step) || omega <= 1.0 / 64)
                     break;
                 if (!accel && omega == 1.0) {
@@ -980,7 +1053,7 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         }
         t_res = now() - t0;
         t_eval = 0;
-        resid = esg_system_scaled_norm(S, R);
+        resid = snorm(S, L, R);
         if (!frozen && resid < opt->freeze_tol && ctl_gap < opt->freeze_tol)
             frozen = 1;   /* METHOD §4: freeze on the residual, not an iteration count */
         if (!frozen) {
@@ -1024,6 +1097,13 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
         }
     }
 done:
+    if (dist && S && x && L && (st == ESG_OK || st == ESG_ENOCONV)) {
+        /* the whole grid in every process's patches (the caller's) */
+        esg_error_t e2 = {0};
+        esg_status sg = regather(S, L, x, st == ESG_OK ? err : &e2);
+        if (st == ESG_OK)
+            st = sg;
+    }
     anderson_free(&aa);
     coupled_free(&cpl);
     free(c_old);

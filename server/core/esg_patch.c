@@ -504,13 +504,20 @@ esg_status esg_patch_init_tfi(esg_patch_t *p, esg_error_t *err)
 
 esg_status esg_patch_evaluate(esg_patch_t *p, esg_error_t *err)
 {
-    size_t n = (size_t)p->I * (size_t)p->J;
-    esg_status st = esg_surface_eval(p->surf, n, p->uv, p->d18, err);
+    return esg_patch_evaluate_nodes(p, 0, (size_t)p->I * (size_t)p->J, 1, err);
+}
+
+esg_status esg_patch_evaluate_nodes(esg_patch_t *p, size_t k0, size_t k1, int sides,
+                                    esg_error_t *err)
+{
+    esg_status st = k1 > k0 ? esg_surface_eval(p->surf, k1 - k0, p->uv + 2 * k0,
+                                               p->d18 + 18 * k0, err)
+                            : ESG_OK;
     if (st != ESG_OK) {
         esg_error_prefix(err, "patch '%s': ", p->name);
         return st;
     }
-    for (size_t k = 0; k < n; k++) {
+    for (size_t k = k0; k < k1; k++) {
         const double *d = p->d18 + 18 * k;
         const double *ru = d + ESG_RU, *rv = d + ESG_RV;
         double nx = ru[1] * rv[2] - ru[2] * rv[1];
@@ -528,7 +535,7 @@ esg_status esg_patch_evaluate(esg_patch_t *p, esg_error_t *err)
                                  p->uv[2 * k], p->uv[2 * k + 1], esg_surface_name(p->surf), c);
         memcpy(p->xyz + 3 * k, d, 3 * sizeof(double));
     }
-    for (int s = 0; s < 4; s++) {
+    for (int s = 0; s < 4 && sides; s++) {
         if (!p->uv2[s] || p->edge[s].kind != ESG_EDGE_INTERSECT || !p->edge[s].other)
             continue;
         st = esg_surface_eval(p->edge[s].other, (size_t)esg_patch_side_nodes(p, s), p->uv2[s],

@@ -112,6 +112,11 @@ esg_status esg_patch_init_tfi(esg_patch_t *self, esg_error_t *err);
 
 /* Re-evaluate xyz and d18 at the current uv, with the degeneracy check. */
 esg_status esg_patch_evaluate(esg_patch_t *self, esg_error_t *err);
+/* The same for nodes k0 .. k1-1 only (row-major index), and, when sides is
+   nonzero, the other surfaces along the intersection sides: a distributed
+   solve evaluates the nodes its rows read (esg_system_partition). */
+esg_status esg_patch_evaluate_nodes(esg_patch_t *self, size_t k0, size_t k1, int sides,
+                                    esg_error_t *err);
 
 /* Interpolate the grid of `from` (same surface, any dims) onto `self`'s
    dims bilinearly in index space; used for warm starts after a dims change. */

@@ -126,6 +126,13 @@ typedef struct {
     int untangle_converged; /* every stage's Newton met opt.tol                 */
     double t_untangle;   /* seconds in the stage                                */
     double t_eval, t_assemble, t_symbolic, t_numeric, t_solve, t_total; /* sums */
+    /* this process's part of a distributed solve (finest level; 0, 1 and
+       the whole system otherwise; esg_system_partition) */
+    int part_rank, part_size;
+    size_t part_nodes;       /* row-carrying nodes it owns                      */
+    size_t part_geometry;    /* nodes whose geometry it evaluates (+ ghosts)    */
+    size_t part_rows;        /* rows it owns                                    */
+    size_t part_triplets;    /* Jacobian triplets it assembles                  */
 } esg_solve_result_t;
 
 void esg_solve_result_free(esg_solve_result_t *res);
@@ -169,6 +176,24 @@ const size_t *esg_system_blocks(const esg_system_t *self, size_t *nblk);
 void esg_system_get_x(const esg_system_t *self, double *x);
 esg_status esg_system_set_x(esg_system_t *self, const double *x, esg_error_t *err);
 
+/* One process's part of the system (a distributed solve, esg_newton.c):
+   the row-carrying nodes split into `size` contiguous ranges of node ids
+   balanced by node count; part `rank` evaluates only its nodes' rows
+   (esg_system_eval: residual rows [*rlo, *rhi), triplets of those rows
+   only; the other rows of R are left as they were) and esg_system_set_x
+   evaluates geometry only at the nodes those rows read (its own and a
+   ghost layer). With size > 1 the unknowns are first renumbered node by
+   node (the rows of a node range are then contiguous; call this before
+   reading x or the blocks). size 1 restores the whole system. ESG_EINVAL
+   when the unknowns cannot be numbered node by node. */
+esg_status esg_system_partition(esg_system_t *self, int rank, int size, size_t *rlo,
+                                size_t *rhi, esg_error_t *err);
+/* With a part set: evaluate the geometry of every node at the next
+   esg_system_set_x calls (all = 1), or only the part's again (all = 0). */
+void esg_system_eval_all(esg_system_t *self, int all);
+/* Row-carrying nodes of this part, and nodes whose geometry it evaluates. */
+void esg_system_part_counts(const esg_system_t *self, size_t *owned, size_t *needed);
+
 /* Clamp x[esg_system_size] into the parameter domains of its unknowns. */
 void esg_system_clamp(const esg_system_t *self, double *x);
 
@@ -194,6 +219,8 @@ esg_status esg_system_coupled_apply(esg_system_t *self, const double *z, double 
 /* Scaled residual (scale-free: interior rows / h^3, edge rows / h, with h
    the mean cell size; the max over rows) of a residual vector. */
 double esg_system_scaled_norm(const esg_system_t *self, const double *R);
+/* Sum of squares of the scaled residual over this part's rows. */
+double esg_system_merit(const esg_system_t *self, const double *R);
 
 /* Convergence test: 1 when residual < tol, else 0. Separate, GSL style. */
 int esg_test_residual(double residual, double tol);

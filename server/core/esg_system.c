@@ -221,6 +221,19 @@ static long nbr(const esg_system_t *S, size_t q, int i, int j, int *swap, int de
     return -1;
 }
 
+/* The 3x3 stencil of node (i,j) of patch q, in q's index frame: c, e, w,
+   n, s, ne, nw, se, sw. Beyond a floating side the partner's nodes stand
+   in, with their f and g exchanged when their xi and eta are. Positions
+   with no node get D = NULL. */
+struct stencil {
+    const double *D[9];  /* 18-double stencil data                          */
+    size_t col[9];       /* first (u,v) column                               */
+    double f[9], g[9];   /* control in q's frame                             */
+    size_t id[9];        /* node ids                                         */
+};
+typedef struct stencil stencil_t;
+static void gather(const esg_system_t *S, size_t q, int i, int j, stencil_t *st);
+
 static size_t uf_find(size_t *uf, size_t x)
 {
     while (uf[x] != x)
@@ -411,6 +424,194 @@ static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t n
             }
     }
     return ESG_OK;
+}
+
+/* Number the unknowns node by node (for a distributed solve only: the
+   single-process Krylov path is tuned on the layout's own numbering, and
+   T4 stagnated with this one): each row-carrying node's (u, v), then
+   on an intersection the other surface's (u2, v2) its rows carry, so that
+   then on a curve side its curve parameter, so that a contiguous range
+   of nodes owns a contiguous range of rows (a distributed solve splits
+   the rows so, esg_system_partition) and a point block's four rows are
+   consecutive. Every column must be one row-carrying node's: when the
+   layout gives something else the numbering is left as it is
+   (S->by_node 0). */
+static esg_status find_blocks(esg_system_t *S);
+
+/* The columns node id carries: (u, v), then (u2, v2) on an intersection,
+   then s on a curve side; returns how many (0 for a slave). */
+static int node_cols(const esg_system_t *S, size_t id, size_t c[5])
+{
+    if (S->cls[id] == NODE_SLAVE)
+        return 0;
+    int k = 0;
+    c[k++] = S->col[id];
+    c[k++] = S->col[id] + 1;
+    if (on_intersection(S, id)) {
+        c[k++] = S->x2col[id];
+        c[k++] = S->x2col[id] + 1;
+    }
+    if (S->scol[id] != SIZE_MAX)
+        c[k++] = S->scol[id];
+    return k;
+}
+
+static esg_status order_by_node(esg_system_t *S)
+{
+    const size_t n = S->n;
+    size_t *nw = malloc((n + 1) * sizeof *nw);
+    double *tmp = malloc((n + 1) * sizeof *tmp);
+    if (!nw || !tmp) {
+        free(nw);
+        free(tmp);
+        return ESG_ENOMEM;
+    }
+    for (size_t c = 0; c < n; c++)
+        nw[c] = SIZE_MAX;
+    size_t k = 0;
+    int ok = 1;
+    for (size_t id = 0; id < S->nnode && ok; id++) {
+        size_t c[5];
+        const int m = node_cols(S, id, c);
+        for (int a = 0; a < m && ok; a++) {
+            ok = c[a] < n && nw[c[a]] == SIZE_MAX;
+            if (ok)
+                nw[c[a]] = k++;
+        }
+    }
+    ok = ok && k == n;
+    if (ok) {
+        for (size_t id = 0; id < S->nnode; id++) {
+            S->col[id] = nw[S->col[id]];   /* u, v stay consecutive: nw[c + 1] = nw[c] + 1 */
+            if (S->x2col[id] != SIZE_MAX)
+                S->x2col[id] = nw[S->x2col[id]];
+            if (S->scol[id] != SIZE_MAX)
+                S->scol[id] = nw[S->scol[id]];
+        }
+        double *arr[3] = {S->lo, S->hi, S->x0};   /* the arrays indexed by unknown */
+        for (int a = 0; a < 3; a++) {
+            for (size_t c = 0; c < n; c++)
+                tmp[nw[c]] = arr[a][c];
+            memcpy(arr[a], tmp, n * sizeof *tmp);
+        }
+        free(S->blk);
+        S->blk = NULL;
+    }
+    free(tmp);
+    free(nw);
+    S->by_node = ok;
+    return ok ? find_blocks(S) : ESG_OK;
+}
+
+/* Rows a row-carrying node has (as many as its columns). */
+static size_t node_rows(const esg_system_t *S, size_t id)
+{
+    size_t c[5];
+    return (size_t)node_cols(S, id, c);
+}
+
+static void need_mark(esg_system_t *S, size_t id)
+{
+    S->nneed += !S->need[id];
+    S->need[id] = 1;
+}
+
+esg_status esg_system_partition(esg_system_t *S, int rank, int size, size_t *rlo, size_t *rhi,
+                                esg_error_t *err)
+{
+    free(S->need);
+    S->need = NULL;
+    S->nneed = 0;
+    S->part = 0;
+    S->id_lo = 0;
+    S->id_hi = S->nnode;
+    S->rlo = 0;
+    S->rhi = S->n;
+    if (size > 1 && !S->by_node && order_by_node(S) != ESG_OK)
+        return esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
+    if (size > 1 && !S->by_node)
+        return esg_error_set(err, ESG_EINVAL,
+                             "solve: these edges and shared edges give unknowns that cannot "
+                             "be split over processes node by node");
+    if (size > 1 && rank >= 0 && rank < size) {
+        /* the row-carrying nodes split evenly: part r gets those numbered
+           [N r / size, N (r+1) / size) */
+        size_t nrow = 0, seen = 0, rows = 0;
+        for (size_t id = 0; id < S->nnode; id++)
+            nrow += S->cls[id] != NODE_SLAVE;
+        const size_t a = nrow * (size_t)rank / (size_t)size,
+                     b = nrow * (size_t)(rank + 1) / (size_t)size;
+        int in = 0;
+        for (size_t id = 0; id < S->nnode; id++) {
+            if (S->cls[id] == NODE_SLAVE)
+                continue;
+            if (seen == a && !in) {
+                S->id_lo = id;
+                S->rlo = rows;
+                in = 1;
+            }
+            if (seen == b) {
+                S->id_hi = id;
+                S->rhi = rows;
+                break;
+            }
+            seen++;
+            rows += node_rows(S, id);
+        }
+        if (!in) {   /* an empty part at the end */
+            S->id_lo = S->id_hi = S->nnode;
+            S->rlo = S->rhi = S->n;
+        } else if (seen < b || b == nrow) {
+            S->rhi = S->n;
+            S->id_hi = S->nnode;
+        }
+        if (!(S->need = calloc(S->nnode + 1, 1)))
+            return esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
+        /* the nodes this part's rows read: its own and their stencils
+           (esg_system_eval's gather, and the partner across a shared
+           intersection curve) */
+        stencil_t st;
+        for (size_t id = S->id_lo; id < S->id_hi; id++) {
+            const unsigned cls = S->cls[id];
+            if (cls == NODE_SLAVE)
+                continue;
+            need_mark(S, id);
+            if (cls == NODE_CORNER || cls == NODE_FROZEN)
+                continue;
+            const size_t q = patch_of(S, id), k = id - S->nbase[q];
+            const esg_patch_t *p = S->patch[q];
+            const int i = (int)(k % (size_t)p->I), j = (int)(k / (size_t)p->I);
+            gather(S, q, i, j, &st);
+            for (int m = 0; m < 9; m++)
+                if (st.D[m])
+                    need_mark(S, st.id[m]);
+            if (cls >= NODE_EDGE) {
+                const int sd = (int)(cls - NODE_EDGE);
+                const esg_link_t *L = &S->link[q][sd];
+                if (p->edge[sd].kind == ESG_EDGE_INTERSECT && L->kind >= 0 && L->cross) {
+                    const int n = esg_patch_side_nodes(p, sd), t = is_iside(sd) ? j : i;
+                    const esg_patch_t *pb = S->patch[L->q];
+                    need_mark(S, S->nbase[L->q] +
+                                     esg_patch_side_node(pb, L->s, L->rev ? n - 1 - t : t, 0));
+                }
+            }
+        }
+        S->part = 1;
+    }
+    *rlo = S->rlo;
+    *rhi = S->rhi;
+    return ESG_OK;
+}
+
+void esg_system_eval_all(esg_system_t *S, int all) { S->part = !all && S->need; }
+
+void esg_system_part_counts(const esg_system_t *S, size_t *owned, size_t *needed)
+{
+    size_t o = 0;
+    for (size_t id = S->id_lo; id < S->id_hi; id++)
+        o += S->cls[id] != NODE_SLAVE;
+    *owned = o;
+    *needed = S->need ? S->nneed : S->nnode;
 }
 
 /* Check the shared edges and fill the side links. */
@@ -667,6 +868,8 @@ esg_system_t *esg_system_new(esg_patch_t *const *patches, size_t np,
         goto fail;
     if (find_blocks(S) != ESG_OK)
         goto oom;
+    S->id_hi = S->nnode;
+    S->rhi = S->n;
     const size_t n = S->n;
     if (n >= (size_t)INT32_MAX) {
         esg_error_set(err, ESG_ELIMIT, "solve: %zu unknowns is more than one system holds (2^31)",
@@ -784,6 +987,7 @@ void esg_system_destroy(esg_system_t **self_p)
     free(S->scol);
     free(S->cspace);
     free(S->blk);
+    free(S->need);
     free(S->owner);
     free(S->shift);
     free(S->cls);
@@ -856,6 +1060,30 @@ void esg_system_patch_uv(const esg_system_t *S, size_t q, const double *x, doubl
     }
 }
 
+/* The geometry of patch q's nodes that this part reads, run by run. */
+static esg_status evaluate_needed(esg_system_t *S, size_t q, esg_error_t *err)
+{
+    esg_patch_t *p = S->patch[q];
+    const size_t n = (size_t)p->I * (size_t)p->J;
+    const unsigned char *nd = S->need + S->nbase[q];
+    int any = 0;
+    for (size_t k = 0; k < n;) {
+        if (!nd[k]) {
+            k++;
+            continue;
+        }
+        size_t e = k;
+        while (e < n && nd[e])
+            e++;
+        esg_status st = esg_patch_evaluate_nodes(p, k, e, !any, err);
+        if (st != ESG_OK)
+            return st;
+        any = 1;
+        k = e;
+    }
+    return ESG_OK;
+}
+
 esg_status esg_system_set_x(esg_system_t *S, const double *x, esg_error_t *err)
 {
     for (size_t q = 0; q < S->np; q++) {
@@ -881,7 +1109,7 @@ esg_status esg_system_set_x(esg_system_t *S, const double *x, esg_error_t *err)
                     p->cs[s][t] = x[c];
             }
         }
-        esg_status st = esg_patch_evaluate(p, err);
+        esg_status st = S->part ? evaluate_needed(S, q, err) : esg_patch_evaluate(p, err);
         if (st != ESG_OK)
             return st;
         fill_stencil_data(S, q);
@@ -905,16 +1133,6 @@ void esg_system_clamp(const esg_system_t *S, double *x)
         S->nz++;                                                              \
     } while (0)
 
-/* The 3x3 stencil of node (i,j) of patch q, in q's index frame: c, e, w,
-   n, s, ne, nw, se, sw. Beyond a floating side the partner's nodes stand
-   in, with their f and g exchanged when their xi and eta are. Positions
-   with no node get D = NULL. */
-typedef struct {
-    const double *D[9];  /* 18-double stencil data                          */
-    size_t col[9];       /* first (u,v) column                               */
-    double f[9], g[9];   /* control in q's frame                             */
-    size_t id[9];        /* node ids                                         */
-} stencil_t;
 
 static void gather(const esg_system_t *S, size_t q, int i, int j, stencil_t *st)
 {
@@ -1403,7 +1621,7 @@ esg_status esg_system_eval(esg_system_t *S, double *R, esg_triplets_t *trip, esg
                 const size_t id = S->nbase[q] + k;
                 const unsigned cls = S->cls[id];
                 const size_t row = S->col[id];
-                if (cls == NODE_SLAVE)
+                if (cls == NODE_SLAVE || id < S->id_lo || id >= S->id_hi)
                     continue;
                 if (cls == NODE_CORNER || cls == NODE_FROZEN) {
                     const double *c =
@@ -1444,7 +1662,7 @@ esg_status esg_system_eval(esg_system_t *S, double *R, esg_triplets_t *trip, esg
                 }
             }
     }
-    for (size_t r = 0; r < S->n; r++)
+    for (size_t r = S->rlo; r < S->rhi; r++)
         if (!isfinite(R[r]))
             return esg_error_set(err, ESG_EEVAL, "solve: residual row %zu is not finite", r);
     if (jac) {
@@ -1459,12 +1677,22 @@ esg_status esg_system_eval(esg_system_t *S, double *R, esg_triplets_t *trip, esg
 double esg_system_scaled_norm(const esg_system_t *S, const double *R)
 {
     double m = 0;
-    for (size_t r = 0; r < S->n; r++) {
+    for (size_t r = S->rlo; r < S->rhi; r++) {
         double a = fabs(R[r]) * S->rscale[r];
         if (a > m)
             m = a;
     }
     return m;
+}
+
+double esg_system_merit(const esg_system_t *S, const double *R)
+{
+    double s = 0;
+    for (size_t r = S->rlo; r < S->rhi; r++) {
+        double a = R[r] * S->rscale[r];
+        s += a * a;
+    }
+    return s;
 }
 
 int esg_test_residual(double residual, double tol) { return residual < tol; }

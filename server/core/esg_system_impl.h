@@ -63,6 +63,15 @@ struct esg_system {
     size_t nz, cap;           /* triplets used and allocated                       */
     size_t *blk;              /* [2 nblk] (u1 column, u2 column) of every node with */
     size_t nblk;              /* four unknowns: esg_system_blocks                  */
+    /* one process's part (esg_system_partition; the whole system by default) */
+    size_t id_lo, id_hi;      /* node ids whose rows this process evaluates         */
+    size_t rlo, rhi;          /* their rows (contiguous: unknowns are numbered by   */
+                              /* node, order_by_node)                               */
+    int by_node;              /* the unknowns are numbered node by node             */
+    int part;                 /* a proper part: geometry only where `need` says     */
+    unsigned char *need;      /* [nnode] node read by this part's rows (owned or    */
+                              /* ghost): its geometry is evaluated                  */
+    size_t nneed;             /* nodes marked in need                               */
 };
 
 /* Patch q's node parameters (u, v) [2 I J] for the unknowns x (as
