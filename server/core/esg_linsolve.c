@@ -321,3 +321,9 @@ esg_status esg_lin_allgather(const esg_lin_t *L, double *x, esg_error_t *err)
 {
     return L->ops->allgather ? L->ops->allgather(L->state, x, err) : ESG_OK;
 }
+
+void esg_lin_set_pairs(esg_lin_t *L, int pairs)
+{
+    if (L->ops->set_pairs)
+        L->ops->set_pairs(L->state, pairs);
+}

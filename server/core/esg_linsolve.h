@@ -75,6 +75,12 @@ void esg_lin_comm(const esg_lin_t *self, int *rank, int *size);
    backends. */
 void esg_lin_set_rows(esg_lin_t *self, long lo, long hi);
 
+/* Whether every node's unknowns come in (u, v) pairs at even indices
+   (default 1; 0 with curve sides, whose nodes have a third): the PETSc
+   backend's multigrid then treats (u, v) as one node (block size 2). Set
+   before the first setup. */
+void esg_lin_set_pairs(esg_lin_t *self, int pairs);
+
 /* v[0 .. k) summed (max = 0) or maximized (max = 1) over the processes,
    the identical result on every one; nothing on one process. */
 void esg_lin_allreduce(const esg_lin_t *self, double *v, int k, int max);

@@ -27,6 +27,7 @@ typedef struct {
     /* distributed backends (optional: one process otherwise) */
     void (*comm)(const void *state, int *rank, int *size);
     void (*set_rows)(void *state, long lo, long hi);
+    void (*set_pairs)(void *state, int pairs);
     void (*allreduce)(const void *state, double *v, int k, int max);
     esg_status (*allgather)(const void *state, double *x, esg_error_t *err);
     /* process-wide start and end of a distributed backend (optional) */

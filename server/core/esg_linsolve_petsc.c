@@ -87,6 +87,7 @@ typedef struct {
     PetscInt lo, hi;         /* owned rows [lo, hi)                           */
     int rows_set;            /* esg_lin_set_rows: ghosts only back from solve */
     int bs2;                 /* every rank's rows in pairs: block size 2      */
+    int bs1;                 /* the caller's unknowns are not all in pairs    */
     esg_csr_t C;             /* the owned rows' CSR pattern (+ diagonals and  */
                              /* the point blocks' union entries)              */
     const size_t *blk;       /* [2 nblk] borrowed point blocks (set_blocks)   */
@@ -308,7 +309,7 @@ static esg_status build_pattern(pet_t *P, const esg_triplets_t *T, esg_error_t *
        in pairs (a curve side's parameter makes a node's count odd) */
     int odd = (m % 2) != 0 || (P->n % 2) != 0, godd = 0;
     MPI_Allreduce(&odd, &godd, 1, MPI_INT, MPI_MAX, P->comm);
-    P->bs2 = !godd;
+    P->bs2 = !godd && !P->bs1;
     return ESG_OK;
 }
 
@@ -388,11 +389,21 @@ static PetscErrorCode make_ksp(pet_t *P)
         {"-pc_hypre_boomeramg_strong_threshold", "0.5"},
         {"-pc_hypre_boomeramg_relax_type_all", "l1scaled-SOR/Jacobi"},
         {"-pc_hypre_boomeramg_agg_nl", "0"},
-        {"-pc_hypre_boomeramg_nodal_coarsen", "4"},
     };
+    static int set_once, user_nodal;   /* under petsc_lock */
     PetscFunctionBeginUser;
-    for (size_t k = 0; k < sizeof amg / sizeof amg[0]; k++)
-        PetscCall(option_default(amg[k][0], amg[k][1]));
+    if (!set_once) {
+        PetscBool un = PETSC_FALSE;
+        PetscCall(PetscOptionsHasName(NULL, NULL, "-pc_hypre_boomeramg_nodal_coarsen", &un));
+        user_nodal = un == PETSC_TRUE;
+        for (size_t k = 0; k < sizeof amg / sizeof amg[0]; k++)
+            PetscCall(option_default(amg[k][0], amg[k][1]));
+        set_once = 1;
+    }
+    /* nodal coarsening needs the two functions of block size 2 */
+    if (!user_nodal)
+        PetscCall(PetscOptionsSetValue(NULL, "-pc_hypre_boomeramg_nodal_coarsen",
+                                       P->bs2 ? "4" : "0"));
     PetscCall(KSPCreate(P->comm, &P->ksp));
     PetscCall(KSPSetType(P->ksp, KSPGMRES));
     PetscCall(KSPGMRESSetRestart(P->ksp, KDIM));
@@ -433,8 +444,6 @@ static PetscErrorCode to_lu(pet_t *P)
 #elif defined(PETSC_HAVE_SUPERLU_DIST)
     PetscCall(PCFactorSetMatSolverType(pc, MATSOLVERSUPERLU_DIST));
 #endif
-    if (P->inner)
-        PetscCall(PCDestroy(&P->inner));
     if (P->P && P->P != P->A)
         PetscCall(MatDestroy(&P->P));
     P->P = P->A;
@@ -527,12 +536,16 @@ static esg_status setup_locked(pet_t *P, const esg_triplets_t *T, double *t_sym,
     }
     TRY(KSPSetOperators(P->ksp, P->A, P->A));
     int bad_pc = 0;
-    if (P->inner) {
-        TRY(PCSetOperators(P->inner, P->P, P->P));
-        bad_pc = PCSetUp(P->inner) != 0;
+    /* a failed setup is answered by the switch to LU: PETSc's error
+       handler is muted meanwhile */
+    PetscPushErrorHandler(PetscIgnoreErrorHandler, NULL);
+    if (P->inner && !P->exact) {
+        bad_pc = PCSetOperators(P->inner, P->P, P->P) != 0;
+        bad_pc = bad_pc || PCSetUp(P->inner) != 0;
     }
     if (!bad_pc)
         bad_pc = KSPSetUp(P->ksp) != 0;
+    PetscPopErrorHandler();
     if (bad_pc && !P->exact)
         TRY(to_lu(P));
     *t_num = now() - t0;
@@ -650,6 +663,11 @@ static void pet_set_blocks(void *state, const size_t *blk, size_t nblk)
     P->nblk = blk ? nblk : 0;
 }
 
+static void pet_set_pairs(void *state, int pairs)
+{
+    ((pet_t *)state)->bs1 = !pairs;
+}
+
 static void pet_comm(const void *state, int *rank, int *size)
 {
     const pet_t *P = state;
@@ -730,6 +748,7 @@ const esg_lin_ops_t esg_lin_petsc_ops = {
     .fallbacks = pet_fallbacks,
     .comm = pet_comm,
     .set_rows = pet_set_rows,
+    .set_pairs = pet_set_pairs,
     .allreduce = pet_allreduce,
     .allgather = pet_allgather,
     .begin = pet_begin,

@@ -63,6 +63,7 @@ static esg_status distribute(esg_system_t *S, esg_lin_t *L, const esg_solve_opts
     if (st != ESG_OK)
         return st;
     esg_lin_set_rows(L, (long)rlo, (long)rhi);
+    esg_lin_set_pairs(L, esg_system_pairs(S));
     if (opt->seq_level == 0) {
         res->part_rank = rank;
         res->part_size = size;

@@ -191,6 +191,9 @@ esg_status esg_system_partition(esg_system_t *self, int rank, int size, size_t *
 /* With a part set: evaluate the geometry of every node at the next
    esg_system_set_x calls (all = 1), or only the part's again (all = 0). */
 void esg_system_eval_all(esg_system_t *self, int all);
+/* 1 when every node's unknowns are (u, v) pairs at even columns (no curve
+   parameters), else 0. */
+int esg_system_pairs(const esg_system_t *self);
 /* Row-carrying nodes of this part, and nodes whose geometry it evaluates. */
 void esg_system_part_counts(const esg_system_t *self, size_t *owned, size_t *needed);
 

@@ -603,6 +603,14 @@ esg_status esg_system_partition(esg_system_t *S, int rank, int size, size_t *rlo
     return ESG_OK;
 }
 
+int esg_system_pairs(const esg_system_t *S)
+{
+    for (size_t id = 0; id < S->nnode; id++)
+        if (S->scol[id] != SIZE_MAX)
+            return 0;
+    return S->n % 2 == 0;
+}
+
 void esg_system_eval_all(esg_system_t *S, int all) { S->part = !all && S->need; }
 
 void esg_system_part_counts(const esg_system_t *S, size_t *owned, size_t *needed)
