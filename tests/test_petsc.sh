@@ -123,13 +123,27 @@ EOF
     fi
 }
 
-# Every example case under -n 1, 2 and 3 against the direct grid. T4 also
-# with untangling off: the untangling stage (the same UMFPACK code on every
-# rank, not the PETSc backend) is a non-convex minimization with several
-# minima; with the default size term both reach the same one.
-sed 's/"solver": {/"solver": {"untangle": false, /' examples/t4.json >"$OUT/t4-elliptic.json"
-grep -q '"untangle": false' "$OUT/t4-elliptic.json" || { echo "FAIL t4-elliptic: no solver object"; exit 1; }
-for case in examples/*.json "$OUT/t4-elliptic.json"; do
+# Every example case under -n 1, 2 and 3 against the direct grid, both with
+# "control": "lagged" (a distributed solve updates automatic control
+# between Newton steps; inside Newton, the default, the direct solve stops
+# at another point within solver.tol). T4 also with untangling off: the
+# untangling stage (the same UMFPACK code on every rank, not the PETSc
+# backend) is a non-convex minimization with several minima; with the
+# default size term both reach the same one.
+mkdir "$OUT/cases"
+/usr/bin/python3 - "$OUT/cases" examples/*.json <<'EOF'
+import json, os, sys
+for fn in sys.argv[2:]:
+    c = json.load(open(fn))
+    c.setdefault("solver", {})["control"] = "lagged"
+    name = os.path.basename(fn)
+    json.dump(c, open(os.path.join(sys.argv[1], name), "w"))
+    if name == "t4.json":
+        c["solver"]["untangle"] = False
+        json.dump(c, open(os.path.join(sys.argv[1], "t4-elliptic.json"), "w"))
+EOF
+[ -f "$OUT/cases/t4-elliptic.json" ] || { echo "FAIL: no t4-elliptic case"; exit 1; }
+for case in "$OUT"/cases/*.json; do
     base=$(basename "$case" .json)
     "$ESGD" run "$case" --out "$OUT/direct-$base" --format ascii --quiet --solver direct
     for np in 1 2 3; do
@@ -139,11 +153,11 @@ done
 parts split-saddle-n1 split-saddle-n2 split-saddle-n3
 parts t2-p1-n1 t2-p1-n2 t2-p1-n3
 # MUMPS LU instead of the default preconditioner
-run "t2-p1-n2-mumps" examples/t2-p1.json 2 0 -pc_type lu -pc_factor_mat_solver_type mumps
-run "t5-n3-mumps" examples/t5.json 3 0 -pc_type lu -pc_factor_mat_solver_type mumps
+run "t2-p1-n2-mumps" "$OUT/cases/t2-p1.json" 2 0 -pc_type lu -pc_factor_mat_solver_type mumps
+run "t5-n3-mumps" "$OUT/cases/t5.json" 3 0 -pc_type lu -pc_factor_mat_solver_type mumps
 # no preconditioner and GMRES(2): the tolerance is out of reach, the
 # backend switches to MUMPS LU, and the report counts it
-run "t1-n2-lu-switch" examples/t1.json 2 99 -pc_type none -ksp_gmres_restart 2
+run "t1-n2-lu-switch" "$OUT/cases/t1.json" 2 99 -pc_type none -ksp_gmres_restart 2
 fallbacks t1-n2-lu-switch 1 99 && echo "ok   t1-n2-lu-switch: the report counts the switch to MUMPS LU"
 
 if [ "$fails" -ne 0 ]; then

@@ -731,7 +731,9 @@ static esg_status newton(esg_patch_t *const *patches, size_t np, const esg_share
     }
     res->unknowns = n;
     const int autoctl = any_auto(S) && !opt->edges_only;
-    const int coupled = autoctl && opt->control_coupled;   /* control inside Newton */
+    /* control inside Newton; not in a distributed solve, whose processes
+       hold only their rows of the Jacobian (the lagged updates then) */
+    const int coupled = autoctl && opt->control_coupled && opt->linear != ESG_LINEAR_PETSC;
     esg_linear kind = opt->linear;
     if (kind == ESG_LINEAR_AUTO) {
         /* with automatic control every step is solved to 1e-9 while the

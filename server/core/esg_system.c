@@ -428,61 +428,56 @@ static esg_status build_layout(esg_system_t *S, const esg_shared_t *sh, size_t n
 
 /* Number the unknowns node by node (for a distributed solve only: the
    single-process Krylov path is tuned on the layout's own numbering, and
-   T4 stagnated with this one): each row-carrying node's (u, v), then
-   on an intersection the other surface's (u2, v2) its rows carry, so that
-   then on a curve side its curve parameter, so that a contiguous range
-   of nodes owns a contiguous range of rows (a distributed solve splits
-   the rows so, esg_system_partition) and a point block's four rows are
-   consecutive. Every column must be one row-carrying node's: when the
-   layout gives something else the numbering is left as it is
-   (S->by_node 0). */
+   T4 stagnated with this one): the rows each node's residual writes (its
+   (u, v), an intersection's (u2, v2), a curve parameter, a seam's rows),
+   found by one evaluation of the Jacobian, in their order, node after
+   node, so that a contiguous range of nodes owns a contiguous range of
+   rows (esg_system_partition) and a point block's four rows are
+   consecutive. Rows and columns are renumbered alike; each (u, v) pair
+   must stay adjacent: when it does not (S->by_node 0) the numbering is
+   left as it was. */
 static esg_status find_blocks(esg_system_t *S);
 
-/* The columns node id carries: (u, v), then (u2, v2) on an intersection,
-   then s on a curve side; returns how many (0 for a slave). */
-static int node_cols(const esg_system_t *S, size_t id, size_t c[5])
+static esg_status order_by_node(esg_system_t *S, esg_error_t *err)
 {
-    if (S->cls[id] == NODE_SLAVE)
-        return 0;
-    int k = 0;
-    c[k++] = S->col[id];
-    c[k++] = S->col[id] + 1;
-    if (on_intersection(S, id)) {
-        c[k++] = S->x2col[id];
-        c[k++] = S->x2col[id] + 1;
-    }
-    if (S->scol[id] != SIZE_MAX)
-        c[k++] = S->scol[id];
-    return k;
-}
-
-static esg_status order_by_node(esg_system_t *S)
-{
-    const size_t n = S->n;
-    size_t *nw = malloc((n + 1) * sizeof *nw);
+    const size_t n = S->n, nn = S->nnode;
+    size_t *nw = malloc((n + 1) * sizeof *nw), *cnt = calloc(nn + 2, sizeof *cnt);
     double *tmp = malloc((n + 1) * sizeof *tmp);
-    if (!nw || !tmp) {
-        free(nw);
-        free(tmp);
-        return ESG_ENOMEM;
-    }
-    for (size_t c = 0; c < n; c++)
-        nw[c] = SIZE_MAX;
-    size_t k = 0;
+    S->row_node = malloc((n + 1) * sizeof *S->row_node);
+    S->nrow = calloc(nn + 1, 1);
+    esg_status st = ESG_ENOMEM;
+    if (!nw || !cnt || !tmp || !S->row_node || !S->nrow)
+        goto done;
+    for (size_t r = 0; r < n; r++)
+        S->row_node[r] = SIZE_MAX;
+    esg_triplets_t T;
+    if ((st = esg_system_eval(S, tmp, &T, err)) != ESG_OK)
+        goto done;
     int ok = 1;
-    for (size_t id = 0; id < S->nnode && ok; id++) {
-        size_t c[5];
-        const int m = node_cols(S, id, c);
-        for (int a = 0; a < m && ok; a++) {
-            ok = c[a] < n && nw[c[a]] == SIZE_MAX;
-            if (ok)
-                nw[c[a]] = k++;
+    for (size_t r = 0; r < n && ok; r++) {
+        ok = S->row_node[r] < nn;
+        if (ok)
+            cnt[S->row_node[r] + 2]++;
+    }
+    for (size_t id = 0; ok && id < nn; id++)
+        ok = cnt[id + 2] < 256;
+    if (ok) {
+        for (size_t id = 0; id < nn; id++)
+            S->nrow[id] = (unsigned char)cnt[id + 2];
+        for (size_t id = 2; id < nn + 2; id++)
+            cnt[id] += cnt[id - 1];
+        for (size_t r = 0; r < n; r++)   /* rows in order within a node */
+            nw[r] = cnt[S->row_node[r] + 1]++;
+        for (size_t id = 0; id < nn && ok; id++) {
+            ok = nw[S->col[id] + 1] == nw[S->col[id]] + 1;
+            if (ok && S->x2col[id] != SIZE_MAX)
+                ok = nw[S->x2col[id] + 1] == nw[S->x2col[id]] + 1;
         }
     }
-    ok = ok && k == n;
+    st = ESG_OK;
     if (ok) {
-        for (size_t id = 0; id < S->nnode; id++) {
-            S->col[id] = nw[S->col[id]];   /* u, v stay consecutive: nw[c + 1] = nw[c] + 1 */
+        for (size_t id = 0; id < nn; id++) {
+            S->col[id] = nw[S->col[id]];
             if (S->x2col[id] != SIZE_MAX)
                 S->x2col[id] = nw[S->x2col[id]];
             if (S->scol[id] != SIZE_MAX)
@@ -496,18 +491,18 @@ static esg_status order_by_node(esg_system_t *S)
         }
         free(S->blk);
         S->blk = NULL;
+        st = find_blocks(S);
     }
-    free(tmp);
+    S->by_node = ok && st == ESG_OK;
+done:
     free(nw);
-    S->by_node = ok;
-    return ok ? find_blocks(S) : ESG_OK;
-}
-
-/* Rows a row-carrying node has (as many as its columns). */
-static size_t node_rows(const esg_system_t *S, size_t id)
-{
-    size_t c[5];
-    return (size_t)node_cols(S, id, c);
+    free(cnt);
+    free(tmp);
+    free(S->row_node);
+    S->row_node = NULL;
+    if (st == ESG_ENOMEM)
+        esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
+    return st;
 }
 
 static void need_mark(esg_system_t *S, size_t id)
@@ -527,8 +522,9 @@ esg_status esg_system_partition(esg_system_t *S, int rank, int size, size_t *rlo
     S->id_hi = S->nnode;
     S->rlo = 0;
     S->rhi = S->n;
-    if (size > 1 && !S->by_node && order_by_node(S) != ESG_OK)
-        return esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
+    esg_status st;
+    if (size > 1 && !S->by_node && (st = order_by_node(S, err)) != ESG_OK)
+        return st;
     if (size > 1 && !S->by_node)
         return esg_error_set(err, ESG_EINVAL,
                              "solve: these edges and shared edges give unknowns that cannot "
@@ -538,12 +534,12 @@ esg_status esg_system_partition(esg_system_t *S, int rank, int size, size_t *rlo
            [N r / size, N (r+1) / size) */
         size_t nrow = 0, seen = 0, rows = 0;
         for (size_t id = 0; id < S->nnode; id++)
-            nrow += S->cls[id] != NODE_SLAVE;
+            nrow += S->nrow[id] > 0;
         const size_t a = nrow * (size_t)rank / (size_t)size,
                      b = nrow * (size_t)(rank + 1) / (size_t)size;
         int in = 0;
         for (size_t id = 0; id < S->nnode; id++) {
-            if (S->cls[id] == NODE_SLAVE)
+            if (!S->nrow[id])
                 continue;
             if (seen == a && !in) {
                 S->id_lo = id;
@@ -556,51 +552,52 @@ esg_status esg_system_partition(esg_system_t *S, int rank, int size, size_t *rlo
                 break;
             }
             seen++;
-            rows += node_rows(S, id);
+            rows += S->nrow[id];
         }
         if (!in) {   /* an empty part at the end */
             S->id_lo = S->id_hi = S->nnode;
             S->rlo = S->rhi = S->n;
-        } else if (seen < b || b == nrow) {
+        } else if (b == nrow) {
             S->rhi = S->n;
             S->id_hi = S->nnode;
         }
-        if (!(S->need = calloc(S->nnode + 1, 1)))
+        /* the nodes this part's rows read: every node whose (u, v) is a
+           column of those rows (its geometry enters them), and its own */
+        unsigned char *cm = calloc(S->n + 1, 1);
+        double *R = malloc((S->n + 1) * sizeof *R);
+        S->need = calloc(S->nnode + 1, 1);
+        if (!cm || !R || !S->need) {
+            free(cm);
+            free(R);
             return esg_error_set(err, ESG_ENOMEM, "solve: out of memory");
-        /* the nodes this part's rows read: its own and their stencils
-           (esg_system_eval's gather, and the partner across a shared
-           intersection curve) */
-        stencil_t st;
-        for (size_t id = S->id_lo; id < S->id_hi; id++) {
-            const unsigned cls = S->cls[id];
-            if (cls == NODE_SLAVE)
-                continue;
-            need_mark(S, id);
-            if (cls == NODE_CORNER || cls == NODE_FROZEN)
-                continue;
-            const size_t q = patch_of(S, id), k = id - S->nbase[q];
-            const esg_patch_t *p = S->patch[q];
-            const int i = (int)(k % (size_t)p->I), j = (int)(k / (size_t)p->I);
-            gather(S, q, i, j, &st);
-            for (int m = 0; m < 9; m++)
-                if (st.D[m])
-                    need_mark(S, st.id[m]);
-            if (cls >= NODE_EDGE) {
-                const int sd = (int)(cls - NODE_EDGE);
-                const esg_link_t *L = &S->link[q][sd];
-                if (p->edge[sd].kind == ESG_EDGE_INTERSECT && L->kind >= 0 && L->cross) {
-                    const int n = esg_patch_side_nodes(p, sd), t = is_iside(sd) ? j : i;
-                    const esg_patch_t *pb = S->patch[L->q];
-                    need_mark(S, S->nbase[L->q] +
-                                     esg_patch_side_node(pb, L->s, L->rev ? n - 1 - t : t, 0));
-                }
-            }
         }
+        esg_triplets_t T;
+        st = esg_system_eval(S, R, &T, err);
+        free(R);
+        if (st != ESG_OK) {
+            free(cm);
+            return st;
+        }
+        for (size_t k = 0; k < T.nz; k++)
+            cm[T.col[k]] = 1;
+        for (size_t id = 0; id < S->nnode; id++)
+            if (cm[S->col[id]] || cm[S->col[id] + 1] || (id >= S->id_lo && id < S->id_hi))
+                need_mark(S, id);
+        free(cm);
         S->part = 1;
     }
     *rlo = S->rlo;
     *rhi = S->rhi;
     return ESG_OK;
+}
+
+void esg_system_part_counts(const esg_system_t *S, size_t *owned, size_t *needed)
+{
+    size_t o = 0;
+    for (size_t id = S->id_lo; id < S->id_hi; id++)
+        o += S->nrow ? S->nrow[id] > 0 : S->cls[id] != NODE_SLAVE;
+    *owned = o;
+    *needed = S->need ? S->nneed : S->nnode;
 }
 
 int esg_system_pairs(const esg_system_t *S)
@@ -613,14 +610,6 @@ int esg_system_pairs(const esg_system_t *S)
 
 void esg_system_eval_all(esg_system_t *S, int all) { S->part = !all && S->need; }
 
-void esg_system_part_counts(const esg_system_t *S, size_t *owned, size_t *needed)
-{
-    size_t o = 0;
-    for (size_t id = S->id_lo; id < S->id_hi; id++)
-        o += S->cls[id] != NODE_SLAVE;
-    *owned = o;
-    *needed = S->need ? S->nneed : S->nnode;
-}
 
 /* Check the shared edges and fill the side links. */
 static esg_status check_shared(esg_system_t *S, const esg_shared_t *sh, size_t nsh,
@@ -996,6 +985,8 @@ void esg_system_destroy(esg_system_t **self_p)
     free(S->cspace);
     free(S->blk);
     free(S->need);
+    free(S->nrow);
+    free(S->row_node);
     free(S->owner);
     free(S->shift);
     free(S->cls);
@@ -1620,6 +1611,7 @@ esg_status esg_system_eval(esg_system_t *S, double *R, esg_triplets_t *trip, esg
     S->nz = 0;
     const double h = S->h, h3 = h * h * h;
     stencil_t st;
+    size_t mark = 0, last = SIZE_MAX;   /* row_node: triplets since mark are node last's */
     for (size_t q = 0; q < S->np; q++) {
         const esg_patch_t *p = S->patch[q];
         const int I = p->I, J = p->J;
@@ -1628,6 +1620,12 @@ esg_status esg_system_eval(esg_system_t *S, double *R, esg_triplets_t *trip, esg
                 const size_t k = (size_t)i + (size_t)I * (size_t)j;
                 const size_t id = S->nbase[q] + k;
                 const unsigned cls = S->cls[id];
+                if (S->row_node && jac) {
+                    for (size_t t = mark; t < S->nz; t++)
+                        S->row_node[S->ti[t]] = last;
+                    mark = S->nz;
+                    last = id;
+                }
                 const size_t row = S->col[id];
                 if (cls == NODE_SLAVE || id < S->id_lo || id >= S->id_hi)
                     continue;
@@ -1670,6 +1668,8 @@ esg_status esg_system_eval(esg_system_t *S, double *R, esg_triplets_t *trip, esg
                 }
             }
     }
+    for (size_t t = mark; S->row_node && jac && t < S->nz; t++)
+        S->row_node[S->ti[t]] = last;
     for (size_t r = S->rlo; r < S->rhi; r++)
         if (!isfinite(R[r]))
             return esg_error_set(err, ESG_EEVAL, "solve: residual row %zu is not finite", r);

@@ -72,6 +72,8 @@ struct esg_system {
     unsigned char *need;      /* [nnode] node read by this part's rows (owned or    */
                               /* ghost): its geometry is evaluated                  */
     size_t nneed;             /* nodes marked in need                               */
+    unsigned char *nrow;      /* [nnode] rows each node's residual writes (by_node) */
+    size_t *row_node;         /* [n] while numbering: the node writing each row     */
 };
 
 /* Patch q's node parameters (u, v) [2 I J] for the unknowns x (as
