@@ -13,7 +13,7 @@ mkdir -p "$OUT/obj" "$OUT/corpus"
 # default build has them: HYPRE if installed, never PETSc), so that this
 # builds wherever `make` does.
 VARS=$(make -s --no-print-directory -f Makefile -f - esg-print-vars <<'MK'
-esg-print-vars: ; @echo "$(CPPFLAGS) $(HYPRE_CPPFLAGS) $(PKG_CFLAGS)|$(LDLIBS_ALL)|$(CORE_SRC) $(PROTO_SRC) $(SERVER_SRC) $(CLIENT_SRC)"
+esg-print-vars: ; @echo "$(CPPFLAGS) $(HYPRE_CPPFLAGS) $(PKG_CFLAGS)|$(or $(LDLIBS_ALL),$(PROTO_NEEDS) $(PLOT_NEEDS) $(CORE_NEEDS))|$(CORE_SRC) $(PROTO_SRC) $(SERVER_SRC) $(CLIENT_SRC) $(PLOT_SRC)"
 MK
 )
 CPP=${VARS%%|*}
