@@ -3,8 +3,8 @@
 #   make test       every test, then the whole suite again under ASan + UBSan, then
 #                   test-petsc (which installs petsc-dev on first use: ~20 s here)
 #   make bench      benchmarks (figures, never pass/fail)
-#   make test-petsc the PETSc backend (PETSC=1 build in build/petsc): mpirun -n 1, -n 2
-#   make demo       the main job on the builtin geometry
+#   make test-petsc the PETSc backend (PETSC=1 build in build/petsc): mpirun -n 1, -n 2, -n 3
+#   make demo       the main job: every example and the CAD model wing.brep (esg-occt)
 # Objects go to $(BUILD); a sanitizer build uses BUILD=build/asan SAN=1.
 
 CC      ?= cc
@@ -218,7 +218,7 @@ test-asan:
 	$(MAKE) BUILD=build/asan OUT=build/asan SAN=1 test-run
 
 # The PETSc backend, in its own build: `esgd run --solver petsc` under
-# mpirun -n 1 and -n 2 against the direct solver (tests/test_petsc.sh).
+# mpirun -n 1, -n 2 and -n 3 against the direct solver (tests/test_petsc.sh).
 test-petsc:
 	$(MAKE) BUILD=build/petsc OUT=build/petsc PETSC=1 all
 	ESG_BIN=$(abspath build/petsc/bin) sh tests/test_petsc.sh
