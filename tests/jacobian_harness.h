@@ -1,6 +1,6 @@
 /* jacobian_harness.h: the analytic Jacobian of a whole grid system against
-   central differences, shared by the Check suites (test_multiblock,
-   test_curve). Include once, after check.h and esg_solve.h. */
+   central differences, shared by the Check suites (test_solve,
+   test_multiblock, test_curve). Include once, after check.h and esg_solve.h. */
 #ifndef JACOBIAN_HARNESS_H
 #define JACOBIAN_HARNESS_H
 

@@ -12,6 +12,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "jacobian_harness.h"
+
 /* A patch with parameter-line edges u = u0, u1 and v = v0, v1, TFI done. */
 static esg_patch_t *make_patch(const esg_surface_t *s, int I, int J, double u0, double u1,
                                double v0, double v1)
@@ -233,62 +235,11 @@ START_TEST(manual_control_attracts)
 }
 END_TEST
 
-/* Analytic Jacobian against central differences, on every builtin. */
+/* Analytic Jacobian against central differences, on every builtin
+   (tests/jacobian_harness.h, at a slightly perturbed state). */
 static double jacobian_error(esg_patch_t *p, esg_space space)
 {
-    esg_solve_opts_t opt;
-    esg_solve_opts_default(&opt);
-    opt.space = space;
-    esg_error_t err = {0};
-    esg_system_t *S = esg_system_new(&p, 1, NULL, 0, &opt, &err);
-    ck_assert_msg(S, "%s", err.msg);
-    size_t n = esg_system_size(S);
-    double *x = malloc(n * sizeof *x), *R = malloc(n * sizeof *R);
-    double *Rp = malloc(n * sizeof *Rp), *Rm = malloc(n * sizeof *Rm);
-    double *Ja = calloc(n * n, sizeof *Ja);
-    esg_system_get_x(S, x);
-    esg_triplets_t T;
-    ck_assert(esg_system_set_x(S, x, &err) == ESG_OK);
-    ck_assert_msg(esg_system_eval(S, R, &T, &err) == ESG_OK, "%s", err.msg);
-    for (size_t k = 0; k < T.nz; k++)
-        Ja[(size_t)T.row[k] * n + (size_t)T.col[k]] += T.val[k];
-    double worst = 0;
-    double *Jf = calloc(n * n, sizeof *Jf);
-    for (size_t c = 0; c < n; c++) {
-        double x0 = x[c], hstep = 1e-6 * fmax(1.0, fabs(x0));
-        x[c] = x0 + hstep;
-        ck_assert(esg_system_set_x(S, x, &err) == ESG_OK);
-        ck_assert(esg_system_eval(S, Rp, NULL, &err) == ESG_OK);
-        x[c] = x0 - hstep;
-        ck_assert(esg_system_set_x(S, x, &err) == ESG_OK);
-        ck_assert(esg_system_eval(S, Rm, NULL, &err) == ESG_OK);
-        x[c] = x0;
-        for (size_t r = 0; r < n; r++)
-            Jf[r * n + c] = (Rp[r] - Rm[r]) / (2 * hstep);
-    }
-    for (size_t r = 0; r < n; r++) {
-        double scale = 0, diff = 0;
-        for (size_t c = 0; c < n; c++) {
-            scale = fmax(scale, fabs(Ja[r * n + c]));
-            diff = fmax(diff, fabs(Ja[r * n + c] - Jf[r * n + c]));
-        }
-        if (scale > 0)
-            worst = fmax(worst, diff / scale);
-        if (getenv("JDEBUG") && diff > 1e-6 * scale)
-            for (size_t c = 0; c < n; c++)
-                if (fabs(Ja[r * n + c] - Jf[r * n + c]) > 1e-6 * scale)
-                    printf("  row %zu col %zu: analytic %.6g fd %.6g\n", r, c, Ja[r * n + c],
-                           Jf[r * n + c]);
-    }
-    ck_assert(esg_system_set_x(S, x, &err) == ESG_OK);
-    free(x);
-    free(R);
-    free(Rp);
-    free(Rm);
-    free(Ja);
-    free(Jf);
-    esg_system_destroy(&S);
-    return worst;
+    return jacobian_error_in(&p, 1, NULL, 0, space);
 }
 
 START_TEST(jacobian_fd_every_builtin)
